@@ -1,0 +1,228 @@
+r"""
+.. _bsdf-phong:
+
+Phong (:monosp:`phong`)
+-----------------------
+
+.. pluginparameters::
+
+ * - diffuse_reflectance
+   - |spectrum| or |texture|
+   - Albedo of the Lambertian base, rho_d. (Default: 0.5)
+   - |exposed|, |differentiable|
+
+ * - specular_reflectance
+   - |spectrum| or |texture|
+   - Albedo of the specular lobe at normal incidence, rho_s. (Default: 0.2)
+   - |exposed|, |differentiable|
+
+ * - exponent
+   - |float| or |texture|
+   - Phong exponent n > 0: larger is sharper. (Default: 30)
+   - |exposed|, |differentiable|
+
+ * - lobe
+   - |string|
+   - ``blinn``: the half-vector lobe (n.h)^n of the classic shader;
+     ``mirror``: the lobe (r.wo)^n about the mirror direction r (modified
+     Phong of Lafortune and Willems, as Mitsuba 0.6's ``phong``). (Default: ``blinn``)
+
+The Phong reflection model made physically plausible: a Lambertian base plus
+an energy-normalised cosine-power lobe,
+
+.. math::
+
+    f(\omega_i, \omega_o) = \frac{\rho_d}{\pi} + \rho_s\, N(n)\, c^n,
+    \qquad c = \begin{cases} n\cdot h & \texttt{blinn} \\ r\cdot\omega_o & \texttt{mirror}\end{cases}
+
+with :math:`N_\texttt{mirror}(n) = (n+2)/(2\pi)` and the exact normal-incidence
+normalisation :math:`N_\texttt{blinn}(n) = (n+2)(n+4) / (8\pi(2^{-n/2}+n))`.
+Both make the specular directional albedo exactly rho_s at normal incidence
+and smaller at every other angle (the lobe is clipped by the horizon), so
+``rho_d + rho_s <= 1`` (checked per channel at load) keeps the BSDF
+energy-conserving. The common approximation (n+8)/(8 pi) of N_blinn is not
+used. ``blinn`` is reciprocal; ``mirror`` is too, since r(wi).wo = r(wo).wi.
+The classic shader's ambient term is not part of a BSDF: in Mitsuba it comes
+from lighting (e.g. a ``constant`` emitter).
+
+*Sampling*: the lobe is chosen with ``sample1`` with probability
+p_s = mean(rho_s) / (mean(rho_d) + mean(rho_s)); the diffuse lobe draws a
+cosine-weighted direction from ``sample2`` (exactly as ``diffuse`` does), the
+specular lobe draws cos(alpha) = u^(1/(n+1)) about its axis (the normal for the
+half vector of ``blinn``, r for ``mirror``). The returned pdf is the mixture
+density, so emitter sampling and MIS see one consistent BSDF. With
+``specular_reflectance = 0`` the plugin reproduces ``diffuse`` exactly.
+
+Components: 0 = diffuse reflection, 1 = glossy reflection; front side only
+(wrap it in ``twosided`` for two-sided use). Polarized variants are not supported.
+
+.. tabs::
+    .. code-tab:: xml
+
+        <bsdf type="phong">
+            <rgb name="diffuse_reflectance" value="0.6, 0.2, 0.2"/>
+            <float name="specular_reflectance" value="0.3"/>
+            <float name="exponent" value="60"/>
+            <string name="lobe" value="blinn"/>
+        </bsdf>
+
+    .. code-tab:: python
+
+        'type': 'phong',
+        'diffuse_reflectance': {'type': 'rgb', 'value': [0.6, 0.2, 0.2]},
+        'specular_reflectance': 0.3,
+        'exponent': 60.0,
+"""
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from mitsuba_shade import _params
+from mitsuba_shade.brdf import lambert
+from mitsuba_shade.brdf import phong as lobes
+
+PLUGIN = "phong"
+
+
+class PhongBSDF(mi.BSDF):
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        if mi.is_polarized:
+            raise _params.ParameterError(f"{PLUGIN}: polarized variants are not supported (variant {mi.variant()})")
+        self.m_lobe = _params.get_choice(props, PLUGIN, "lobe", "blinn", lobes.LOBES)
+        self.m_diffuse_reflectance = props.get_texture("diffuse_reflectance", 0.5)
+        self.m_specular_reflectance = props.get_texture("specular_reflectance", 0.2)
+        self.m_exponent = props.get_unbounded_texture("exponent", 30.0)
+        self._validate()
+
+        glossy = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
+        diffuse = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [diffuse, glossy]
+        self.m_flags = diffuse | glossy
+
+    def _validate(self):
+        kd, ks = self.m_diffuse_reflectance, self.m_specular_reflectance
+        _params.check_nonnegative(PLUGIN, "diffuse_reflectance", kd)
+        _params.check_nonnegative(PLUGIN, "specular_reflectance", ks)
+        _params.check_positive(PLUGIN, "exponent", self.m_exponent)
+        kd_values, ks_values = _params.uniform_values(kd), _params.uniform_values(ks)
+        if kd_values is not None and ks_values is not None:
+            total = float(np.max(kd_values + ks_values))
+        else:
+            total = _params.texture_max(kd) + _params.texture_max(ks)
+        # A small slack absorbs float rounding of values such as 0.7 + 0.3.
+        if total > 1 + 1e-6:
+            _params.fail(
+                PLUGIN,
+                "specular_reflectance",
+                f"plus diffuse_reflectance reaches {total:.4g} in some channel; "
+                "allowed: diffuse_reflectance + specular_reflectance <= 1 (energy conservation)",
+            )
+
+    def traverse(self, callback):
+        callback.put("diffuse_reflectance", self.m_diffuse_reflectance, mi.ParamFlags.Differentiable)
+        callback.put("specular_reflectance", self.m_specular_reflectance, mi.ParamFlags.Differentiable)
+        callback.put("exponent", self.m_exponent, mi.ParamFlags.Differentiable)
+
+    def parameters_changed(self, keys):
+        self._validate()
+
+    # --- shared pieces -------------------------------------------------------
+
+    def _lobe_setup(self, ctx, si, active):
+        """Reflectances, exponent and specular-lobe probability at ``si``."""
+        has_diffuse = ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0)
+        has_specular = ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 1)
+        kd = self.m_diffuse_reflectance.eval(si, active)
+        ks = self.m_specular_reflectance.eval(si, active)
+        n = self.m_exponent.eval_1(si, active)
+        if has_diffuse and has_specular:
+            mean_d, mean_s = dr.mean(kd, axis=0), dr.mean(ks, axis=0)
+            total = mean_d + mean_s
+            p_specular = dr.select(total > 0, mean_s / dr.select(total > 0, total, 1.0), 0.0)
+        else:
+            p_specular = mi.Float(1.0 if has_specular else 0.0)
+        return has_diffuse, has_specular, kd, ks, n, p_specular
+
+    def _eval_pdf(self, si, wo, setup, active):
+        """``(f cos, pdf)`` of the enabled lobes, masked to the upper hemisphere."""
+        has_diffuse, has_specular, kd, ks, n, p_specular = setup
+        lobe_eval, lobe_pdf, _ = lobes.lobe_functions(self.m_lobe)
+        cos_theta_i = mi.Frame3f.cos_theta(si.wi)
+        cos_theta_o = mi.Frame3f.cos_theta(wo)
+        active = active & (cos_theta_i > 0) & (cos_theta_o > 0)
+
+        value = dr.zeros(mi.Color3f if not mi.is_spectral else mi.Spectrum)
+        pdf = mi.Float(0.0)
+        if has_diffuse:
+            value = lambert.eval(kd, wo)
+            pdf = (1 - p_specular) * lambert.pdf(wo)
+        if has_specular:
+            value = value + ks * (lobe_eval(si.wi, wo, n) * cos_theta_o)
+            pdf = pdf + p_specular * lobe_pdf(si.wi, wo, n)
+        return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
+
+    # --- BSDF interface ------------------------------------------------------
+
+    def sample(self, ctx, si, sample1, sample2, active=True):
+        cos_theta_i = mi.Frame3f.cos_theta(si.wi)
+        active = active & (cos_theta_i > 0)
+        bs = dr.zeros(mi.BSDFSample3f)
+        setup = self._lobe_setup(ctx, si, active)
+        has_diffuse, has_specular, kd, _, n, p_specular = setup
+        if not (has_diffuse or has_specular):
+            return bs, dr.zeros(mi.Spectrum)
+
+        _, _, lobe_sample = lobes.lobe_functions(self.m_lobe)
+        choose_specular = sample1 < p_specular
+        wo_diffuse, _ = lambert.sample(sample2)
+        wo = dr.select(choose_specular, lobe_sample(si.wi, sample2, n), wo_diffuse)
+        value, pdf = self._eval_pdf(si, wo, setup, active)
+
+        bs.wo = wo
+        bs.pdf = pdf
+        bs.eta = 1.0
+        bs.sampled_component = dr.select(choose_specular, mi.UInt32(1), mi.UInt32(0))
+        bs.sampled_type = dr.select(
+            choose_specular,
+            mi.UInt32(+mi.BSDFFlags.GlossyReflection),
+            mi.UInt32(+mi.BSDFFlags.DiffuseReflection),
+        )
+        active = active & (pdf > 0)
+        weight = value / dr.select(active, pdf, 1.0)
+        # Where only the diffuse lobe can be chosen, f cos / pdf is rho_d
+        # analytically; return it exactly, as the built-in `diffuse` does.
+        weight = dr.select(p_specular == 0, kd, weight)
+        return bs, dr.select(active, weight, 0.0)
+
+    def eval(self, ctx, si, wo, active=True):
+        setup = self._lobe_setup(ctx, si, active)
+        if not (setup[0] or setup[1]):
+            return dr.zeros(mi.Spectrum)
+        return self._eval_pdf(si, wo, setup, active)[0]
+
+    def pdf(self, ctx, si, wo, active=True):
+        setup = self._lobe_setup(ctx, si, active)
+        if not (setup[0] or setup[1]):
+            return mi.Float(0.0)
+        return self._eval_pdf(si, wo, setup, active)[1]
+
+    def eval_pdf(self, ctx, si, wo, active=True):
+        setup = self._lobe_setup(ctx, si, active)
+        if not (setup[0] or setup[1]):
+            return dr.zeros(mi.Spectrum), mi.Float(0.0)
+        return self._eval_pdf(si, wo, setup, active)
+
+    def eval_diffuse_reflectance(self, si, active=True):
+        return self.m_diffuse_reflectance.eval(si, active)
+
+    def to_string(self):
+        return (
+            f"PhongBSDF[\n"
+            f"  lobe = {self.m_lobe},\n"
+            f"  diffuse_reflectance = {self.m_diffuse_reflectance},\n"
+            f"  specular_reflectance = {self.m_specular_reflectance},\n"
+            f"  exponent = {self.m_exponent}\n"
+            f"]"
+        )
