@@ -1,0 +1,350 @@
+"""Property checks of a BSDF, shared by the test suite and ``mitsuba-shade verify``.
+
+Every function takes *loaded* BSDF objects (``mi.load_dict(...)``) so that a
+plugin and its reference are driven through exactly the same calls. Arrays
+cross the Dr.Jit boundary as NumPy: directions are ``(n, 3) float32`` in the
+local shading frame (z = normal), spectra ``(n, c) float32``.
+
+Checks run in JIT variants (``llvm_*``/``cuda_*``); ``eval``/``pdf`` helpers
+also work in scalar variants, where they loop in Python (keep ``n`` small).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+# ---------------------------------------------------------------------------
+# directions and interactions
+
+
+def spherical_to_vector(theta, phi=0.0) -> np.ndarray:
+    """Unit vector(s) at polar angle ``theta`` (from +z) and azimuth ``phi``, radians."""
+    theta, phi = np.broadcast_arrays(np.asarray(theta, np.float64), np.asarray(phi, np.float64))
+    return np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], -1)
+
+
+def random_direction_pairs(n: int, seed: int = 0, special_fraction: float = 0.25):
+    """``(wi, wo)``, each ``(n, 3) float32``: mostly uniform on the sphere, plus hard cases.
+
+    A ``special_fraction`` of the pairs are the cases that break naive code:
+    grazing directions (|z| <= 1e-6), wo = -wi, wo = mirror(wi), wo = wi,
+    directions exactly on the normal and below the horizon.
+    """
+    rng = np.random.default_rng(seed)
+
+    def uniform(m):
+        v = rng.normal(size=(m, 3))
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    wi, wo = uniform(n), uniform(n)
+    n_special = int(n * special_fraction)
+    kinds = rng.integers(0, 6, n_special)
+    idx = rng.choice(n, n_special, replace=False)
+    for kind in range(6):
+        sel = idx[kinds == kind]
+        if kind == 0:  # grazing wi and wo
+            for v in (wi, wo):
+                v[sel, 2] = rng.uniform(-1e-6, 1e-6, sel.size)
+        elif kind == 1:
+            wo[sel] = -wi[sel]
+        elif kind == 2:
+            wo[sel] = wi[sel] * np.array([-1, -1, 1])
+        elif kind == 3:
+            wo[sel] = wi[sel]
+        elif kind == 4:
+            wi[sel] = [0, 0, 1]
+        else:
+            wo[sel] = [0, 0, 1] if rng.random() < 0.5 else [0, 0, -1]
+    wi /= np.linalg.norm(wi, axis=1, keepdims=True)
+    wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+    return wi.astype(np.float32), wo.astype(np.float32)
+
+
+def upper_hemisphere_pairs(n: int, seed: int = 0):
+    """``(wi, wo)`` uniform on the upper hemisphere, ``(n, 3) float32`` each."""
+    wi, wo = random_direction_pairs(n, seed, special_fraction=0.0)
+    wi[:, 2], wo[:, 2] = np.abs(wi[:, 2]), np.abs(wo[:, 2])
+    return wi, wo
+
+
+def to_vector3f(v) -> "mi.Vector3f":
+    """``(n, 3)`` NumPy directions -> a ``mi.Vector3f`` of width n."""
+    return mi.Vector3f(np.ascontiguousarray(np.asarray(v, np.float32).T))
+
+
+def local_interaction(wi, n=None):
+    """A SurfaceInteraction3f in the local frame with incident direction(s) ``wi``.
+
+    Parameters
+    ----------
+    wi : (n, 3) array or (3,) array; a single direction is broadcast to width ``n``.
+    """
+    wi = np.asarray(wi, np.float32)
+    if wi.ndim == 1:
+        width = n or 1
+        si = dr.zeros(mi.SurfaceInteraction3f, width)
+        si.wi = mi.Vector3f(*[float(c) for c in wi])
+    else:
+        si = dr.zeros(mi.SurfaceInteraction3f, wi.shape[0])
+        si.wi = to_vector3f(wi)
+    si.uv = mi.Point2f(0.5, 0.5)
+    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+    si.n = mi.Normal3f(0, 0, 1)
+    if mi.is_spectral:
+        si.wavelengths = mi.Spectrum(550.0)
+    return si
+
+
+def _np_spectrum(value) -> np.ndarray:
+    array = np.array(value, dtype=np.float64)
+    return array.T if array.ndim == 2 else array[:, None]
+
+
+def evaluate(bsdf, wi, wo, ctx=None) -> dict:
+    """``eval``, ``pdf`` and ``eval_pdf`` of ``bsdf`` on direction pairs.
+
+    Returns a dict of NumPy arrays: ``eval`` (n, c), ``pdf`` (n,),
+    ``eval_pdf_value`` (n, c), ``eval_pdf_pdf`` (n,), float64.
+    In scalar variants this loops over the pairs in Python.
+    """
+    ctx = ctx or mi.BSDFContext()
+    if not dr.is_jit_v(mi.Float):
+        rows = [_evaluate_scalar(bsdf, a, b, ctx) for a, b in zip(wi, wo)]
+        return {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    si = local_interaction(wi)
+    wo_v = to_vector3f(wo)
+    value = bsdf.eval(ctx, si, wo_v)
+    pdf = bsdf.pdf(ctx, si, wo_v)
+    ep_value, ep_pdf = bsdf.eval_pdf(ctx, si, wo_v)
+    return {
+        "eval": _np_spectrum(value),
+        "pdf": np.array(pdf, dtype=np.float64),
+        "eval_pdf_value": _np_spectrum(ep_value),
+        "eval_pdf_pdf": np.array(ep_pdf, dtype=np.float64),
+    }
+
+
+def _evaluate_scalar(bsdf, wi, wo, ctx):
+    si = dr.zeros(mi.SurfaceInteraction3f)
+    si.wi = mi.Vector3f(*map(float, wi))
+    si.uv = mi.Point2f(0.5, 0.5)
+    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+    if mi.is_spectral:
+        si.wavelengths = mi.Spectrum(550.0)
+    wo_v = mi.Vector3f(*map(float, wo))
+    ep_value, ep_pdf = bsdf.eval_pdf(ctx, si, wo_v)
+    return {
+        "eval": np.atleast_1d(np.array(bsdf.eval(ctx, si, wo_v), dtype=np.float64)),
+        "pdf": float(bsdf.pdf(ctx, si, wo_v)),
+        "eval_pdf_value": np.atleast_1d(np.array(ep_value, dtype=np.float64)),
+        "eval_pdf_pdf": float(ep_pdf),
+    }
+
+
+def sample(bsdf, wi, sample1, sample2, ctx=None) -> dict:
+    """``sample`` of ``bsdf`` (JIT variants).
+
+    Parameters
+    ----------
+    wi : (n, 3) or (3,) float32
+    sample1 : (n,) float32 in [0, 1)
+    sample2 : (n, 2) float32 in [0, 1)^2
+
+    Returns a dict of NumPy arrays: ``wo`` (n, 3), ``pdf`` (n,), ``weight``
+    (n, c), ``sampled_type`` (n,), ``sampled_component`` (n,).
+    """
+    ctx = ctx or mi.BSDFContext()
+    sample1 = np.asarray(sample1, np.float32)
+    si = local_interaction(wi, sample1.shape[0])
+    bs, weight = bsdf.sample(ctx, si, mi.Float(sample1), mi.Point2f(np.ascontiguousarray(np.asarray(sample2, np.float32).T)))
+    return {
+        "wo": np.array(bs.wo, dtype=np.float64).T if np.array(bs.wo).ndim == 2 else np.array(bs.wo, np.float64),
+        "pdf": np.array(bs.pdf, dtype=np.float64),
+        "weight": _np_spectrum(weight),
+        "sampled_type": np.array(bs.sampled_type),
+        "sampled_component": np.array(bs.sampled_component),
+    }
+
+
+def uniform_samples(n: int, seed: int = 0):
+    """``(sample1 (n,), sample2 (n, 2))`` float32 uniform in [0, 1)."""
+    rng = np.random.default_rng(seed)
+    s = rng.random((n, 3), dtype=np.float32)
+    return s[:, 0], s[:, 1:]
+
+
+# ---------------------------------------------------------------------------
+# comparisons
+
+
+def max_relative_error(value, reference, floor: float = 1e-6) -> float:
+    """``max |value - reference| / max(|reference|, floor)`` over all entries.
+
+    ``floor`` keeps values at float-noise level from dominating: where the
+    reference is below it, the error is absolute (scaled by 1/floor).
+    """
+    value = np.asarray(value, np.float64)
+    reference = np.asarray(reference, np.float64)
+    if value.shape != reference.shape:
+        raise ValueError(f"shape mismatch {value.shape} vs {reference.shape}")
+    if value.size == 0:
+        return 0.0
+    err = np.abs(value - reference) / np.maximum(np.abs(reference), floor)
+    err[~np.isfinite(value) | ~np.isfinite(reference)] = np.inf
+    return float(err.max())
+
+
+def finite_nonnegative_report(arrays: dict) -> list[str]:
+    """Names of the arrays (by key) that hold NaN, Inf or negative entries, with counts."""
+    problems = []
+    for name, a in arrays.items():
+        a = np.asarray(a, np.float64)
+        bad_finite = int((~np.isfinite(a)).sum())
+        bad_sign = int((a < 0).sum())
+        if bad_finite or bad_sign:
+            problems.append(f"{name}: {bad_finite} non-finite, {bad_sign} negative")
+    return problems
+
+
+# ---------------------------------------------------------------------------
+# sampling: chi-square and consistency
+
+
+class TangentSphericalDomain:
+    """Equal-area ``(phi, cos theta)`` map of the sphere with its pole on the tangent +y axis.
+
+    ``mitsuba.chi2.SphericalDomain`` puts its pole on the normal, where its
+    cells are thin slivers, and the horizon in the middle of a row of cells
+    when ``res`` is odd: sharp lobes at normal incidence and lobes cut by the
+    horizon are then integrated badly and the test rejects a correct sampler.
+    Here the normal lies on the domain's equator (uniform resolution), and the
+    horizon z = 0 is the pair of meridians phi = 0 and phi = +-pi, which are
+    always cell boundaries. Keep ``wi`` in the xz plane (the lobes then stay
+    away from the poles at +-y).
+    """
+
+    def bounds(self):
+        return mi.ScalarBoundingBox2f([-dr.pi, -1], [dr.pi, 1])
+
+    def aspect(self):
+        return 2
+
+    def map_forward(self, p):
+        cos_theta = -p.y
+        sin_theta = dr.safe_sqrt(dr.fma(-cos_theta, cos_theta, 1))
+        sin_phi, cos_phi = dr.sincos(p.x)
+        return mi.Vector3f(cos_phi * sin_theta, cos_theta, sin_phi * sin_theta)
+
+    def map_backward(self, v):
+        return mi.Vector2f(dr.atan2(v.z, v.x), -v.y)
+
+
+def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = 1_000_000, res: int = 101, ires: int = 12,
+                  pdf_func=None, seed: int = 0, significance_level: float = 0.01):
+    """Pearson chi-square test of ``bsdf.sample`` against ``bsdf.pdf`` (``mitsuba.chi2``).
+
+    Parameters
+    ----------
+    bsdf : loaded BSDF
+    wi : (3,) incident direction, local frame, preferably in the xz plane
+    res, ires : histogram rows and trapezoid points per cell side; raise
+        ``res`` (e.g. 201) for very sharp lobes (Phong n > 1000, alpha < 0.03)
+    pdf_func : optional callable(wo: Vector3f) -> Float replacing ``bsdf.pdf``
+        (a negative control passes a deliberately wrong density here)
+
+    Returns ``(passed: bool, p_value: float, messages: str)``.
+    """
+    from mitsuba import chi2
+
+    ctx = ctx or mi.BSDFContext()
+    wi = [float(c) for c in np.asarray(wi, np.float64) / np.linalg.norm(wi)]
+
+    def make_si(n):
+        si = dr.zeros(mi.SurfaceInteraction3f, n)
+        si.wi = mi.Vector3f(*wi)
+        si.uv = mi.Point2f(0.5, 0.5)
+        si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+        if mi.is_spectral:
+            si.wavelengths = mi.Spectrum(550.0)
+        return si
+
+    def sample_func(u, *args):
+        si = make_si(dr.width(u))
+        bs, weight = bsdf.sample(ctx, si, u[0], mi.Point2f(u[1], u[2]))
+        w = dr.select(dr.all(weight == 0) | (bs.pdf <= 0), 0.0, 1.0)
+        return bs.wo, mi.Float(w)
+
+    def default_pdf(wo, *args):
+        return bsdf.pdf(ctx, make_si(dr.width(wo)), wo)
+
+    def pdf_wrapper(wo, *args):
+        if pdf_func is None:
+            return default_pdf(wo)
+        return pdf_func(wo)
+
+    test = chi2.ChiSquareTest(domain=TangentSphericalDomain(), sample_func=sample_func, pdf_func=pdf_wrapper,
+                              sample_dim=3, sample_count=sample_count, res=res, ires=ires, seed=seed)
+    # The harness writes chi2_data.py into the working directory on failure:
+    # keep that out of the caller's folders.
+    with tempfile.TemporaryDirectory() as scratch:
+        cwd = os.getcwd()
+        os.chdir(scratch)
+        try:
+            passed = bool(test.run(significance_level=significance_level, quiet=True))
+        finally:
+            os.chdir(cwd)
+    p_value = float(test.p_value) if getattr(test, "p_value", None) is not None else float("nan")
+    return passed, p_value, test.messages
+
+
+def sampling_consistency(bsdf, wi, n: int = 100_000, seed: int = 0, ctx=None):
+    """Relative errors of ``weight`` vs ``eval/pdf`` and of ``bs.pdf`` vs ``pdf`` at sampled directions.
+
+    Returns ``(weight_error, pdf_error, n_valid)``; only samples with a
+    non-zero weight and pdf above 1e-3 count (below it, float noise dominates).
+    """
+    ctx = ctx or mi.BSDFContext()
+    s1, s2 = uniform_samples(n, seed)
+    s = sample(bsdf, wi, s1, s2, ctx)
+    valid = (s["pdf"] > 1e-3) & np.any(s["weight"] != 0, axis=1) & (s["wo"][:, 2] > 1e-4)
+    wi_rep = np.broadcast_to(np.asarray(wi, np.float32), (n, 3))[valid]
+    if not valid.any():
+        return 0.0, 0.0, 0
+    e = evaluate(bsdf, wi_rep, s["wo"][valid].astype(np.float32), ctx)
+    expected_weight = e["eval"] / e["pdf"][:, None]
+    weight_error = max_relative_error(s["weight"][valid], expected_weight, floor=1e-4)
+    pdf_error = max_relative_error(s["pdf"][valid], e["pdf"], floor=1e-3)
+    return weight_error, pdf_error, int(valid.sum())
+
+
+# ---------------------------------------------------------------------------
+# energy
+
+
+def directional_albedo(bsdf, theta_i: float, n: int = 1_000_000, seed: int = 0, ctx=None,
+                       method: str = "sample"):
+    """Directional albedo ``integral f cos dwo`` at incident polar angle ``theta_i`` (radians).
+
+    ``method="sample"`` averages the sampled weights (low variance; trusts the
+    sampler, which chi-square and :func:`sampling_consistency` check);
+    ``method="uniform"`` averages ``eval / (1 / 2 pi)`` over uniform
+    hemisphere directions (independent of the sampler, noisier for sharp lobes).
+
+    Returns ``(albedo (c,), standard_error (c,))`` as float64 arrays.
+    """
+    ctx = ctx or mi.BSDFContext()
+    wi = spherical_to_vector(theta_i).astype(np.float32)
+    s1, s2 = uniform_samples(n, seed)
+    if method == "sample":
+        values = sample(bsdf, wi, s1, s2, ctx)["weight"]
+    elif method == "uniform":
+        wo = np.array(mi.warp.square_to_uniform_hemisphere(mi.Point2f(np.ascontiguousarray(s2.T))), dtype=np.float32).T
+        values = evaluate(bsdf, np.broadcast_to(wi, wo.shape).copy(), wo, ctx)["eval"] * (2 * np.pi)
+    else:
+        raise ValueError(f"method must be 'sample' or 'uniform', got '{method}'")
+    return values.mean(axis=0), values.std(axis=0) / np.sqrt(n)
