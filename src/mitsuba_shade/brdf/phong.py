@@ -9,8 +9,9 @@ Both lobes are powers of a cosine, ``cos^n``, about an axis:
   .. math:: N_b(n) = \frac{(n+2)(n+4)}{8\pi\,(2^{-n/2} + n)}
 
   so that the directional albedo at normal incidence is exactly 1 (times the
-  specular reflectance). The popular ``(n+8)/(8 pi)`` approximates it (within
-  about 5% for n >= 4, but 2.9x off at n = 1). Away from normal
+  specular reflectance). The popular ``(n+8)/(8 pi)`` overestimates it by up
+  to 7.5% (n = 8-10; 2.4% at n = 1, 4.8% at n = 30, 0.2% at n = 1000), so it
+  would let the lobe reflect more than it receives. Away from normal
   incidence the albedo falls (the lobe is clipped by the horizon), so the lobe
   never creates energy.
 
