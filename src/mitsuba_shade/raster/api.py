@@ -1,0 +1,137 @@
+"""The rasterizer's Python API: render a Mitsuba scene or arrays held in hand.
+
+>>> import mitsuba_shade, mitsuba as mi
+>>> mitsuba_shade.set_variant("llvm_ad_rgb")
+>>> from mitsuba_shade import raster
+>>> image = raster.render_file("scenes/phong_vs_roughplastic.xml", shading="phong", model="classic")
+>>> image.shape, image.dtype    # (h, w, 3) float32, linear
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from mitsuba_shade.io import InputError
+from mitsuba_shade.raster import pipeline
+from mitsuba_shade.raster.scene import DeviceScene, RasterScene, from_mitsuba, prepare
+from mitsuba_shade.raster.shade import MODELS, ShadingPoints, shade
+
+FREQUENCIES = ("flat", "gouraud", "phong")
+MAX_SSAA = 16
+
+
+def _check_options(shading, model, ssaa):
+    if shading not in FREQUENCIES:
+        raise InputError(f"unknown shading frequency '{shading}'; allowed: {', '.join(FREQUENCIES)}")
+    if model not in MODELS:
+        raise InputError(f"unknown shading model '{model}'; allowed: {', '.join(MODELS)}")
+    if not isinstance(ssaa, (int, np.integer)) or not 1 <= ssaa <= MAX_SSAA:
+        raise InputError(f"ssaa must be an integer from 1 to {MAX_SSAA}, got {ssaa}")
+
+
+class Renderer:
+    """A scene uploaded once and rendered as many frames as wanted.
+
+    Parameters
+    ----------
+    scene : RasterScene
+    normals : 'auto' | 'file' | 'uniform' | 'area' | 'angle', see :func:`scene.mesh_normals`
+    crease_angle : float degrees or None
+    """
+
+    def __init__(self, scene: RasterScene, normals: str = "auto", crease_angle=None):
+        scene.check_lit()
+        self.scene = scene
+        self.device: DeviceScene = prepare(scene, normals, crease_angle)
+
+    def visibility(self, ssaa: int = 1, cull_backfaces: bool = False,
+                   batch_fragments: int = pipeline.DEFAULT_BATCH_FRAGMENTS):
+        """Transform, clip and rasterize at ``ssaa`` times the resolution.
+
+        Returns
+        -------
+        (ClippedGeometry, VisibilityBuffer)
+        """
+        camera = self.scene.camera.scaled(ssaa)
+        device = self.device
+        p_camera = pipeline.to_camera(device.positions, camera.world_to_camera)
+        geometry = pipeline.clip(p_camera, device.faces, camera.near, camera.far, camera.focal_pixels,
+                                 camera.width, camera.height)
+        x, y, inv_z = pipeline.project(geometry.positions, camera.focal_pixels, camera.width, camera.height)
+        visibility = pipeline.rasterize(x, y, inv_z, geometry.faces, camera.width, camera.height,
+                                        camera.near, camera.far, cull_backfaces, batch_fragments)
+        return geometry, visibility
+
+    def shade_samples(self, geometry, visibility, shading: str, model: str):
+        """Colours of the covered samples (mi.Color3f of width k) at the chosen frequency."""
+        device, scene = self.device, self.scene
+        eye = scene.camera.origin
+        args = (scene.materials, scene.lights, scene.ambient, eye, model)
+        if shading == "flat":
+            # One evaluation per face, at its centroid with its Newell normal.
+            faces = ShadingPoints(device.face_centroids, device.face_normals, device.face_uvs, device.face_shape)
+            per_face = shade(faces, *args)
+            return pipeline.per_face(per_face, geometry, visibility)
+        if shading == "gouraud":
+            vertices = ShadingPoints(device.positions, device.normals, device.uvs, device.vertex_shape)
+            per_vertex = shade(vertices, *args)
+            return pipeline.interpolate(per_vertex, geometry, visibility)
+        fragments = ShadingPoints(
+            pipeline.interpolate(device.positions, geometry, visibility),
+            pipeline.interpolate(device.normals, geometry, visibility),
+            pipeline.interpolate(device.uvs, geometry, visibility),
+            pipeline.per_face(device.face_shape, geometry, visibility))
+        return shade(fragments, *args)
+
+    def render(self, shading: str = "phong", model: str = "bsdf", ssaa: int = 1, cull_backfaces: bool = False,
+               batch_fragments: int = pipeline.DEFAULT_BATCH_FRAGMENTS) -> np.ndarray:
+        """One frame.
+
+        Parameters
+        ----------
+        shading : 'flat' | 'gouraud' | 'phong' (where the model is evaluated)
+        model : 'classic' | 'toon' | 'bsdf' (what is evaluated)
+        ssaa : int in 1..16, N x N supersamples per pixel, box-filtered
+        cull_backfaces : bool
+        batch_fragments : int, bound on fragments tested at once (peak memory)
+
+        Returns
+        -------
+        (h, w, 3) float32 numpy array, linear radiance.
+        """
+        _check_options(shading, model, ssaa)
+        geometry, visibility = self.visibility(ssaa, cull_backfaces, batch_fragments)
+        colors = self.shade_samples(geometry, visibility, shading, model)
+        image = pipeline.scatter_image(colors, visibility, self.scene.background)
+        camera = self.scene.camera
+        image = pipeline.resolve(image, camera.width, camera.height, ssaa)
+        return to_numpy(image, camera.width, camera.height)
+
+
+def to_numpy(image, width, height) -> np.ndarray:
+    """A row-major mi.Color3f image as an ``(h, w, 3) float32`` array (reads it back to the host)."""
+    dr.eval(image)
+    return np.stack([image[c].numpy() for c in range(3)], axis=-1).reshape(height, width, 3)
+
+
+def render(scene, shading: str = "phong", model: str = "bsdf", ssaa: int = 1, cull_backfaces: bool = False,
+           normals: str = "auto", crease_angle=None) -> np.ndarray:
+    """Rasterize a Mitsuba scene (``mi.Scene``) or a :class:`RasterScene`.
+
+    Returns
+    -------
+    (h, w, 3) float32 numpy array, linear radiance; see :meth:`Renderer.render`.
+    """
+    _check_options(shading, model, ssaa)
+    if not isinstance(scene, RasterScene):
+        scene = from_mitsuba(scene)
+    return Renderer(scene, normals, crease_angle).render(shading, model, ssaa, cull_backfaces)
+
+
+def render_file(path, defines=None, **options) -> np.ndarray:
+    """Load a scene file with :func:`mitsuba_shade.io.load_scene` and :func:`render` it."""
+    from mitsuba_shade import io
+
+    return render(io.load_scene(path, defines), **options)

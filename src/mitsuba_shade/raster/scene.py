@@ -1,0 +1,398 @@
+"""What the rasterizer draws, as plain NumPy arrays: meshes, materials, lights, camera.
+
+A :class:`RasterScene` is built either from a Mitsuba scene
+(:func:`from_mitsuba`, reading the same objects the path tracer uses) or from
+arrays the user holds (:func:`mesh_from_trimesh`, :class:`Camera`,
+:class:`Light`). :func:`prepare` turns it into device arrays once; rendering
+a frame then touches only those.
+
+Material mapping (documented contract of the ``classic`` and ``toon`` models)
+----------------------------------------------------------------------------
+* ``phong`` BSDF: kd = ``diffuse_reflectance.value``, ks =
+  ``specular_reflectance.value``, shininess = ``exponent.value``.
+* ``toon`` BSDF: kd = ``reflectance.value``, ks = ``specular_reflectance.value``
+  (if exposed), bands and smooth from the plugin (defaults 4 and 0).
+* Any other BSDF: kd = its ``reflectance.value`` or ``diffuse_reflectance.value``
+  when it exposes one as a constant, else 0.5 grey; ks = 0 (no highlight);
+  shininess 30.
+* ka = kd (the ambient colour is the diffuse colour); Ia = the ``constant``
+  emitter's radiance; Id = Is = each light's intensity (point) or irradiance
+  (directional), without distance falloff.
+
+For the ``bsdf`` model the shape's BSDF object is evaluated itself; its
+ambient term is the ``constant`` radiance times the kd above (an
+approximation that is exact for a Lambertian surface without occlusion).
+Shadows are not computed by the rasterizer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from mitsuba_shade.io import InputError
+from mitsuba_shade.raster import normals as normals_mod
+from mitsuba_shade.raster.camera import Camera
+
+#: Tessellation of analytic spheres (icosphere subdivision): 5120 triangles.
+SPHERE_SUBDIVISIONS = 4
+#: Segments of a tessellated disk.
+DISK_SEGMENTS = 64
+NORMAL_SOURCES = ("auto", "file") + normals_mod.WEIGHTINGS
+
+
+class SceneError(InputError):
+    """The scene cannot be rasterized (unsupported shape, bad mesh, no lights); the message says how to fix it."""
+
+
+@dataclass
+class Light:
+    """A light of the rasterizer.
+
+    Attributes
+    ----------
+    kind : 'point' or 'directional'
+    vector : (3,) float, the position (point) or the direction the light travels (directional)
+    intensity : (3,) float, radiant intensity (point, W/sr) or irradiance (directional)
+    """
+
+    kind: str
+    vector: np.ndarray
+    intensity: np.ndarray
+
+    def __post_init__(self):
+        if self.kind not in ("point", "directional"):
+            raise SceneError(f"light kind must be 'point' or 'directional', got '{self.kind}'")
+        self.vector = np.asarray(self.vector, dtype=np.float64).reshape(3)
+        self.intensity = np.broadcast_to(np.asarray(self.intensity, dtype=np.float64), (3,)).copy()
+        if not (np.all(np.isfinite(self.vector)) and np.all(np.isfinite(self.intensity))):
+            raise SceneError(f"{self.kind} light has NaN or Inf position/direction or intensity")
+        if self.kind == "directional":
+            norm = np.linalg.norm(self.vector)
+            if norm == 0:
+                raise SceneError("directional light has a zero direction")
+            self.vector = self.vector / norm
+
+
+@dataclass
+class Material:
+    """Shading parameters of one mesh (see the module docstring for the mapping).
+
+    Attributes
+    ----------
+    kd, ks : (3,) float, diffuse and specular coefficients of classic/toon
+    shininess : float > 0
+    bands : int >= 1, toon bands; smooth : float >= 0, toon band-edge ramp width
+    bsdf : mi.BSDF or None, evaluated by the ``bsdf`` model
+    """
+
+    kd: np.ndarray = field(default_factory=lambda: np.full(3, 0.5))
+    ks: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    shininess: float = 30.0
+    bands: int = 4
+    smooth: float = 0.0
+    bsdf: object = None
+
+
+@dataclass
+class Mesh:
+    """One triangle mesh in world space.
+
+    Attributes
+    ----------
+    positions : (n, 3) float32
+    faces : (m, 3) uint32, counter-clockwise seen from the outside
+    normals : (n, 3) float32 or None, vertex normals from the file
+    uvs : (n, 2) float32 or None
+    name : str, for messages
+    """
+
+    positions: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray | None = None
+    uvs: np.ndarray | None = None
+    name: str = "mesh"
+
+    def __post_init__(self):
+        self.positions = np.asarray(self.positions, dtype=np.float32).reshape(-1, 3)
+        self.faces = np.asarray(self.faces).reshape(-1, 3)
+        if not np.all(np.isfinite(self.positions)):
+            bad = int((~np.isfinite(self.positions)).any(axis=1).sum())
+            raise SceneError(f"mesh '{self.name}' has {bad} vertices with NaN or Inf coordinates; fix or remove them")
+        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= len(self.positions)):
+            raise SceneError(f"mesh '{self.name}' has face indices outside its {len(self.positions)} vertices")
+        self.faces = self.faces.astype(np.uint32)
+        if self.normals is not None:
+            self.normals = np.asarray(self.normals, dtype=np.float32).reshape(-1, 3)
+            if self.normals.shape != self.positions.shape or not np.all(np.isfinite(self.normals)):
+                raise SceneError(f"mesh '{self.name}' has vertex normals of the wrong shape or with NaN/Inf")
+        if self.uvs is not None:
+            self.uvs = np.asarray(self.uvs, dtype=np.float32).reshape(-1, 2)
+
+
+@dataclass
+class RasterScene:
+    """Everything a frame needs, on the host.
+
+    Attributes
+    ----------
+    meshes : list of Mesh; materials : list of Material, one per mesh
+    lights : list of Light
+    ambient : (3,) float, Ia (the constant emitter's radiance)
+    background : (3,) float, colour of uncovered pixels
+    camera : Camera
+    """
+
+    meshes: list
+    materials: list
+    lights: list
+    camera: Camera
+    ambient: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def check_lit(self) -> None:
+        """Raise :class:`SceneError` if no light and no ambient term would light anything."""
+        if not self.lights and not np.any(np.asarray(self.ambient) > 0):
+            raise SceneError("the scene has no point, directional or constant emitter: the image would be black; "
+                             "add e.g. <emitter type=\"point\"> to the scene")
+
+
+def mesh_from_trimesh(mesh, name: str = "trimesh", use_normals: bool = False) -> Mesh:
+    """A :class:`Mesh` from a ``trimesh.Trimesh`` (vertex normals kept only if ``use_normals``)."""
+    normals = np.asarray(mesh.vertex_normals, dtype=np.float32) if use_normals else None
+    uvs = None
+    visual = getattr(mesh, "visual", None)
+    if visual is not None and getattr(visual, "uv", None) is not None:
+        uvs = np.asarray(visual.uv, dtype=np.float32)
+    return Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), normals, uvs, name)
+
+
+# --- reading a Mitsuba scene --------------------------------------------------
+
+def _vector(value) -> np.ndarray:
+    return np.asarray(value, dtype=np.float64).ravel()
+
+
+def _color(value) -> np.ndarray:
+    return np.broadcast_to(_vector(value), (3,)).astype(np.float64).copy() if np.size(value) in (1, 3) else None
+
+
+def _matrix(transform) -> np.ndarray:
+    return np.asarray(transform.matrix, dtype=np.float64).reshape(4, 4)
+
+
+def camera_from_sensor(sensor) -> Camera:
+    """The :class:`Camera` of a Mitsuba ``perspective`` sensor (to_world, fov, clips, film size)."""
+    if sensor.class_name() != "PerspectiveCamera":
+        raise SceneError(f"the rasterizer needs a perspective sensor, got {sensor.class_name()}; "
+                         "use <sensor type=\"perspective\">")
+    params = mi.traverse(sensor)
+    if abs(float(params["principal_point_offset_x"][0])) > 0 or abs(float(params["principal_point_offset_y"][0])) > 0:
+        raise SceneError("the rasterizer does not support a principal point offset; remove it from the sensor")
+    width, height = (int(v) for v in sensor.film().crop_size())
+    return Camera(_matrix(sensor.world_transform()), float(params["x_fov"][0]), width, height,
+                  float(params["near_clip"]), float(params["far_clip"]))
+
+
+def material_from_bsdf(bsdf) -> Material:
+    """The classic/toon coefficients of a Mitsuba BSDF (mapping in the module docstring)."""
+    params = mi.traverse(bsdf) if bsdf is not None else {}
+    keys = set(params.keys()) if bsdf is not None else set()
+
+    def constant(name):
+        key = f"{name}.value"
+        if key in keys:
+            value = _color(params[key])
+            if value is not None and np.all(np.isfinite(value)):
+                return value
+        return None
+
+    material = Material(bsdf=bsdf)
+    kd = constant("diffuse_reflectance")
+    kd = kd if kd is not None else constant("reflectance")
+    if kd is not None:
+        material.kd = kd
+    if "exponent.value" in keys:  # the phong plugin
+        ks = constant("specular_reflectance")
+        material.ks = ks if ks is not None else np.zeros(3)
+        material.shininess = float(_vector(params["exponent.value"])[0])
+    elif bsdf is not None and bsdf.class_name() in ("ToonBSDF", "toon") or hasattr(bsdf, "m_bands"):
+        ks = constant("specular_reflectance")
+        material.ks = ks if ks is not None else np.zeros(3)
+        material.bands = int(getattr(bsdf, "m_bands", 4))
+        material.smooth = float(getattr(bsdf, "m_smooth", 0.0))
+    return material
+
+
+def _tessellate(shape, name):
+    """Triangles of an analytic shape (sphere, disk) or a SceneError naming it."""
+    kind = shape.class_name()
+    to_world = _matrix(mi.traverse(shape)["to_world"]) if "to_world" in mi.traverse(shape).keys() else None
+    if kind == "Sphere" and to_world is not None:
+        import trimesh
+
+        sphere = trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=1.0)
+        local = np.asarray(sphere.vertices)
+        faces = np.asarray(sphere.faces)
+        normals_local = local.copy()
+    elif kind == "Disk" and to_world is not None:
+        angle = np.linspace(0, 2 * np.pi, DISK_SEGMENTS, endpoint=False)
+        local = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([np.cos(angle), np.sin(angle), 0 * angle], 1)])
+        ring = np.arange(DISK_SEGMENTS)
+        faces = np.stack([np.zeros_like(ring), ring + 1, (ring + 1) % DISK_SEGMENTS + 1], axis=1)
+        normals_local = np.tile([0.0, 0.0, 1.0], (len(local), 1))
+    else:
+        raise SceneError(
+            f"shape '{name}' ({kind}) is not a triangle mesh and the rasterizer tessellates only sphere and disk; "
+            "convert it to a mesh (e.g. export it as .ply/.obj with trimesh) or remove it")
+    positions = local @ to_world[:3, :3].T + to_world[:3, 3]
+    normals_world = normals_local @ np.linalg.inv(to_world[:3, :3])
+    normals_world /= np.linalg.norm(normals_world, axis=1, keepdims=True)
+    return Mesh(positions, faces, normals_world, None, name)
+
+
+def mesh_from_shape(shape, index: int = 0) -> Mesh:
+    """The world-space :class:`Mesh` of a Mitsuba shape (meshes as is; sphere and disk tessellated)."""
+    name = shape.id() or f"{shape.class_name()} #{index}"
+    if not shape.is_mesh():
+        return _tessellate(shape, name)
+    positions = np.asarray(shape.vertex_positions_buffer(), dtype=np.float32).reshape(-1, 3)
+    faces = np.asarray(shape.faces_buffer(), dtype=np.uint32).reshape(-1, 3)
+    normals = None
+    if shape.has_vertex_normals():
+        normals = np.asarray(shape.vertex_normals_buffer(), dtype=np.float32).reshape(-1, 3)
+    uvs = None
+    if shape.has_vertex_texcoords():
+        uvs = np.asarray(shape.vertex_texcoords_buffer(), dtype=np.float32).reshape(-1, 2)
+    return Mesh(positions, faces, normals, uvs, name)
+
+
+def from_mitsuba(scene) -> RasterScene:
+    """Read a loaded Mitsuba scene (``mi.load_file`` / ``mi.load_dict``) for the rasterizer.
+
+    Uses the first sensor, every shape (meshes; sphere and disk tessellated,
+    anything else refused with a :class:`SceneError` naming it), ``point`` and
+    ``directional`` emitters, and a ``constant`` emitter as ambient and
+    background. Other emitters are refused.
+    """
+    sensors = scene.sensors()
+    if not sensors:
+        raise SceneError("the scene has no sensor; add a <sensor type=\"perspective\">")
+    camera = camera_from_sensor(sensors[0])
+    meshes, materials = [], []
+    for index, shape in enumerate(scene.shapes()):
+        if shape.is_emitter():
+            raise SceneError(f"shape '{shape.id() or index}' is an area light, which the rasterizer does not support; "
+                             "use point or directional emitters")
+        meshes.append(mesh_from_shape(shape, index))
+        materials.append(material_from_bsdf(shape.bsdf()))
+    lights, ambient = [], np.zeros(3)
+    for emitter in scene.emitters():
+        kind = emitter.class_name()
+        params = mi.traverse(emitter)
+        if kind == "PointLight":
+            lights.append(Light("point", _vector(params["position"]), _color(params["intensity.value"])))
+        elif kind == "DirectionalEmitter":
+            direction = _matrix(emitter.world_transform())[:3, :3] @ np.array([0.0, 0.0, 1.0])
+            lights.append(Light("directional", direction, _color(params["irradiance.value"])))
+        elif kind == "ConstantBackgroundEmitter":
+            ambient = ambient + _color(params["radiance.value"])
+        else:
+            raise SceneError(f"emitter {kind} is not supported by the rasterizer; "
+                             "use point, directional or constant emitters")
+    return RasterScene(meshes, materials, lights, camera, ambient, ambient.copy())
+
+
+# --- device arrays -------------------------------------------------------------
+
+@dataclass
+class DeviceScene:
+    """The concatenated meshes of a scene as Dr.Jit arrays (built by :func:`prepare`).
+
+    Attributes
+    ----------
+    positions : mi.Point3f of width n (world); normals : mi.Vector3f of width n (unit)
+    uvs : mi.Point2f of width n
+    faces : list of 3 mi.UInt32 of width m
+    face_normals : mi.Vector3f of width m (Newell, unit); face_centroids : mi.Point3f of width m
+    face_uvs : mi.Point2f of width m (centroid uv)
+    vertex_shape, face_shape : mi.UInt32, mesh index of each vertex / face
+    """
+
+    positions: object
+    normals: object
+    uvs: object
+    faces: list
+    face_normals: object
+    face_centroids: object
+    face_uvs: object
+    vertex_shape: object
+    face_shape: object
+
+
+def mesh_normals(mesh: Mesh, source: str = "auto", crease_angle: float | None = None):
+    """Vertex normals for a mesh, possibly splitting vertices at creases.
+
+    Parameters
+    ----------
+    source : 'auto' (file normals if present, else angle-weighted), 'file', or a
+        weighting ('uniform', 'area', 'angle') to recompute them
+    crease_angle : float degrees or None; with a value, vertices are split along
+        edges sharper than it before averaging (ignored for file normals)
+
+    Returns
+    -------
+    positions (k, 3) float32, faces (m, 3) uint32, normals (k, 3) float32,
+    uvs (k, 2) float32 or None
+    """
+    if source not in NORMAL_SOURCES:
+        raise InputError(f"normals must be one of {', '.join(NORMAL_SOURCES)}, got '{source}'")
+    if source == "file" and mesh.normals is None:
+        raise InputError(f"mesh '{mesh.name}' has no vertex normals in its file; use normals='auto'")
+    if mesh.normals is not None and source in ("auto", "file"):
+        return mesh.positions, mesh.faces, mesh.normals, mesh.uvs
+    weighting = normals_mod.DEFAULT_WEIGHTING if source in ("auto", "file") else source
+    positions, faces, uvs = mesh.positions, mesh.faces.astype(np.int64), mesh.uvs
+    if crease_angle is not None and len(faces):
+        positions, faces, source_vertex = normals_mod.split_creases(positions, faces, crease_angle)
+        uvs = None if uvs is None else uvs[source_vertex]
+    normals = normals_mod.vertex_normals(positions, faces, weighting)
+    return positions, faces.astype(np.uint32), normals.astype(np.float32), uvs
+
+
+def prepare(scene: RasterScene, normals: str = "auto", crease_angle: float | None = None) -> DeviceScene:
+    """Concatenate the scene's meshes, compute normals, and upload everything once."""
+    parts = [mesh_normals(m, normals, crease_angle) for m in scene.meshes]
+    offset = 0
+    all_p, all_f, all_n, all_uv, v_shape, f_shape = [], [], [], [], [], []
+    for index, (p, f, n, uv) in enumerate(parts):
+        all_p.append(p)
+        all_f.append(f.astype(np.int64) + offset)
+        all_n.append(n)
+        all_uv.append(uv if uv is not None else np.zeros((len(p), 2), np.float32))
+        v_shape.append(np.full(len(p), index, np.uint32))
+        f_shape.append(np.full(len(f), index, np.uint32))
+        offset += len(p)
+    cat = lambda arrays, cols: (np.concatenate(arrays) if arrays else np.zeros((0, cols)))  # noqa: E731
+    positions, faces, vnormals, uvs = cat(all_p, 3), cat(all_f, 3).astype(np.int64), cat(all_n, 3), cat(all_uv, 2)
+    vertex_shape = np.concatenate(v_shape) if v_shape else np.zeros(0, np.uint32)
+    face_shape = np.concatenate(f_shape) if f_shape else np.zeros(0, np.uint32)
+    fnormals = normals_mod.face_normals(positions, faces) if len(faces) else np.zeros((0, 3))
+    centroids = positions[faces].mean(axis=1) if len(faces) else np.zeros((0, 3))
+    face_uvs = uvs[faces].mean(axis=1) if len(faces) else np.zeros((0, 2))
+
+    def vec(array, kind):
+        array = np.ascontiguousarray(np.asarray(array, dtype=np.float32))
+        return kind(*(mi.Float(array[:, c]) for c in range(array.shape[1])))
+
+    device = DeviceScene(
+        positions=vec(positions, mi.Point3f), normals=vec(vnormals, mi.Vector3f), uvs=vec(uvs, mi.Point2f),
+        faces=[mi.UInt32(np.ascontiguousarray(faces[:, c].astype(np.uint32))) for c in range(3)],
+        face_normals=vec(fnormals, mi.Vector3f), face_centroids=vec(centroids, mi.Point3f),
+        face_uvs=vec(face_uvs, mi.Point2f), vertex_shape=mi.UInt32(vertex_shape), face_shape=mi.UInt32(face_shape))
+    dr.eval(device.positions, device.normals, device.uvs, device.faces, device.face_normals,
+            device.face_centroids, device.face_uvs, device.vertex_shape, device.face_shape)
+    return device

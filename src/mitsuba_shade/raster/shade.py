@@ -1,0 +1,136 @@
+"""Shading models (*what* is computed), independent of the frequency (*where*).
+
+Every model maps a batch of :class:`ShadingPoints` (face centroids for flat,
+vertices for Gouraud, fragments for Phong) to linear RGB radiance:
+
+* ``classic`` -- :func:`mitsuba_shade.brdf.classic.direct` per light, plus ka Ia
+* ``toon``    -- :func:`mitsuba_shade.brdf.classic.toon_direct` per light, plus ka Ia
+* ``bsdf``    -- the mesh's Mitsuba BSDF: ``bsdf.eval(ctx, si, wo)`` (f cos) times
+  the point light's intensity / r^2 (or the directional irradiance), plus the
+  ambient approximation kd Ia (see :mod:`mitsuba_shade.raster.scene`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from mitsuba_shade.brdf import classic
+from mitsuba_shade.io import InputError
+
+MODELS = ("classic", "toon", "bsdf")
+
+
+@dataclass
+class ShadingPoints:
+    """Where to evaluate a model, k points at once.
+
+    Attributes
+    ----------
+    position : mi.Point3f of width k, world space
+    normal : mi.Vector3f of width k, unit shading normal
+    uv : mi.Point2f of width k
+    shape : mi.UInt32 of width k, mesh index (into the scene's materials)
+    """
+
+    position: object
+    normal: object
+    uv: object
+    shape: object
+
+    def take(self, index) -> "ShadingPoints":
+        """The points at ``index`` (mi.UInt32)."""
+        return ShadingPoints(dr.gather(mi.Point3f, self.position, index), dr.gather(mi.Vector3f, self.normal, index),
+                             dr.gather(mi.Point2f, self.uv, index), dr.gather(mi.UInt32, self.shape, index))
+
+
+def _light_direction(light, position):
+    """Unit direction to the light, and the factor the intensity is divided by (r^2 or 1)."""
+    if light.kind == "point":
+        to_light = mi.Point3f(*(float(v) for v in light.vector)) - position
+        distance2 = dr.squared_norm(to_light)
+        return to_light * dr.rsqrt(distance2), distance2
+    direction = mi.Vector3f(*(-float(v) for v in light.vector))
+    return direction + dr.zeros(mi.Vector3f, dr.width(position)), mi.Float(1.0)
+
+
+def _color(values):
+    return mi.Color3f(*(float(v) for v in np.broadcast_to(values, (3,))))
+
+
+def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, model):
+    n = dr.normalize(points.normal)
+    view = dr.normalize(mi.Point3f(*(float(v) for v in eye)) - points.position)
+    kd = _color(material.kd)
+    result = classic.ambient(kd, _color(ambient))
+    if model == "bsdf":
+        if material.bsdf is None:
+            raise InputError("the bsdf model needs a Mitsuba BSDF on every mesh")
+        si = dr.zeros(mi.SurfaceInteraction3f, dr.width(points.position))
+        si.p = points.position
+        si.n = n
+        si.sh_frame = mi.Frame3f(n)
+        si.uv = points.uv
+        si.wi = si.sh_frame.to_local(view)
+        si.t = dr.norm(mi.Point3f(*(float(v) for v in eye)) - points.position)
+        ctx = mi.BSDFContext()
+        for light in lights:
+            direction, falloff = _light_direction(light, points.position)
+            value = material.bsdf.eval(ctx, si, si.sh_frame.to_local(direction))
+            result += value * _color(light.intensity) * dr.rcp(falloff)
+        return result
+    ks = _color(material.ks)
+    for light in lights:
+        direction, _ = _light_direction(light, points.position)
+        half, _ = _half(direction, view)
+        cos_ln, cos_nh = dr.dot(direction, n), dr.dot(n, half)
+        if model == "classic":
+            term = classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, _color(light.intensity))
+        else:
+            term = classic.toon_direct(cos_ln, cos_nh, kd, ks, material.shininess, _color(light.intensity),
+                                       material.bands, material.smooth)
+        result += term
+    return result
+
+
+def _half(a, b):
+    h = a + b
+    length2 = dr.squared_norm(h)
+    return h * dr.rsqrt(dr.select(length2 > 0, length2, 1.0)), length2 > 0
+
+
+def shade(points: ShadingPoints, materials, lights, ambient, eye, model: str):
+    """Radiance of ``model`` at every point.
+
+    Parameters
+    ----------
+    points : ShadingPoints of width k
+    materials : list of Material, indexed by ``points.shape``
+    lights : list of Light
+    ambient : (3,) float, Ia
+    eye : (3,) float, camera position in world space
+    model : 'classic', 'toon' or 'bsdf'
+
+    Returns
+    -------
+    mi.Color3f of width k, linear.
+
+    Points are grouped by mesh (a Python loop over meshes, not over points), so
+    each mesh's BSDF is evaluated on all its points in one vectorised call.
+    """
+    if model not in MODELS:
+        raise InputError(f"unknown shading model '{model}'; allowed: {', '.join(MODELS)}")
+    k = dr.width(points.position)
+    if len(materials) == 1:
+        return _shade_one_material(points, materials[0], lights, ambient, eye, model)
+    result = dr.zeros(mi.Color3f, k)
+    for index, material in enumerate(materials):
+        selected = dr.compress(points.shape == index)
+        if dr.width(selected) == 0:
+            continue
+        value = _shade_one_material(points.take(selected), material, lights, ambient, eye, model)
+        dr.scatter(result, value, selected)
+    return result
