@@ -29,6 +29,9 @@ MIN_LLVM_VERSION = (16, 0, 0)
 
 _ENV = "DRJIT_LIBLLVM_PATH"
 
+#: Whether drjit was already imported when mitsuba_shade was (then the LLVM choice was not ours).
+_drjit_was_imported_first = False
+
 
 class LLVMUnavailableError(RuntimeError):
     """The LLVM backend cannot be used safely; the message names the fix."""
@@ -59,7 +62,11 @@ def configure_llvm_path() -> None:
     Does nothing when ``drjit`` is already imported (the library is loaded
     then) or when the user set ``DRJIT_LIBLLVM_PATH`` themselves.
     """
-    if "drjit" in sys.modules or os.environ.get(_ENV):
+    global _drjit_was_imported_first
+    if "drjit" in sys.modules:
+        _drjit_was_imported_first = True
+        return
+    if os.environ.get(_ENV):
         return
     path = bundled_libllvm()
     if path is not None:
@@ -85,11 +92,13 @@ def llvm_problem() -> str | None:
 def _fix_hint() -> str:
     bundled = bundled_libllvm()
     lines = []
+    chosen = os.environ.get(_ENV)
     if bundled is not None:
-        if "drjit" in sys.modules and os.environ.get(_ENV) != bundled:
+        if chosen and chosen != bundled:
+            lines.append(f"  - {_ENV} is set to '{chosen}': set it to {bundled} (the bundled LLVM) or unset it")
+        elif _drjit_was_imported_first:
             lines.append(
-                f"  - import mitsuba_shade before drjit/mitsuba, or start Python with "
-                f"{_ENV}={bundled}"
+                f"  - import mitsuba_shade before drjit/mitsuba, or start Python with {_ENV}={bundled}"
             )
     else:
         lines.append(

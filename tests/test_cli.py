@@ -1,0 +1,117 @@
+"""The `mitsuba-shade render` and `demo` commands: outputs, policy, errors."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mitsuba_shade import io
+from mitsuba_shade.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# A tiny scene with $-parameters, so tests can set them through -D.
+TINY_SCENE = """<scene version="3.0.0">
+    <default name="spp" value="4"/>
+    <default name="exponent" value="20"/>
+    <integrator type="path"><integer name="max_depth" value="3"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="40"/>
+        <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="24"/><integer name="height" value="16"/></film>
+    </sensor>
+    <emitter type="point"><point name="position" x="2" y="2" z="3"/><rgb name="intensity" value="20"/></emitter>
+    <shape type="sphere">
+        <bsdf type="phong"><float name="exponent" value="$exponent"/></bsdf>
+    </shape>
+</scene>
+"""
+
+
+@pytest.fixture
+def scene_file(tmp_path):
+    path = tmp_path / "tiny.xml"
+    path.write_text(TINY_SCENE)
+    return path
+
+
+def test_render_writes_png_and_exr(scene_file, tmp_path, capsys):
+    png, exr = tmp_path / "out.png", tmp_path / "out.exr"
+    assert main(["render", str(scene_file), "-o", str(png), "--spp", "2"]) == 0
+    assert main(["render", str(scene_file), "-o", str(exr), "--seed", "3"]) == 0
+    assert f"wrote {png}" in capsys.readouterr().out
+    image = io.read_image(exr)
+    assert image.shape == (16, 24, 3)
+    assert np.isfinite(image).all() and image.max() > 0.1
+    assert io.read_image(png).shape[:2] == (16, 24)
+
+
+def test_resolution_and_defines_are_applied(scene_file, tmp_path):
+    out_a, out_b = tmp_path / "a.exr", tmp_path / "b.exr"
+    assert main(["render", str(scene_file), "-o", str(out_a), "--resolution", "20x10", "-D", "exponent=5"]) == 0
+    assert main(["render", str(scene_file), "-o", str(out_b), "--resolution", "20x10", "-D", "exponent=500"]) == 0
+    a, b = io.read_image(out_a), io.read_image(out_b)
+    assert a.shape == (10, 20, 3)
+    # A sharper lobe concentrates the highlight: the brightest pixel grows.
+    assert b.max() > a.max()
+
+
+def test_existing_output_is_kept_without_force(scene_file, tmp_path, capsys):
+    out = tmp_path / "keep.exr"
+    out.write_bytes(b"precious")
+    assert main(["render", str(scene_file), "-o", str(out)]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert out.read_bytes() == b"precious"
+    assert main(["render", str(scene_file), "-o", str(out), "--force"]) == 0
+    assert io.read_image(out).shape == (16, 24, 3)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["render", "missing.xml"], "does not exist"),
+    (["render", "{scene}", "-o", "{tmp}/x.jpg"], "must end in one of"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "--resolution", "big"], "expects WxH"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "--resolution", "0x10"], "between 1x1"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "novalue"], "name=value"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "--spp", "0"], "--spp must be >= 1"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "exponent=-1"], "'exponent'"),
+    (["render", "{malformed}", "-o", "{tmp}/x.exr"], "could not load scene"),
+])
+def test_bad_input_is_one_clear_message(args, message, scene_file, tmp_path, capsys):
+    malformed = tmp_path / "bad.xml"
+    malformed.write_text("<scene version='3.0.0'><shape type='sphere'>")
+    args = [a.format(scene=scene_file, tmp=tmp_path, malformed=malformed) for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mitsuba-shade: error:") and message in err
+    assert not (tmp_path / "x.exr").exists()
+
+
+def test_console_script_is_installed():
+    exe = shutil.which("mitsuba-shade") or str(Path(sys.executable).parent / "mitsuba-shade")
+    result = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0
+    for command in ("render", "demo"):
+        assert command in result.stdout
+
+
+def test_demo_renders_every_scene(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--scenes", str(ROOT / "scenes"), "-o", str(out), "--spp", "1"]) == 0
+    for scene in (ROOT / "scenes").glob("*.xml"):
+        image = io.read_image(out / f"{scene.stem}.exr")
+        assert np.isfinite(image).all() and image.mean() > 0.005, scene.name
+        assert (out / f"{scene.stem}.png").is_file()
+    # A second run refuses before rendering anything.
+    assert main(["demo", "--scenes", str(ROOT / "scenes"), "-o", str(out), "--spp", "1"]) == 2
+
+
+def test_write_image_refuses_nan(tmp_path):
+    image = np.ones((4, 4, 3), np.float32)
+    image[1, 2, 0] = np.nan
+    with pytest.raises(io.InputError, match="NaN"):
+        io.write_image(tmp_path / "nan.exr", image)
+    assert not any(tmp_path.iterdir())
