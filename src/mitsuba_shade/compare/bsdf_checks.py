@@ -348,3 +348,54 @@ def directional_albedo(bsdf, theta_i: float, n: int = 1_000_000, seed: int = 0, 
     else:
         raise ValueError(f"method must be 'sample' or 'uniform', got '{method}'")
     return values.mean(axis=0), values.std(axis=0) / np.sqrt(n)
+
+
+# ---------------------------------------------------------------------------
+# plugin against reference
+
+
+def compare_to_reference(bsdf, reference, n: int = 100_000, seed: int = 0, ctx=None, floor: float = 1e-4,
+                         ctx_reference=None) -> dict:
+    """Drive ``bsdf`` and ``reference`` with identical inputs and report their largest differences.
+
+    ``eval``, ``pdf`` and ``eval_pdf`` are compared on :func:`random_direction_pairs`
+    (hard cases included); ``sample`` on ``n`` incident directions uniform on the
+    upper hemisphere with the same ``(sample1, sample2)`` for both.
+
+    Parameters
+    ----------
+    floor : errors are relative where the reference exceeds ``floor`` and
+        absolute / floor below it (float noise of values near 0 does not count)
+    ctx_reference : context for the reference (default: ``ctx``), e.g. to
+        select a component index that differs between the two
+
+    Returns a dict of floats: ``eval``, ``pdf``, ``eval_pdf`` (eval_pdf of the
+    plugin against eval/pdf of the reference, value and pdf together),
+    ``sample_wo`` (largest component difference of the sampled unit vectors,
+    where the reference's weight is non-zero), ``sample_pdf``,
+    ``sample_weight``; and ``n_nonzero`` (pairs where the reference's eval is
+    above ``floor``), ``n_valid_samples`` (samples with non-zero reference weight).
+    """
+    ctx = ctx or mi.BSDFContext()
+    ctx_reference = ctx_reference or ctx
+    wi, wo = random_direction_pairs(n, seed)
+    e = evaluate(bsdf, wi, wo, ctx)
+    r = evaluate(reference, wi, wo, ctx_reference)
+    result = {
+        "eval": max_relative_error(e["eval"], r["eval"], floor),
+        "pdf": max_relative_error(e["pdf"], r["pdf"], floor),
+        "eval_pdf": max(max_relative_error(e["eval_pdf_value"], r["eval"], floor),
+                        max_relative_error(e["eval_pdf_pdf"], r["pdf"], floor)),
+        "n_nonzero": int((np.abs(r["eval"]).max(axis=1) > floor).sum()),
+    }
+    wi_s, _ = upper_hemisphere_pairs(n, seed + 1)
+    s1, s2 = uniform_samples(n, seed + 2)
+    s = sample(bsdf, wi_s, s1, s2, ctx)
+    t = sample(reference, wi_s, s1, s2, ctx_reference)
+    valid = np.any(t["weight"] != 0, axis=1)
+    result["sample_wo"] = float(np.abs(s["wo"][valid] - t["wo"][valid]).max()) if valid.any() else 0.0
+    both = valid & np.any(s["weight"] != 0, axis=1)
+    result["sample_pdf"] = max_relative_error(np.where(both, s["pdf"], 0), np.where(both, t["pdf"], 0), floor)
+    result["sample_weight"] = max_relative_error(s["weight"], t["weight"], floor)
+    result["n_valid_samples"] = int(valid.sum())
+    return result

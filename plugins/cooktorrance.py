@@ -1,0 +1,449 @@
+r"""
+.. _bsdf-cooktorrance:
+
+Cook-Torrance microfacet BSDF (:monosp:`cooktorrance`)
+------------------------------------------------------
+
+.. pluginparameters::
+
+ * - distribution
+   - |string|
+   - Microfacet normal distribution: ``beckmann`` or ``ggx``. (Default: ``beckmann``)
+
+ * - alpha, alpha_u, alpha_v
+   - |texture| or |float|
+   - Roughness (root mean square slope for Beckmann). ``alpha`` gives an
+     isotropic surface; ``alpha_u`` (tangent) and ``alpha_v`` (bitangent),
+     given together and without ``alpha``, an anisotropic one. Values below
+     1e-4 are clamped to it. (Default: ``alpha`` = 0.1)
+   - |exposed|, |differentiable|
+
+ * - sample_visible
+   - |bool|
+   - Sample visible normals (true) or the distribution D cos(theta_m) (false).
+     (Default: true)
+
+ * - shadowing
+   - |string|
+   - ``smith``: separable Smith G1(wi) G1(wo), as ``roughconductor``;
+     ``vcavity``: the V-cavity G of Cook and Torrance 1982,
+     min(1, 2 (n.h)(n.wo)/(wo.h), 2 (n.h)(n.wi)/(wi.h)). (Default: ``smith``)
+
+ * - fresnel
+   - |string|
+   - ``conductor`` (complex IOR from ``material`` or ``eta``/``k``),
+     ``dielectric`` (``int_ior``/``ext_ior``) or ``schlick`` (``f0``).
+     (Default: ``conductor``)
+
+ * - material
+   - |string|
+   - ``fresnel=conductor``: a tabulated conductor of Mitsuba's ``data/ior``
+     (``Cu``, ``Au``, ``Ag``, ``Al``, ...), or ``none`` for a perfect mirror
+     (eta = 0, k = 1: F = 1). Not together with ``eta``/``k``. (Default: ``none``)
+
+ * - eta, k
+   - |spectrum| or |texture|
+   - ``fresnel=conductor``: real and imaginary part of the IOR. (Default: 0 and 1)
+   - |exposed|, |differentiable|
+
+ * - int_ior, ext_ior
+   - |float| or |string|
+   - ``fresnel=dielectric``: interior / exterior IOR, a number or a name
+     (``polypropylene``, ``bk7``, ...). (Default: ``polypropylene`` 1.49 / ``air``)
+
+ * - f0
+   - |spectrum| or |texture|
+   - ``fresnel=schlick``: reflectance at normal incidence, in [0, 1]. (Default: 0.04)
+   - |exposed|, |differentiable|
+
+ * - specular_reflectance
+   - |spectrum| or |texture|
+   - Optional multiplier of the specular lobe (as ``roughconductor``'s).
+     (Default: none, i.e. 1)
+   - |exposed|, |differentiable|
+
+ * - diffuse_reflectance
+   - |spectrum| or |texture|
+   - Optional Lambertian base under a ``dielectric`` or ``schlick`` layer,
+     in [0, 1]. (Default: none)
+   - |exposed|, |differentiable|
+
+The specular lobe is the Walter et al. 2007 form of the Cook-Torrance model,
+
+.. math::
+
+    f_s(\omega_i, \omega_o) = \frac{F(\omega_i\cdot h)\, D(h)\, G(\omega_i, \omega_o, h)}
+                                  {4 \cos\theta_i \cos\theta_o}\, k_s,
+    \qquad h = \frac{\omega_i + \omega_o}{\|\omega_i + \omega_o\|}
+
+(``eval`` returns it times cos(theta_o)). The 1982 paper's
+:math:`(F/\pi) D G / (\cos\theta_i\cos\theta_o)` with its unnormalised Beckmann
+D is the same lobe: :math:`D_{1982} = \pi D`, and the paper's 1/pi against
+Walter's 1/4 only changes the reflectance convention. D, G1, the normal
+sampling and the Fresnel terms live in :mod:`mitsuba_shade.brdf.microfacet`
+and :mod:`mitsuba_shade.brdf.fresnel`; this plugin only composes them. With
+no parameters it *is* ``roughconductor`` (Beckmann, alpha 0.1, F = 1, visible
+normal sampling), with the same parameter names and defaults, so a scene can
+swap ``type="roughconductor"`` for ``type="cooktorrance"`` and keep its image.
+
+*Diffuse base* (``diffuse_reflectance``, only with a dielectric or Schlick
+layer): :math:`f_d = \frac{\rho}{\pi}(1 - F(\cos\theta_i))(1 - F(\cos\theta_o))`
+with F the layer's Fresnel term at the macro-normal. Light enters the base
+through the layer and leaves through it again, each time losing the part F
+that the interface reflects, so the diffuse energy at incidence theta_i is at
+most :math:`\rho (1 - F(\cos\theta_i))` and the sum with the specular lobe
+stays at or below 1 (checked by the white-furnace test for rho = 1 and alpha
+up to 1). The weighting is symmetric, so the BSDF stays reciprocal. Unlike
+``plastic``/``roughplastic`` there is no 1/eta^2 factor and no internal
+re-reflection term R/(1 - fdr R): the base is not brightened by light trapped
+under the coating (see ``mitsuba-shade verify`` for the bounded difference).
+
+*Sampling*: the microfacet normal m is drawn with the visible-normal method
+(or from D cos theta_m) and reflected, wo = 2 (wi.m) m - wi, with
+pdf(m) / (4 wo.m). Weights: ``smith`` G1(wo, m) F k_s (visible) as
+``roughconductor``; ``vcavity`` F k_s G_vcav / G1(wi, m). With a diffuse
+base, ``sample1`` chooses the lobe with probability
+:math:`p_s = \bar F_i \bar k_s / (\bar F_i \bar k_s + (1 - \bar F_i)\bar\rho)`
+(channel means, F at the macro-normal), the diffuse lobe is cosine-weighted,
+and the pdf and weight are those of the mixture.
+
+Components: 0 = glossy reflection, 1 = diffuse reflection (only with a base);
+front side only. Polarized variants are not supported.
+
+.. tabs::
+    .. code-tab:: xml
+
+        <bsdf type="cooktorrance">
+            <string name="distribution" value="ggx"/>
+            <float name="alpha" value="0.2"/>
+            <string name="material" value="Au"/>
+        </bsdf>
+
+        <bsdf type="cooktorrance">
+            <string name="fresnel" value="dielectric"/>
+            <string name="shadowing" value="vcavity"/>
+            <float name="alpha" value="0.3"/>
+            <rgb name="diffuse_reflectance" value="0.5, 0.1, 0.1"/>
+        </bsdf>
+
+    .. code-tab:: python
+
+        'type': 'cooktorrance',
+        'distribution': 'ggx',
+        'alpha': 0.2,
+        'material': 'Au',
+"""
+
+import drjit as dr
+import mitsuba as mi
+
+from mitsuba_shade import _params
+from mitsuba_shade.brdf import fresnel as fresnel_terms
+from mitsuba_shade.brdf import lambert
+from mitsuba_shade.brdf import microfacet
+
+PLUGIN = "cooktorrance"
+
+#: Parameters that only apply to one Fresnel mode.
+_FRESNEL_PARAMETERS = {
+    "conductor": ("material", "eta", "k"),
+    "dielectric": ("int_ior", "ext_ior"),
+    "schlick": ("f0",),
+}
+
+
+def _read_ior(props, name, default_name):
+    try:
+        value = props.get(name, default_name)
+        if isinstance(value, str):
+            return float(mi.lookup_ior(props, name, default_name))
+        return float(value)
+    except RuntimeError as exc:
+        _params.fail(PLUGIN, name, f"is '{props.get(name)}': {str(exc).split('] ', 1)[-1]}")
+
+
+class CookTorranceBSDF(mi.BSDF):
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        if mi.is_polarized:
+            raise _params.ParameterError(f"{PLUGIN}: polarized variants are not supported (variant {mi.variant()})")
+        self.m_distribution = _params.get_choice(props, PLUGIN, "distribution", "beckmann", microfacet.DISTRIBUTIONS)
+        self.m_shadowing = _params.get_choice(props, PLUGIN, "shadowing", "smith", microfacet.SHADOWING)
+        self.m_fresnel = _params.get_choice(props, PLUGIN, "fresnel", "conductor", fresnel_terms.FRESNEL)
+        self.m_sample_visible = bool(props.get("sample_visible", True))
+
+        for mode, names in _FRESNEL_PARAMETERS.items():
+            for name in names:
+                if mode != self.m_fresnel and props.has_property(name):
+                    _params.fail(PLUGIN, name, f"only applies with fresnel={mode}, not fresnel={self.m_fresnel}")
+
+        # roughness: alpha, or alpha_u and alpha_v together
+        has_u, has_v = props.has_property("alpha_u"), props.has_property("alpha_v")
+        if has_u or has_v:
+            if not (has_u and has_v):
+                _params.fail(PLUGIN, "alpha_u" if has_u else "alpha_v",
+                             "is given without its partner; allowed: both alpha_u and alpha_v, or alpha alone")
+            if props.has_property("alpha"):
+                _params.fail(PLUGIN, "alpha", "is given together with alpha_u/alpha_v; allowed: one of the two forms")
+            self.m_alpha_u = props.get_texture("alpha_u")
+            self.m_alpha_v = props.get_texture("alpha_v")
+            self.m_anisotropic = True
+        else:
+            self.m_alpha_u = self.m_alpha_v = props.get_texture("alpha", 0.1)
+            self.m_anisotropic = False
+
+        # Fresnel term
+        self.m_eta = self.m_k = self.m_f0 = None
+        self.m_eta_dielectric = None
+        if self.m_fresnel == "conductor":
+            material = props.get("material", "none")
+            if not isinstance(material, str):
+                _params.fail(PLUGIN, "material", f"is {material!r}; allowed: a material name")
+            if props.has_property("eta") or props.has_property("k") or material == "none":
+                if material != "none":
+                    _params.fail(PLUGIN, "material", f"is '{material}' and eta/k are given too; allowed: one of the two")
+                self.m_eta = props.get_unbounded_texture("eta", 0.0)
+                self.m_k = props.get_unbounded_texture("k", 1.0)
+            else:
+                try:
+                    self.m_eta, self.m_k = fresnel_terms.conductor_ior(material)
+                except KeyError:
+                    _params.fail(PLUGIN, "material", f"is '{material}'; allowed: none, "
+                                 + ", ".join(fresnel_terms.conductor_materials()))
+            self.m_material = material
+        elif self.m_fresnel == "dielectric":
+            int_ior = _read_ior(props, "int_ior", "polypropylene")
+            ext_ior = _read_ior(props, "ext_ior", "air")
+            for name, value in (("int_ior", int_ior), ("ext_ior", ext_ior)):
+                if not value > 0:
+                    _params.fail(PLUGIN, name, f"is {value}; allowed: an index of refraction > 0")
+            self.m_int_ior, self.m_ext_ior = int_ior, ext_ior
+            self.m_eta_dielectric = int_ior / ext_ior
+        else:
+            self.m_f0 = props.get_texture("f0", 0.04)
+
+        self.m_specular_reflectance = (props.get_texture("specular_reflectance", 1.0)
+                                       if props.has_property("specular_reflectance") else None)
+        self.m_diffuse_reflectance = (props.get_texture("diffuse_reflectance", 0.5)
+                                      if props.has_property("diffuse_reflectance") else None)
+        if self.m_diffuse_reflectance is not None and self.m_fresnel == "conductor":
+            _params.fail(PLUGIN, "diffuse_reflectance", "needs a layer that transmits light; "
+                         "allowed only with fresnel=dielectric or fresnel=schlick")
+        self._validate()
+
+        glossy = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
+        if self.m_anisotropic:
+            glossy = glossy | mi.BSDFFlags.Anisotropic
+        self.m_components = [glossy]
+        self.m_flags = glossy
+        if self.m_diffuse_reflectance is not None:
+            diffuse = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+            self.m_components.append(diffuse)
+            self.m_flags = self.m_flags | diffuse
+
+    def _validate(self):
+        for name in ("alpha_u", "alpha_v") if self.m_anisotropic else ("alpha",):
+            _params.check_positive(PLUGIN, name, self.m_alpha_u if name != "alpha_v" else self.m_alpha_v)
+        if self.m_eta is not None:
+            _params.check_nonnegative(PLUGIN, "eta", self.m_eta)
+            _params.check_nonnegative(PLUGIN, "k", self.m_k)
+        if self.m_specular_reflectance is not None:
+            _params.check_nonnegative(PLUGIN, "specular_reflectance", self.m_specular_reflectance)
+        for name, texture in (("f0", self.m_f0), ("diffuse_reflectance", self.m_diffuse_reflectance)):
+            if texture is not None:
+                _params.check_nonnegative(PLUGIN, name, texture)
+                top = _params.texture_max(texture)
+                if top > 1 + 1e-6:
+                    _params.fail(PLUGIN, name, f"reaches {top:.4g}; allowed: values in [0, 1]")
+
+    def traverse(self, callback):
+        flags = mi.ParamFlags.Differentiable
+        if self.m_specular_reflectance is not None:
+            callback.put("specular_reflectance", self.m_specular_reflectance, flags)
+        if self.m_anisotropic:
+            callback.put("alpha_u", self.m_alpha_u, flags | mi.ParamFlags.Discontinuous)
+            callback.put("alpha_v", self.m_alpha_v, flags | mi.ParamFlags.Discontinuous)
+        else:
+            callback.put("alpha", self.m_alpha_u, flags | mi.ParamFlags.Discontinuous)
+        if self.m_eta is not None:
+            callback.put("eta", self.m_eta, flags | mi.ParamFlags.Discontinuous)
+            callback.put("k", self.m_k, flags | mi.ParamFlags.Discontinuous)
+        if self.m_f0 is not None:
+            callback.put("f0", self.m_f0, flags)
+        if self.m_diffuse_reflectance is not None:
+            callback.put("diffuse_reflectance", self.m_diffuse_reflectance, flags)
+
+    def parameters_changed(self, keys):
+        self._validate()
+
+    # --- shared pieces -------------------------------------------------------
+
+    def _distribution(self, si, active):
+        return microfacet.Microfacet(self.m_distribution, self.m_alpha_u.eval_1(si, active),
+                                     self.m_alpha_v.eval_1(si, active), self.m_sample_visible,
+                                     isotropic=not self.m_anisotropic)
+
+    def _fresnel(self, si, cos_theta, active):
+        """F at the cosine ``cos_theta`` (per channel)."""
+        if self.m_fresnel == "conductor":
+            return fresnel_terms.conductor(mi.UnpolarizedSpectrum(cos_theta), self.m_eta.eval(si, active),
+                                           self.m_k.eval(si, active))
+        if self.m_fresnel == "dielectric":
+            return mi.UnpolarizedSpectrum(fresnel_terms.dielectric(cos_theta, self.m_eta_dielectric))
+        return fresnel_terms.schlick(mi.UnpolarizedSpectrum(cos_theta), self.m_f0.eval(si, active))
+
+    def _enabled(self, ctx):
+        has_glossy = ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 0)
+        has_diffuse = self.m_diffuse_reflectance is not None and ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 1)
+        return has_glossy, has_diffuse
+
+    def _diffuse_setup(self, si, has_glossy, active):
+        """``(rho, F(cos theta_i), p_glossy)`` for the diffuse base."""
+        rho = self.m_diffuse_reflectance.eval(si, active)
+        f_i = self._fresnel(si, mi.Frame3f.cos_theta(si.wi), active)
+        if not has_glossy:
+            return rho, f_i, mi.Float(0.0)
+        ks_mean = dr.mean(self.m_specular_reflectance.eval(si, active), axis=0) \
+            if self.m_specular_reflectance is not None else 1.0
+        f_mean = dr.mean(f_i, axis=0)
+        w_s = f_mean * ks_mean
+        w_d = (1.0 - f_mean) * dr.mean(rho, axis=0)
+        total = w_s + w_d
+        p_glossy = dr.select(total > 0, w_s / dr.select(total > 0, total, 1.0), 1.0)
+        return rho, f_i, p_glossy
+
+    def _glossy_value(self, si, wo, h, distr, active):
+        """f cos of the specular lobe (no hemisphere mask), in roughconductor's order."""
+        d = distr.eval(h)
+        g = microfacet.shadowing(self.m_shadowing, distr, si.wi, wo, h)
+        result = mi.UnpolarizedSpectrum(d * g / (4.0 * mi.Frame3f.cos_theta(si.wi)))
+        if self.m_specular_reflectance is not None:
+            result = result * self.m_specular_reflectance.eval(si, active)
+        return self._fresnel(si, dr.dot(si.wi, h), active) * result, d
+
+    def _glossy_pdf(self, si, wo, h, distr):
+        if self.m_sample_visible:
+            return distr.eval(h) * distr.smith_g1(si.wi, h) / (4.0 * mi.Frame3f.cos_theta(si.wi))
+        return distr.pdf(si.wi, h) / (4.0 * dr.dot(wo, h))
+
+    def _eval_pdf(self, ctx, si, wo, active, want_value=True, want_pdf=True):
+        has_glossy, has_diffuse = self._enabled(ctx)
+        cos_theta_i = mi.Frame3f.cos_theta(si.wi)
+        cos_theta_o = mi.Frame3f.cos_theta(wo)
+        active = active & (cos_theta_i > 0) & (cos_theta_o > 0)
+        value = dr.zeros(mi.Spectrum)
+        pdf = mi.Float(0.0)
+        p_glossy = mi.Float(1.0)
+        if has_diffuse:
+            rho, f_i, p_glossy = self._diffuse_setup(si, has_glossy, active)
+            f_o = self._fresnel(si, cos_theta_o, active)
+            value = dr.select(active, lambert.eval(rho, wo) * ((1.0 - f_i) * (1.0 - f_o)), 0.0)
+            pdf = dr.select(active, (1.0 - p_glossy) * lambert.pdf(wo), 0.0)
+        if has_glossy:
+            h = dr.normalize(wo + si.wi)
+            distr = self._distribution(si, active)
+            glossy_value, d = self._glossy_value(si, wo, h, distr, active)
+            value_active = active & (d != 0)
+            value = value + dr.select(value_active, glossy_value, 0.0)
+            if want_pdf:
+                pdf_active = active & (dr.dot(si.wi, h) > 0) & (dr.dot(wo, h) > 0)
+                glossy_pdf = self._glossy_pdf(si, wo, h, distr)
+                if has_diffuse:
+                    glossy_pdf = p_glossy * glossy_pdf
+                pdf = pdf + dr.select(pdf_active, glossy_pdf, 0.0)
+        return value, pdf
+
+    # --- BSDF interface ------------------------------------------------------
+
+    def sample(self, ctx, si, sample1, sample2, active=True):
+        has_glossy, has_diffuse = self._enabled(ctx)
+        bs = dr.zeros(mi.BSDFSample3f)
+        cos_theta_i = mi.Frame3f.cos_theta(si.wi)
+        active = active & (cos_theta_i > 0)
+        if not (has_glossy or has_diffuse):
+            return bs, dr.zeros(mi.Spectrum)
+
+        bs.eta = 1.0
+        if has_glossy:
+            distr = self._distribution(si, active)
+            m, pdf_m = distr.sample(si.wi, sample2)
+            wo_glossy = mi.reflect(si.wi, m)
+        if not has_diffuse:
+            # The specular lobe alone: exactly roughconductor's sampling routine.
+            bs.wo = wo_glossy
+            bs.sampled_component = mi.UInt32(0)
+            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.GlossyReflection)
+            active = active & (pdf_m != 0) & (mi.Frame3f.cos_theta(bs.wo) > 0)
+            if self.m_shadowing == "smith" and self.m_sample_visible:
+                weight = distr.smith_g1(bs.wo, m)
+            elif self.m_shadowing == "smith":
+                weight = distr.smith_g(si.wi, bs.wo, m) * dr.dot(si.wi, m) / (cos_theta_i * m.z)
+            elif self.m_sample_visible:
+                g1_i = distr.smith_g1(si.wi, m)
+                weight = microfacet.vcavity_g(si.wi, bs.wo, m) / dr.select(g1_i > 0, g1_i, 1.0)
+            else:
+                weight = microfacet.vcavity_g(si.wi, bs.wo, m) * dr.dot(si.wi, m) / (cos_theta_i * m.z)
+            bs.pdf = pdf_m / (4.0 * dr.dot(bs.wo, m))
+            weight = mi.UnpolarizedSpectrum(weight)
+            if self.m_specular_reflectance is not None:
+                weight = weight * self.m_specular_reflectance.eval(si, active)
+            weight = self._fresnel(si, dr.dot(si.wi, m), active) * weight
+            return bs, dr.select(active, weight, 0.0)
+
+        # Diffuse base (with or without the glossy lobe): mixture sampling.
+        _, _, p_glossy = self._diffuse_setup(si, has_glossy, active)
+        wo_diffuse, _ = lambert.sample(sample2)
+        if has_glossy:
+            choose_glossy = sample1 < p_glossy
+            bs.wo = dr.select(choose_glossy, wo_glossy, wo_diffuse)
+        else:
+            choose_glossy = mi.Bool(False)
+            bs.wo = wo_diffuse
+        bs.sampled_component = dr.select(choose_glossy, mi.UInt32(0), mi.UInt32(1))
+        bs.sampled_type = dr.select(choose_glossy, mi.UInt32(+mi.BSDFFlags.GlossyReflection),
+                                    mi.UInt32(+mi.BSDFFlags.DiffuseReflection))
+        value, pdf = self._eval_pdf(ctx, si, bs.wo, active)
+        bs.pdf = pdf
+        active = active & (pdf > 0)
+        return bs, dr.select(active, value / dr.select(active, pdf, 1.0), 0.0)
+
+    def eval(self, ctx, si, wo, active=True):
+        if not any(self._enabled(ctx)):
+            return dr.zeros(mi.Spectrum)
+        return self._eval_pdf(ctx, si, wo, active, want_pdf=False)[0]
+
+    def pdf(self, ctx, si, wo, active=True):
+        if not any(self._enabled(ctx)):
+            return mi.Float(0.0)
+        return self._eval_pdf(ctx, si, wo, active)[1]
+
+    def eval_pdf(self, ctx, si, wo, active=True):
+        if not any(self._enabled(ctx)):
+            return dr.zeros(mi.Spectrum), mi.Float(0.0)
+        return self._eval_pdf(ctx, si, wo, active)
+
+    def eval_diffuse_reflectance(self, si, active=True):
+        if self.m_diffuse_reflectance is None:
+            return dr.zeros(mi.Spectrum)
+        return self.m_diffuse_reflectance.eval(si, active)
+
+    def to_string(self):
+        if self.m_fresnel == "conductor":
+            fresnel = f"conductor (material = {self.m_material}, eta = {self.m_eta}, k = {self.m_k})"
+        elif self.m_fresnel == "dielectric":
+            fresnel = f"dielectric (int_ior = {self.m_int_ior}, ext_ior = {self.m_ext_ior})"
+        else:
+            fresnel = f"schlick (f0 = {self.m_f0})"
+        alpha = (f"alpha_u = {self.m_alpha_u},\n  alpha_v = {self.m_alpha_v}" if self.m_anisotropic
+                 else f"alpha = {self.m_alpha_u}")
+        return (
+            f"CookTorranceBSDF[\n"
+            f"  distribution = {self.m_distribution},\n"
+            f"  {alpha},\n"
+            f"  sample_visible = {self.m_sample_visible},\n"
+            f"  shadowing = {self.m_shadowing},\n"
+            f"  fresnel = {fresnel},\n"
+            f"  specular_reflectance = {self.m_specular_reflectance},\n"
+            f"  diffuse_reflectance = {self.m_diffuse_reflectance}\n"
+            f"]"
+        )
