@@ -123,7 +123,9 @@ def run_demo(args) -> int:
 # --- entry point ---------------------------------------------------------------
 
 #: Subcommand registration functions, in the order of the help text.
-COMMANDS = [add_render_command, add_demo_command]
+from mitsuba_shade.raster.cli import add_raster_command  # noqa: E402
+
+COMMANDS = [add_render_command, add_demo_command, add_raster_command]
 
 
 def build_parser() -> argparse.ArgumentParser:

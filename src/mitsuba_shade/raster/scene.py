@@ -396,3 +396,30 @@ def prepare(scene: RasterScene, normals: str = "auto", crease_angle: float | Non
     dr.eval(device.positions, device.normals, device.uvs, device.faces, device.face_normals,
             device.face_centroids, device.face_uvs, device.vertex_shape, device.face_shape)
     return device
+
+
+def to_mitsuba_mesh(mesh: Mesh, bsdf=None, with_normals: bool = True, face_normals: bool = False,
+                    name: str | None = None):
+    """A ``mi.Mesh`` holding ``mesh`` (for ``mi.load_dict``), so both renderers see the same triangles.
+
+    Parameters
+    ----------
+    bsdf : mi.BSDF or None (Mitsuba's default diffuse)
+    with_normals : bool, store vertex normals (the file's, else angle-weighted)
+    face_normals : bool, Mitsuba's ``face_normals`` flag (flat shading in the path tracer)
+    """
+    normals = mesh.normals if mesh.normals is not None else normals_mod.vertex_normals(mesh.positions, mesh.faces)
+    store_normals = with_normals and not face_normals
+    props = mi.Properties()
+    props["face_normals"] = bool(face_normals)
+    if bsdf is not None:
+        props["bsdf"] = bsdf
+    result = mi.Mesh(name or mesh.name, len(mesh.positions), len(mesh.faces), props,
+                     has_vertex_normals=store_normals)
+    params = mi.traverse(result)
+    params["vertex_positions"] = mi.Float(np.ascontiguousarray(mesh.positions, dtype=np.float32).ravel())
+    params["faces"] = mi.UInt32(np.ascontiguousarray(mesh.faces, dtype=np.uint32).ravel())
+    if store_normals:
+        params["vertex_normals"] = mi.Float(np.ascontiguousarray(normals, dtype=np.float32).ravel())
+    params.update()
+    return result
