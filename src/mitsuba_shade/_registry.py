@@ -20,6 +20,8 @@ from ._llvm import require_llvm
 #: plugin name (the XML ``type``) -> class name in ``mitsuba_shade/plugins/<name>.py``
 PLUGINS: dict[str, str] = {
     "phong": "PhongBSDF",
+    "cooktorrance": "CookTorranceBSDF",
+    "toon": "ToonBSDF",
 }
 
 _registered: dict[str, dict[str, type]] = {}

@@ -39,3 +39,62 @@ def band_quantize(c, bands: int, smooth: float = 0.0):
 def band_albedo_factor(bands: int) -> float:
     """``2 int_0^1 Q(mu) d mu`` for hard bands: ``(bands - 1) / bands``."""
     return (bands - 1) / bands
+
+
+# --- the toon BSDF: sampling proportional to the bands, highlight band -------
+
+def band_integral(bands: int) -> float:
+    """``int_0^1 Q(mu) d mu = (bands - 1) / (2 bands)``, for hard bands and for ramps inside [0, 1]."""
+    return (bands - 1) / (2 * bands)
+
+
+def max_smooth(bands: int) -> float:
+    """Largest ``smooth`` that keeps every ramp inside (0, 1): ``1 / bands``."""
+    return 1.0 / bands
+
+
+def band_pdf(mu, bands: int, smooth: float = 0.0):
+    """Density per solid angle of :func:`sample_bands`: ``Q(mu) / (2 pi int Q)`` (0 for mu <= 0)."""
+    if bands < 2:
+        return dr.zeros(type(mu), dr.width(mu)) if dr.is_array_v(mu) else 0.0
+    q = band_quantize(mu, bands, smooth)
+    return dr.select(mu > 0, q * (1.0 / (2 * dr.pi * band_integral(bands))), 0.0)
+
+
+def sample_bands(u_band, sample2, bands: int, smooth: float = 0.0):
+    """Direction about +z with density :func:`band_pdf` (``bands >= 2``).
+
+    Q is (1/N) times a sum of steps, so one step k (edge ``k/N``) is chosen
+    with probability proportional to its integral ``1 - k/N`` (from
+    ``u_band``), then ``mu = cos theta`` from that step's density (uniform
+    above the edge, linear on its ramp; from ``sample2.x``) and the azimuth
+    uniformly (``sample2.y``). Returns a ``Vector3f``.
+    """
+    import mitsuba as mi
+
+    total = (bands - 1) / 2.0  # sum over k of (1 - k/N)
+    edge = mi.Float(1.0 / bands)
+    cdf = 0.0
+    for k in range(1, bands):
+        edge = dr.select(u_band >= cdf, k / bands, edge)
+        cdf += (1.0 - k / bands) / total
+    t = sample2.x * (1.0 - edge)
+    half = 0.5 * smooth
+    on_ramp = t < half
+    mu = dr.select(on_ramp, edge - half + dr.safe_sqrt(2.0 * smooth * t), edge + half + (t - half))
+    mu = dr.clip(mu, 0.0, 1.0)
+    sin_theta = dr.safe_sqrt(1.0 - mu * mu)
+    sin_phi, cos_phi = dr.sincos(2.0 * dr.pi * sample2.y)
+    return mi.Vector3f(sin_theta * cos_phi, sin_theta * sin_phi, mu)
+
+
+def highlight_cos_threshold(size: float) -> float:
+    """``cos(size * 90 deg)``: the n.h above which the highlight band is lit (size in (0, 1])."""
+    import math
+
+    return math.cos(size * 0.5 * math.pi)
+
+
+def highlight_band(cos_nh, size: float):
+    """1 where ``n.h >= cos(size * 90 deg)`` (a hard-edged highlight), else 0."""
+    return dr.select(cos_nh >= highlight_cos_threshold(size), 1.0, 0.0)

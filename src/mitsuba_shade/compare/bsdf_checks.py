@@ -276,8 +276,13 @@ def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = 1_000_000, res: int = 
     def sample_func(u, *args):
         si = make_si(dr.width(u))
         bs, weight = bsdf.sample(ctx, si, u[0], mi.Point2f(u[1], u[2]))
-        w = dr.select(dr.all(weight == 0) | (bs.pdf <= 0), 0.0, 1.0)
-        return bs.wo, mi.Float(w)
+        invalid = dr.all(weight == 0) | (bs.pdf <= 0) | ~dr.all(dr.isfinite(bs.wo))
+        # A rejected sample may carry a NaN direction (e.g. a visible-normal
+        # sample on the disk rim at normal incidence, in Mitsuba's own plugins
+        # too); the harness rejects any point outside the domain, so park it
+        # on the normal with weight 0: it still counts as lost probability.
+        wo = dr.select(invalid, mi.Vector3f(0, 0, 1), bs.wo)
+        return wo, mi.Float(dr.select(invalid, 0.0, 1.0))
 
     def default_pdf(wo, *args):
         return bsdf.pdf(ctx, make_si(dr.width(wo)), wo)
