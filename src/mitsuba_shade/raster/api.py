@@ -103,9 +103,13 @@ class Renderer:
         """
         _check_options(shading, model, ssaa)
         geometry, visibility = self.visibility(ssaa, cull_backfaces, batch_fragments)
+        camera = self.scene.camera
+        if dr.width(visibility.covered) == 0:  # nothing visible: the background alone
+            image = np.empty((camera.height, camera.width, 3), np.float32)
+            image[...] = np.asarray(self.scene.background, np.float32)
+            return image
         colors = self.shade_samples(geometry, visibility, shading, model)
         image = pipeline.scatter_image(colors, visibility, self.scene.background)
-        camera = self.scene.camera
         image = pipeline.resolve(image, camera.width, camera.height, ssaa)
         return to_numpy(image, camera.width, camera.height)
 

@@ -326,6 +326,8 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
                                 width, near, far, batch_fragments)
     triangle = UInt32(zbuffer & 0xFFFFFFFF)
     covered = dr.compress(triangle != NO_TRIANGLE)
+    if dr.width(covered) == 0:  # Dr.Jit cannot mix empty arrays with literals below
+        return VisibilityBuffer(width, height, triangle, covered, dr.zeros(mi.Vector3f, 0), dr.zeros(Float, 0))
     tri = dr.gather(UInt32, triangle, covered)
     px = Float(covered % width) + 0.5
     py = Float(covered // width) + 0.5
