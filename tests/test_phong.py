@@ -343,3 +343,42 @@ def test_traverse_exposes_differentiable_parameters():
     for key in ("diffuse_reflectance.value", "specular_reflectance.value", "exponent.value"):
         assert key in params
         assert params.flags(key) & mi.ParamFlags.Differentiable == 0  # 0 means differentiable in Mitsuba's flags
+
+
+def test_parameters_changed_revalidates():
+    scene_bsdf = phong()
+    params = mi.traverse(scene_bsdf)
+    params["exponent.value"] = type(params["exponent.value"])(-2.0)
+    with pytest.raises(Exception, match="exponent"):
+        params.update()
+
+
+# --- random parameters (hypothesis) ------------------------------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+# Reflectances are 0 or >= 1e-3: below that, float32 rounds p_s = rho_s / (rho_d + rho_s)
+# to exactly 1 and a 1e-30 diffuse lobe gets no samples (harmless, but not "consistent").
+REFLECTANCE = st.one_of(st.just(0.0), st.floats(1e-3, 1.0))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(kd=REFLECTANCE, share=REFLECTANCE, log_n=st.floats(-2.0, 4.0),
+       lobe=st.sampled_from(["blinn", "mirror"]), seed=st.integers(0, 2**16))
+def test_random_parameters_give_finite_consistent_values(kd, share, log_n, lobe, seed):
+    ks = (1.0 - kd) * share
+    bsdf = phong(lobe=lobe, exponent=10.0 ** log_n, diffuse_reflectance=kd, specular_reflectance=ks)
+    wi, wo = bc.random_direction_pairs(2_000, seed=seed)
+    e = bc.evaluate(bsdf, wi, wo)
+    assert bc.finite_nonnegative_report(e) == []
+    s1, s2 = bc.uniform_samples(2_000, seed=seed)
+    s = bc.sample(bsdf, wi, s1, s2)
+    assert bc.finite_nonnegative_report({"weight": s["weight"], "pdf": s["pdf"]}) == []
+    assert np.array_equal(e["eval"], e["eval_pdf_value"]) and np.array_equal(e["pdf"], e["eval_pdf_pdf"])
+    # Wherever a direction can be sampled its value is non-zero, and vice versa
+    # for the upper hemisphere (pdf > 0 exactly where eval > 0 when both lobes are on).
+    up = (wi[:, 2] > 1e-3) & (wo[:, 2] > 1e-3)
+    if kd > 0 and ks > 0:
+        assert np.array_equal(e["pdf"][up] > 0, e["eval"][up, 0] > 0)
