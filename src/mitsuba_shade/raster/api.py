@@ -52,10 +52,12 @@ class Renderer:
 
         Returns
         -------
-        (ClippedGeometry, VisibilityBuffer)
+        (ClippedGeometry, VisibilityBuffer), or (None, None) when the scene has no triangle
         """
         camera = self.scene.camera.scaled(ssaa)
         device = self.device
+        if dr.width(device.faces[0]) == 0:  # empty meshes: nothing to rasterize
+            return None, None
         p_camera = pipeline.to_camera(device.positions, camera.world_to_camera)
         geometry = pipeline.clip(p_camera, device.faces, camera.near, camera.far, camera.focal_pixels,
                                  camera.width, camera.height)
@@ -104,7 +106,7 @@ class Renderer:
         _check_options(shading, model, ssaa)
         geometry, visibility = self.visibility(ssaa, cull_backfaces, batch_fragments)
         camera = self.scene.camera
-        if dr.width(visibility.covered) == 0:  # nothing visible: the background alone
+        if visibility is None or dr.width(visibility.covered) == 0:  # nothing visible: the background alone
             image = np.empty((camera.height, camera.width, 3), np.float32)
             image[...] = np.asarray(self.scene.background, np.float32)
             return image

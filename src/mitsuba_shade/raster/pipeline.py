@@ -208,9 +208,15 @@ def clip(positions_camera, faces, near, far, focal, width, height):
         start = dr.concat([identity, new_start])
         end = dr.concat([identity, new_end])
         t = dr.concat([dr.zeros(Float, n), new_t])
-    faces_out = [dr.concat([f[k] for f in out_faces]) if len(out_faces) > 1 else out_faces[0][k] for k in range(3)]
-    source = dr.concat(sources) if len(sources) > 1 else sources[0]
+    # dr.concat cannot take empty pieces: drop them (keeping one if all are empty).
+    pieces = [i for i, src in enumerate(sources) if dr.width(src) > 0] or [0]
+    faces_out = [_concat([out_faces[i][k] for i in pieces]) for k in range(3)]
+    source = _concat([sources[i] for i in pieces])
     return ClippedGeometry(positions, start, end, t, faces_out, source)
+
+
+def _concat(arrays):
+    return arrays[0] if len(arrays) == 1 else dr.concat(arrays)
 
 
 # --- 3. project ---------------------------------------------------------------

@@ -1,0 +1,136 @@
+"""Bad and awkward input: behind the camera, near-plane crossing, degenerate, NaN, empty, unlit, huge."""
+
+import mitsuba_shade  # noqa: F401
+import mitsuba as mi
+import numpy as np
+import pytest
+
+mi.set_variant("llvm_ad_rgb")
+
+from mitsuba_shade import raster  # noqa: E402
+from mitsuba_shade.io import InputError  # noqa: E402
+from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene, SceneError  # noqa: E402
+from mitsuba_shade.raster.scene import to_mitsuba_mesh  # noqa: E402
+
+WIDTH, HEIGHT = 40, 30
+CAMERA = Camera.look_at([0, 0, 0], [0, 0, -1], [0, 1, 0], 60.0, WIDTH, HEIGHT)
+LIGHT = Light("point", [0, 5, 0], 10.0)
+
+
+def render(positions, faces, lights=(LIGHT,), shading="flat", **kwargs):
+    scene = RasterScene([Mesh(positions, faces)], [Material(kd=np.full(3, 0.5))], list(lights), CAMERA)
+    return raster.Renderer(scene).render(shading, "classic", **kwargs)
+
+
+def pixel_rays():
+    ys, xs = np.mgrid[0:HEIGHT, 0:WIDTH] + 0.5
+    f = CAMERA.focal_pixels
+    d_cam = np.stack([-(xs - WIDTH / 2) / f, -(ys - HEIGHT / 2) / f, np.ones_like(xs)], -1)
+    return d_cam @ CAMERA.to_world[:3, :3].T
+
+
+def test_mesh_entirely_behind_the_camera_draws_nothing():
+    image = render([[-1, -1, 3], [1, -1, 3], [0, 1, 3]], [[0, 1, 2]])
+    assert np.all(image == 0)
+
+
+def test_triangles_crossing_the_near_plane_are_clipped_not_wrapped():
+    # A floor quad at y = -1 from 50 in front of the eye to 50 behind it.
+    extent = 50.0
+    positions = [[-extent, -1, -extent], [extent, -1, -extent], [extent, -1, extent], [-extent, -1, extent]]
+    image = render(positions, [[0, 2, 1], [0, 3, 2]])
+    covered = image.sum(-1) > 0
+    d = pixel_rays()
+    t = np.where(d[..., 1] < 0, -1.0 / np.minimum(d[..., 1], -1e-12), np.inf)
+    hit = t[..., None] * d
+    expected = (d[..., 1] < 0) & (np.abs(hit[..., 0]) < extent) & (np.abs(hit[..., 2]) < extent)
+    assert not covered[: HEIGHT // 2].any()  # a wrapped triangle would paint the sky
+    assert expected.sum() > 100
+    assert (covered == expected).mean() > 0.99
+    assert np.isfinite(image).all()
+
+
+def test_near_plane_cuts_triangles_with_one_and_two_vertices_in_front():
+    # Near = 1: a triangle with one vertex in front and one with two; the clipped
+    # coverage must equal the part of each triangle beyond the near plane.
+    camera = Camera.look_at([0, 0, 0], [0, 0, -1], [0, 1, 0], 90.0, WIDTH, HEIGHT, near=1.0)
+    for positions in ([[-2, -0.5, -3], [2, -0.5, -3], [0, -0.5, 2]], [[-2, -0.5, 2], [2, -0.5, 2], [0, -0.5, -3]]):
+        scene = RasterScene([Mesh(positions, [[0, 1, 2]])], [Material()], [LIGHT], camera)
+        renderer = raster.Renderer(scene)
+        geometry, visibility = renderer.visibility()
+        depth = np.asarray(visibility.depth)
+        assert len(depth) > 20
+        assert depth.min() >= 1.0 - 1e-4
+        # Two vertices in front (world z = -3 is in front) -> a quad, two triangles; one -> one.
+        assert geometry.face_count == (2 if positions[2][2] == 2 else 1)
+        image = renderer.render("flat", "classic")
+        assert np.isfinite(image).all()
+
+
+def test_degenerate_triangles_cover_nothing_and_make_no_nan():
+    positions = [[-1, -1, -3], [1, -1, -3], [0, 1, -3], [2, 2, -3], [3, 3, -3]]
+    # Triangle 1 is a segment (collinear), triangle 2 a point.
+    faces = [[0, 1, 2], [0, 3, 4], [4, 4, 4]]
+    scene = RasterScene([Mesh(positions, faces)], [Material()], [LIGHT], CAMERA)
+    renderer = raster.Renderer(scene)
+    _, visibility = renderer.visibility()
+    assert set(np.unique(np.asarray(visibility.triangle))) == {0, 0xFFFFFFFF}
+    for shading in raster.FREQUENCIES:
+        assert np.isfinite(renderer.render(shading, "classic")).all()
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_nan_or_inf_vertices_are_a_clear_error(bad):
+    positions = np.array([[-1, -1, -3], [1, -1, -3], [0, 1, -3]], float)
+    positions[1, 2] = bad
+    with pytest.raises(SceneError, match="NaN or Inf"):
+        Mesh(positions, [[0, 1, 2]], name="broken")
+    # Through Mitsuba's loader too.
+    scene = mi.load_dict({"type": "scene", "sensor": {"type": "perspective"}, "light": {"type": "point"},
+                          "broken": to_mitsuba_mesh(Mesh(np.zeros((3, 3)), [[0, 1, 2]], name="broken"))})
+    params = mi.traverse(scene)
+    key = next(k for k in params.keys() if k.endswith("vertex_positions"))
+    params[key] = mi.Float(positions.astype(np.float32).ravel())
+    params.update()
+    with pytest.raises(InputError, match="broken.*NaN or Inf"):
+        raster.from_mitsuba(scene)
+
+
+def test_empty_mesh_renders_the_background():
+    scene = RasterScene([Mesh(np.zeros((0, 3)), np.zeros((0, 3), int))], [Material()], [LIGHT], CAMERA,
+                        background=np.array([0.1, 0.2, 0.3]))
+    image = raster.Renderer(scene).render("phong", "classic")
+    np.testing.assert_allclose(image, np.broadcast_to([0.1, 0.2, 0.3], image.shape), rtol=1e-6)
+
+
+def test_scene_without_lights_is_refused():
+    with pytest.raises(SceneError, match="no point, directional or constant emitter"):
+        render([[-1, -1, -3], [1, -1, -3], [0, 1, -3]], [[0, 1, 2]], lights=())
+
+
+def test_a_huge_triangle_covers_every_pixel():
+    big = 1e5
+    image = render([[-big, -big, -10], [big, -big, -10], [0, big, -10]], [[0, 1, 2]], ssaa=2)
+    assert (image.sum(-1) > 0).all()
+    assert np.isfinite(image).all()
+
+
+def test_non_mesh_shapes_are_tessellated_or_refused_by_name():
+    base = {"type": "scene", "sensor": {"type": "perspective"}, "light": {"type": "point", "position": [0, 0, 5]}}
+    sphere = raster.from_mitsuba(mi.load_dict(base | {"ball": {"type": "sphere", "radius": 0.5,
+                                                              "center": [0, 0, 3]}}))
+    assert len(sphere.meshes[0].faces) > 1000
+    np.testing.assert_allclose(np.linalg.norm(sphere.meshes[0].positions - [0, 0, 3], axis=1), 0.5, rtol=1e-5)
+    with pytest.raises(SceneError, match=r"tube.*Cylinder.*convert it to a mesh"):
+        raster.from_mitsuba(mi.load_dict(base | {"tube": {"type": "cylinder"}}))
+
+
+@pytest.mark.parametrize("options,message", [
+    ({"shading": "wireframe"}, "shading frequency"),
+    ({"model": "lambert"}, "shading model"),
+    ({"ssaa": 0}, "ssaa"),
+])
+def test_bad_options_are_input_errors(options, message):
+    scene = RasterScene([Mesh([[-1, -1, -3], [1, -1, -3], [0, 1, -3]], [[0, 1, 2]])], [Material()], [LIGHT], CAMERA)
+    with pytest.raises(InputError, match=message):
+        raster.render(scene, **options)
