@@ -28,8 +28,8 @@
     </sensor>
 
     <emitter type="point">
-        <point name="position" x="3" y="5" z="4"/>
-        <rgb name="intensity" value="40"/>
+        <point name="position" x="2.5" y="4" z="7"/>
+        <rgb name="intensity" value="60"/>
     </emitter>
     <emitter type="constant">
         <rgb name="radiance" value="0.05"/>
@@ -41,7 +41,7 @@
             <translate x="-1.25" y="0.5" z="0"/>
         </transform>
         <bsdf type="phong">
-            <rgb name="diffuse_reflectance" value="0.6, 0.15, 0.1"/>
+            <rgb name="diffuse_reflectance" value="0.35, 0.06, 0.04"/>
             <float name="specular_reflectance" value="0.06"/>
             <float name="exponent" value="$exponent"/>
         </bsdf>
@@ -53,7 +53,7 @@
             <translate x="1.25" y="0.5" z="0"/>
         </transform>
         <bsdf type="roughplastic">
-            <rgb name="diffuse_reflectance" value="0.6, 0.15, 0.1"/>
+            <rgb name="diffuse_reflectance" value="0.35, 0.06, 0.04"/>
             <float name="alpha" value="0.25"/>
         </bsdf>
     </shape>
