@@ -91,6 +91,7 @@ class PhongBSDF(mi.BSDF):
         if mi.is_polarized:
             raise _params.ParameterError(f"{PLUGIN}: polarized variants are not supported (variant {mi.variant()})")
         self.m_lobe = _params.get_choice(props, PLUGIN, "lobe", "blinn", lobes.LOBES)
+        self._lobe_eval_pdf, self._lobe_sample = lobes.lobe_functions(self.m_lobe)
         self.m_diffuse_reflectance = props.get_texture("diffuse_reflectance", 0.5)
         self.m_specular_reflectance = props.get_texture("specular_reflectance", 0.2)
         self.m_exponent = props.get_unbounded_texture("exponent", 30.0)
@@ -148,7 +149,6 @@ class PhongBSDF(mi.BSDF):
     def _eval_pdf(self, si, wo, setup, active):
         """``(f cos, pdf)`` of the enabled lobes, masked to the upper hemisphere."""
         has_diffuse, has_specular, kd, ks, n, p_specular = setup
-        lobe_eval, lobe_pdf, _ = lobes.lobe_functions(self.m_lobe)
         cos_theta_i = mi.Frame3f.cos_theta(si.wi)
         cos_theta_o = mi.Frame3f.cos_theta(wo)
         active = active & (cos_theta_i > 0) & (cos_theta_o > 0)
@@ -159,8 +159,9 @@ class PhongBSDF(mi.BSDF):
             value = lambert.eval(kd, wo)
             pdf = (1 - p_specular) * lambert.pdf(wo)
         if has_specular:
-            value = value + ks * (lobe_eval(si.wi, wo, n) * cos_theta_o)
-            pdf = pdf + p_specular * lobe_pdf(si.wi, wo, n)
+            lobe_value, lobe_pdf = self._lobe_eval_pdf(si.wi, wo, n)
+            value = value + ks * (lobe_value * cos_theta_o)
+            pdf = pdf + p_specular * lobe_pdf
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
     # --- BSDF interface ------------------------------------------------------
@@ -174,10 +175,9 @@ class PhongBSDF(mi.BSDF):
         if not (has_diffuse or has_specular):
             return bs, dr.zeros(mi.Spectrum)
 
-        _, _, lobe_sample = lobes.lobe_functions(self.m_lobe)
         choose_specular = sample1 < p_specular
         wo_diffuse, _ = lambert.sample(sample2)
-        wo = dr.select(choose_specular, lobe_sample(si.wi, sample2, n), wo_diffuse)
+        wo = dr.select(choose_specular, self._lobe_sample(si.wi, sample2, n), wo_diffuse)
         value, pdf = self._eval_pdf(si, wo, setup, active)
 
         bs.wo = wo

@@ -32,7 +32,7 @@ Functions return raw values without hemisphere masks; callers mask with
 import drjit as dr
 import mitsuba as mi
 
-LOBES = ("blinn", "mirror")
+LOBES = ("blinn", "mirror")  # keys of LOBE_FUNCTIONS, in documentation order
 
 
 def blinn_normalization(n):
@@ -52,7 +52,12 @@ def power_cosine(c, n):
 
 def power_cosine_pdf(c, n):
     """Density of the cosine-power lobe at cosine ``c`` about its axis."""
-    return (n + 1) * (0.5 * dr.inv_pi) * power_cosine(c, n)
+    return power_cosine_density(power_cosine(c, n), n)
+
+
+def power_cosine_density(lobe, n):
+    """``(n+1)/(2 pi)`` times an already computed ``max(c, 0)^n``."""
+    return (n + 1) * (0.5 * dr.inv_pi) * lobe
 
 
 def sample_power_cosine(sample2, n):
@@ -78,18 +83,19 @@ def mirror_direction(wi):
 
 # --- blinn (n.h) ------------------------------------------------------------
 
-def blinn_eval(wi, wo, n):
-    """BRDF ``N_b(n) (n.h)^n`` (no cosine, no reflectance)."""
-    h, valid = half_vector(wi, wo)
-    return dr.select(valid, blinn_normalization(n) * power_cosine(h.z, n), 0.0)
+def blinn_eval_pdf(wi, wo, n):
+    """BRDF ``N_b(n) (n.h)^n`` (no cosine, no reflectance) and the density of ``wo``.
 
-
-def blinn_pdf(wi, wo, n):
-    """Density of ``wo`` when the half vector is drawn from ``(n.h)^n``."""
+    The density is that of reflecting ``wi`` about a half vector drawn from
+    ``(n.h)^n``: ``pdf_h / (4 wo.h)``. Both share the half vector, hence one call.
+    """
     h, valid = half_vector(wi, wo)
+    lobe = power_cosine(h.z, n)
     wo_dot_h = dr.dot(wo, h)
-    pdf_h = power_cosine_pdf(h.z, n)
-    return dr.select(valid & (wo_dot_h > 0), pdf_h / (4 * dr.maximum(wo_dot_h, 1e-30)), 0.0)
+    f = dr.select(valid, blinn_normalization(n) * lobe, 0.0)
+    pdf_h = power_cosine_density(lobe, n)
+    pdf = dr.select(valid & (wo_dot_h > 0), pdf_h / (4 * dr.maximum(wo_dot_h, 1e-30)), 0.0)
+    return f, pdf
 
 
 def blinn_sample(wi, sample2, n):
@@ -100,14 +106,11 @@ def blinn_sample(wi, sample2, n):
 
 # --- mirror (r.wo) ----------------------------------------------------------
 
-def mirror_eval(wi, wo, n):
-    """BRDF ``(n+2)/(2 pi) max(0, r.wo)^n`` (no cosine, no reflectance)."""
-    return mirror_normalization(n) * power_cosine(dr.dot(mirror_direction(wi), wo), n)
-
-
-def mirror_pdf(wi, wo, n):
-    """Density of ``wo`` drawn from the cosine-power lobe about ``r``."""
-    return power_cosine_pdf(dr.dot(mirror_direction(wi), wo), n)
+def mirror_eval_pdf(wi, wo, n):
+    """BRDF ``(n+2)/(2 pi) max(0, r.wo)^n`` (no cosine, no reflectance) and the
+    density ``(n+1)/(2 pi) max(0, r.wo)^n`` of ``wo`` drawn about ``r``."""
+    lobe = power_cosine(dr.dot(mirror_direction(wi), wo), n)
+    return mirror_normalization(n) * lobe, power_cosine_density(lobe, n)
 
 
 def mirror_sample(wi, sample2, n):
@@ -115,10 +118,15 @@ def mirror_sample(wi, sample2, n):
     return mi.Frame3f(mirror_direction(wi)).to_world(sample_power_cosine(sample2, n))
 
 
+LOBE_FUNCTIONS = {
+    "blinn": (blinn_eval_pdf, blinn_sample),
+    "mirror": (mirror_eval_pdf, mirror_sample),
+}
+
+
 def lobe_functions(lobe):
-    """``(eval, pdf, sample)`` of the lobe named ``lobe`` ('blinn' or 'mirror')."""
-    if lobe == "blinn":
-        return blinn_eval, blinn_pdf, blinn_sample
-    if lobe == "mirror":
-        return mirror_eval, mirror_pdf, mirror_sample
-    raise ValueError(f"unknown Phong lobe '{lobe}'; allowed: {', '.join(LOBES)}")
+    """``(eval_pdf, sample)`` of the lobe named ``lobe`` ('blinn' or 'mirror')."""
+    try:
+        return LOBE_FUNCTIONS[lobe]
+    except KeyError:
+        raise ValueError(f"unknown Phong lobe '{lobe}'; allowed: {', '.join(LOBES)}") from None
