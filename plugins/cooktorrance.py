@@ -158,8 +158,9 @@ def _read_ior(props, name, default_name):
         if isinstance(value, str):
             return float(mi.lookup_ior(props, name, default_name))
         return float(value)
-    except RuntimeError as exc:
-        _params.fail(PLUGIN, name, f"is '{props.get(name)}': {str(exc).split('] ', 1)[-1]}")
+    except Exception as exc:  # Mitsuba's lookup error lists the known names
+        known = str(exc).split("Valid choices are:", 1)[-1].strip()
+        _params.fail(PLUGIN, name, f"is '{props.get(name)}'; allowed: a number > 0 or one of {known}")
 
 
 class CookTorranceBSDF(mi.BSDF):
@@ -174,16 +175,18 @@ class CookTorranceBSDF(mi.BSDF):
 
         for mode, names in _FRESNEL_PARAMETERS.items():
             for name in names:
-                if mode != self.m_fresnel and props.has_property(name):
-                    _params.fail(PLUGIN, name, f"only applies with fresnel={mode}, not fresnel={self.m_fresnel}")
+                if mode != self.m_fresnel and name in props:
+                    _params.fail(PLUGIN, name, f"only applies with fresnel={mode}, not fresnel={self.m_fresnel}; "
+                                 f"allowed with fresnel={self.m_fresnel}: "
+                                 + (", ".join(_FRESNEL_PARAMETERS[self.m_fresnel])))
 
         # roughness: alpha, or alpha_u and alpha_v together
-        has_u, has_v = props.has_property("alpha_u"), props.has_property("alpha_v")
+        has_u, has_v = "alpha_u" in props, "alpha_v" in props
         if has_u or has_v:
             if not (has_u and has_v):
                 _params.fail(PLUGIN, "alpha_u" if has_u else "alpha_v",
                              "is given without its partner; allowed: both alpha_u and alpha_v, or alpha alone")
-            if props.has_property("alpha"):
+            if "alpha" in props:
                 _params.fail(PLUGIN, "alpha", "is given together with alpha_u/alpha_v; allowed: one of the two forms")
             self.m_alpha_u = props.get_texture("alpha_u")
             self.m_alpha_v = props.get_texture("alpha_v")
@@ -199,7 +202,7 @@ class CookTorranceBSDF(mi.BSDF):
             material = props.get("material", "none")
             if not isinstance(material, str):
                 _params.fail(PLUGIN, "material", f"is {material!r}; allowed: a material name")
-            if props.has_property("eta") or props.has_property("k") or material == "none":
+            if "eta" in props or "k" in props or material == "none":
                 if material != "none":
                     _params.fail(PLUGIN, "material", f"is '{material}' and eta/k are given too; allowed: one of the two")
                 self.m_eta = props.get_unbounded_texture("eta", 0.0)
@@ -223,9 +226,9 @@ class CookTorranceBSDF(mi.BSDF):
             self.m_f0 = props.get_texture("f0", 0.04)
 
         self.m_specular_reflectance = (props.get_texture("specular_reflectance", 1.0)
-                                       if props.has_property("specular_reflectance") else None)
+                                       if "specular_reflectance" in props else None)
         self.m_diffuse_reflectance = (props.get_texture("diffuse_reflectance", 0.5)
-                                      if props.has_property("diffuse_reflectance") else None)
+                                      if "diffuse_reflectance" in props else None)
         if self.m_diffuse_reflectance is not None and self.m_fresnel == "conductor":
             _params.fail(PLUGIN, "diffuse_reflectance", "needs a layer that transmits light; "
                          "allowed only with fresnel=dielectric or fresnel=schlick")
@@ -383,7 +386,9 @@ class CookTorranceBSDF(mi.BSDF):
                 weight = microfacet.vcavity_g(si.wi, bs.wo, m) / dr.select(g1_i > 0, g1_i, 1.0)
             else:
                 weight = microfacet.vcavity_g(si.wi, bs.wo, m) * dr.dot(si.wi, m) / (cos_theta_i * m.z)
-            bs.pdf = pdf_m / (4.0 * dr.dot(bs.wo, m))
+            # roughconductor leaves bs.pdf unmasked (negative or NaN for rejected
+            # samples); here it is 0 there, the weight is 0 in both.
+            bs.pdf = dr.select(active, pdf_m / (4.0 * dr.dot(bs.wo, m)), 0.0)
             weight = mi.UnpolarizedSpectrum(weight)
             if self.m_specular_reflectance is not None:
                 weight = weight * self.m_specular_reflectance.eval(si, active)

@@ -109,7 +109,7 @@ class ToonBSDF(mi.BSDF):
         self.m_reflectance = props.get_texture("reflectance", 0.5)
         self.m_specular_reflectance = props.get_texture("specular_reflectance", 0.0)
         self._validate()
-        self.m_has_highlight = props.has_property("specular_reflectance") and \
+        self.m_has_highlight = "specular_reflectance" in props and \
             _params.texture_max(self.m_specular_reflectance) > 0
 
         diffuse = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide

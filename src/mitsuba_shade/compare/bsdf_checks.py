@@ -360,7 +360,7 @@ def directional_albedo(bsdf, theta_i: float, n: int = 1_000_000, seed: int = 0, 
 
 
 def compare_to_reference(bsdf, reference, n: int = 100_000, seed: int = 0, ctx=None, floor: float = 1e-4,
-                         ctx_reference=None) -> dict:
+                         ctx_reference=None, pairs=None) -> dict:
     """Drive ``bsdf`` and ``reference`` with identical inputs and report their largest differences.
 
     ``eval``, ``pdf`` and ``eval_pdf`` are compared on :func:`random_direction_pairs`
@@ -373,6 +373,8 @@ def compare_to_reference(bsdf, reference, n: int = 100_000, seed: int = 0, ctx=N
         absolute / floor below it (float noise of values near 0 does not count)
     ctx_reference : context for the reference (default: ``ctx``), e.g. to
         select a component index that differs between the two
+    pairs : optional ``(wi, wo)`` (n, 3) float32 replacing the random pairs
+        (e.g. :func:`upper_hemisphere_pairs` where a reference is only defined there)
 
     Returns a dict of floats: ``eval``, ``pdf``, ``eval_pdf`` (eval_pdf of the
     plugin against eval/pdf of the reference, value and pdf together),
@@ -383,7 +385,7 @@ def compare_to_reference(bsdf, reference, n: int = 100_000, seed: int = 0, ctx=N
     """
     ctx = ctx or mi.BSDFContext()
     ctx_reference = ctx_reference or ctx
-    wi, wo = random_direction_pairs(n, seed)
+    wi, wo = pairs if pairs is not None else random_direction_pairs(n, seed)
     e = evaluate(bsdf, wi, wo, ctx)
     r = evaluate(reference, wi, wo, ctx_reference)
     result = {
@@ -404,3 +406,37 @@ def compare_to_reference(bsdf, reference, n: int = 100_000, seed: int = 0, ctx=N
     result["sample_weight"] = max_relative_error(s["weight"], t["weight"], floor)
     result["n_valid_samples"] = int(valid.sum())
     return result
+
+
+def sphere_scene(bsdf: dict, width: int = 64, height: int = 64, spp: int = 16, max_depth: int = 4) -> dict:
+    """A small scene dict for render comparisons: ``bsdf`` on a sphere over a diffuse floor.
+
+    A point light and a constant environment light it, so emitter sampling
+    (``eval``/``pdf``) and BSDF sampling (``sample``) both contribute; the
+    floor adds indirect light. Load with ``mi.load_dict``.
+    """
+    return {
+        "type": "scene",
+        "integrator": {"type": "path", "max_depth": max_depth},
+        "sensor": {
+            "type": "perspective",
+            "fov": 35,
+            "to_world": mi.ScalarTransform4f().look_at(origin=[0, 1.0, 4.5], target=[0, 0, 0], up=[0, 1, 0]),
+            "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"}},
+            "sampler": {"type": "independent", "sample_count": spp},
+        },
+        "sphere": {"type": "sphere", "bsdf": bsdf},
+        "floor": {
+            "type": "rectangle",
+            "to_world": mi.ScalarTransform4f().translate([0, -1, 0]).rotate([1, 0, 0], -90).scale(4),
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.4, 0.4, 0.4]}},
+        },
+        "light": {"type": "point", "position": [2.0, 3.0, 3.0], "intensity": {"type": "rgb", "value": [30, 30, 30]}},
+        "env": {"type": "constant", "radiance": {"type": "rgb", "value": [0.3, 0.3, 0.3]}},
+    }
+
+
+def render_array(scene, seed: int = 0, spp: int | None = None) -> np.ndarray:
+    """``mi.render`` of a loaded scene as a float64 ``(h, w, c)`` NumPy array."""
+    image = mi.render(scene, seed=seed, spp=spp or 0)
+    return np.array(image, dtype=np.float64)
