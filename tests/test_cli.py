@@ -105,6 +105,7 @@ def test_demo_renders_every_scene(tmp_path, capsys):
         image = io.read_image(out / f"{scene.stem}.exr")
         assert np.isfinite(image).all() and image.mean() > 0.005, scene.name
         assert (out / f"{scene.stem}.png").is_file()
+    assert (out / "lobes_phong_vs_roughplastic.png").stat().st_size > 10_000
     # A second run refuses before rendering anything.
     assert main(["demo", "--scenes", str(ROOT / "scenes"), "-o", str(out), "--spp", "1"]) == 2
 

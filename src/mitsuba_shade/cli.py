@@ -110,6 +110,8 @@ def run_demo(args) -> int:
     for _, exr, png in targets:  # refuse before rendering anything
         io.check_output(exr, args.force)
         io.check_output(png, args.force)
+    lobe_figure = out / "lobes_phong_vs_roughplastic.png"
+    io.check_output(lobe_figure, args.force)
     mitsuba_shade.set_variant(args.variant)
     for scene_path, exr, png in targets:
         scene = io.load_scene(scene_path)
@@ -117,7 +119,33 @@ def run_demo(args) -> int:
         io.write_image(exr, image)
         io.write_image(png, image)
         print(f"wrote {exr} and {png}")
+    _demo_lobe_figure(lobe_figure)
     return 0
+
+
+def _demo_lobe_figure(path: Path) -> None:
+    """The lobes of the demo scene's two materials, side by side."""
+    try:
+        import matplotlib  # noqa: F401  (optional: the `plot` extra)
+    except ImportError:
+        print("skipped the lobe figure: matplotlib is not installed (pip install 'mitsuba-shade[plot]')",
+              file=sys.stderr)
+        return
+    import mitsuba as mi
+
+    from mitsuba_shade.compare import lobes
+
+    materials = {
+        "phong (blinn, n=30)": {"type": "phong", "exponent": 30.0, "diffuse_reflectance": 0.2,
+                                "specular_reflectance": 0.5},
+        "roughplastic (alpha=0.25)": {"type": "roughplastic", "alpha": 0.25, "diffuse_reflectance": 0.2},
+        "phong (mirror, n=30)": {"type": "phong", "lobe": "mirror", "exponent": 30.0,
+                                 "diffuse_reflectance": 0.2, "specular_reflectance": 0.5},
+    }
+    thetas = [0, 30, 60, 80]
+    theta_o, curves = lobes.lobe_curves({k: mi.load_dict(v) for k, v in materials.items()}, thetas)
+    lobes.plot_lobes(theta_o, curves, thetas, path)
+    print(f"wrote {path}")
 
 
 # --- entry point ---------------------------------------------------------------
