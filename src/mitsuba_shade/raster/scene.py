@@ -219,7 +219,7 @@ def material_from_bsdf(bsdf) -> Material:
         ks = constant("specular_reflectance")
         material.ks = ks if ks is not None else np.zeros(3)
         material.shininess = float(_vector(params["exponent.value"])[0])
-    elif bsdf is not None and bsdf.class_name() in ("ToonBSDF", "toon") or hasattr(bsdf, "m_bands"):
+    elif hasattr(bsdf, "m_bands"):  # the toon plugin (a Python object exposing its band count)
         ks = constant("specular_reflectance")
         material.ks = ks if ks is not None else np.zeros(3)
         material.bands = int(getattr(bsdf, "m_bands", 4))

@@ -1,0 +1,65 @@
+"""Shading models: the material mapping from Mitsuba BSDFs and the classic formula, evaluated exactly."""
+
+import mitsuba_shade  # noqa: F401
+import mitsuba as mi
+import numpy as np
+import pytest
+
+mi.set_variant("llvm_ad_rgb")
+
+from mitsuba_shade import raster  # noqa: E402
+from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene  # noqa: E402
+from mitsuba_shade.raster.scene import material_from_bsdf  # noqa: E402
+
+
+def test_phong_bsdf_maps_to_the_classic_coefficients():
+    bsdf = mi.load_dict({"type": "phong", "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.2, 0.1]},
+                         "specular_reflectance": 0.25, "exponent": 42.0})
+    material = material_from_bsdf(bsdf)
+    np.testing.assert_allclose(material.kd, [0.6, 0.2, 0.1], rtol=1e-6)
+    np.testing.assert_allclose(material.ks, 0.25, rtol=1e-6)
+    assert material.shininess == pytest.approx(42.0)
+
+
+def test_other_bsdfs_map_to_diffuse_only():
+    material = material_from_bsdf(mi.load_dict({"type": "diffuse", "reflectance": {"type": "rgb",
+                                                                                  "value": [0.1, 0.2, 0.3]}}))
+    np.testing.assert_allclose(material.kd, [0.1, 0.2, 0.3], rtol=1e-6)
+    np.testing.assert_array_equal(material.ks, 0.0)
+    conductor = material_from_bsdf(mi.load_dict({"type": "roughconductor"}))
+    np.testing.assert_array_equal(conductor.kd, 0.5)  # no constant diffuse colour: documented grey
+
+
+def test_toon_bsdf_bands_are_read():
+    if "toon" not in mitsuba_shade.PLUGINS:
+        pytest.skip("toon plugin not registered")
+    material = material_from_bsdf(mi.load_dict({"type": "toon", "bands": 3, "smooth": 0.05}))
+    assert material.bands == 3 and material.smooth == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("model", ["classic", "toon"])
+def test_flat_face_colour_is_the_formula_at_the_centroid(model):
+    # One quad facing the camera, lit by a point light: flat shading gives each
+    # face the classic (or toon) formula at its centroid, no distance falloff.
+    kd, ks, shininess, intensity, ambient = np.array([0.5, 0.3, 0.2]), np.array([0.4, 0.4, 0.4]), 8.0, 2.0, 0.1
+    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    faces = [[0, 1, 2], [0, 2, 3]]
+    camera = Camera.look_at([0, 0, 3], [0, 0, 0], [0, 1, 0], 30.0, 32, 32)
+    light = np.array([2.0, 1.5, 2.0])
+    scene = RasterScene([Mesh(positions, faces)], [Material(kd=kd, ks=ks, shininess=shininess)],
+                        [Light("point", light, intensity)], camera, ambient=np.full(3, ambient))
+    image = raster.Renderer(scene).render("flat", model)
+    for face, pixel in ((0, (24, 20)), (1, (8, 12))):  # (row, col) well inside each triangle
+        centroid = positions[faces[face]].mean(axis=0)
+        n = np.array([0.0, 0.0, 1.0])
+        l = (light - centroid) / np.linalg.norm(light - centroid)
+        v = (camera.origin - centroid) / np.linalg.norm(camera.origin - centroid)
+        h = (l + v) / np.linalg.norm(l + v)
+        diffuse = l @ n if model == "classic" else np.floor(4 * (l @ n)) / 4
+        specular = (n @ h) ** shininess
+        if model == "toon":
+            specular = float(specular >= 0.5)
+        expected = kd * ambient + intensity * (kd * diffuse + ks * specular)
+        np.testing.assert_allclose(image[pixel], expected, rtol=1e-4)
+    if model == "classic":  # the two faces differ: the check sees each face's own centroid
+        assert not np.allclose(image[24, 20], image[8, 12])
