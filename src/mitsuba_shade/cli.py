@@ -153,8 +153,9 @@ def _demo_lobe_figure(path: Path) -> None:
 #: Subcommand registration functions, in the order of the help text.
 from mitsuba_shade.compare.lobes import add_lobes_command  # noqa: E402
 from mitsuba_shade.raster.cli import add_raster_command  # noqa: E402
+from mitsuba_shade.compare.verify import add_verify_command  # noqa: E402
 
-COMMANDS = [add_render_command, add_demo_command, add_lobes_command, add_raster_command]
+COMMANDS = [add_render_command, add_demo_command, add_lobes_command, add_raster_command, add_verify_command]
 
 
 def build_parser() -> argparse.ArgumentParser:
