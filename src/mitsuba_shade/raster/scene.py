@@ -16,8 +16,14 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
   when it exposes one as a constant, else 0.5 grey; ks = 0 (no highlight);
   shininess 30.
 * ka = kd (the ambient colour is the diffuse colour); Ia = the ``constant``
-  emitter's radiance; Id = Is = each light's intensity (point) or irradiance
-  (directional), without distance falloff.
+  emitter's radiance; Id = Is = each light's :attr:`Light.classic_intensity`,
+  without per-fragment distance falloff (the seed's OpenGL-style formula). For
+  lights read from a Mitsuba scene that is ``I / (pi d^2)`` for a point light
+  of intensity I at distance d from the centre of the meshes' bounding box,
+  and ``E / pi`` for a directional light of irradiance E: the value for which
+  the classic diffuse term ``kd Id (l.n)`` equals the radiance of a Lambertian
+  surface of albedo kd there, so classic, toon and bsdf pictures share one
+  exposure. Lights built by hand default to ``classic_intensity = intensity``.
 
 For the ``bsdf`` model the shape's BSDF object is evaluated itself; its
 ambient term is the ``constant`` radiance times the kd above (an
@@ -57,17 +63,23 @@ class Light:
     kind : 'point' or 'directional'
     vector : (3,) float, the position (point) or the direction the light travels (directional)
     intensity : (3,) float, radiant intensity (point, W/sr) or irradiance (directional)
+    classic_intensity : (3,) float, Id = Is of the classic and toon models
+        (default: ``intensity``; see the module docstring for scenes)
     """
 
     kind: str
     vector: np.ndarray
     intensity: np.ndarray
+    classic_intensity: np.ndarray | None = None
 
     def __post_init__(self):
         if self.kind not in ("point", "directional"):
             raise SceneError(f"light kind must be 'point' or 'directional', got '{self.kind}'")
         self.vector = np.asarray(self.vector, dtype=np.float64).reshape(3)
         self.intensity = np.broadcast_to(np.asarray(self.intensity, dtype=np.float64), (3,)).copy()
+        if self.classic_intensity is None:
+            self.classic_intensity = self.intensity.copy()
+        self.classic_intensity = np.broadcast_to(np.asarray(self.classic_intensity, dtype=np.float64), (3,)).copy()
         if not (np.all(np.isfinite(self.vector)) and np.all(np.isfinite(self.intensity))):
             raise SceneError(f"{self.kind} light has NaN or Inf position/direction or intensity")
         if self.kind == "directional":
@@ -303,7 +315,23 @@ def from_mitsuba(scene) -> RasterScene:
         else:
             raise SceneError(f"emitter {kind} is not supported by the rasterizer; "
                              "use point, directional or constant emitters")
+    _set_classic_intensities(lights, meshes)
     return RasterScene(meshes, materials, lights, camera, ambient, ambient.copy())
+
+
+def _set_classic_intensities(lights, meshes) -> None:
+    """Id of the classic/toon models for scene lights: Lambertian-equivalent at the meshes' centre."""
+    points = [m.positions for m in meshes if len(m.positions)]
+    centre = None
+    if points:
+        stacked = np.concatenate(points)
+        centre = 0.5 * (stacked.min(axis=0) + stacked.max(axis=0))
+    for light in lights:
+        if light.kind == "directional":
+            light.classic_intensity = light.intensity / np.pi
+        elif centre is not None:
+            distance2 = max(float(np.sum((light.vector - centre) ** 2)), 1e-12)
+            light.classic_intensity = light.intensity / (np.pi * distance2)
 
 
 # --- device arrays -------------------------------------------------------------

@@ -87,10 +87,11 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
         direction, _ = _light_direction(light, points.position)
         half, _ = _half(direction, view)
         cos_ln, cos_nh = dr.dot(direction, n), dr.dot(n, half)
+        intensity = _color(light.classic_intensity)
         if model == "classic":
-            term = classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, _color(light.intensity))
+            term = classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity)
         else:
-            term = classic.toon_direct(cos_ln, cos_nh, kd, ks, material.shininess, _color(light.intensity),
+            term = classic.toon_direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity,
                                        material.bands, material.smooth)
         result += term
     return result
