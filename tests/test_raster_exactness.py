@@ -14,7 +14,21 @@ from mitsuba_shade.raster import Camera, pipeline  # noqa: E402
 SIZE = 24
 
 
+#: The enumeration the tests of this module run with (the fixture below runs each
+#: test with both): 0 = fragment batches only, else the per-triangle loop for
+#: boxes up to that many samples (every box of a SIZE^2 raster).
+SMALL_BOX = {"small_box": pipeline.DEFAULT_SMALL_BOX}
+
+
+@pytest.fixture(autouse=True, params=[0, pipeline.DEFAULT_SMALL_BOX], ids=["fragments", "loop"])
+def enumeration(request):
+    SMALL_BOX["small_box"] = request.param
+    yield request.param
+    SMALL_BOX["small_box"] = pipeline.DEFAULT_SMALL_BOX
+
+
 def raster2d(xs, ys, faces, inv_z=None, width=SIZE, height=SIZE, **kwargs):
+    kwargs = {**SMALL_BOX, **kwargs}
     n = len(xs)
     inv_z = np.ones(n) if inv_z is None else inv_z
     faces = np.asarray(faces, dtype=np.uint32).reshape(-1, 3)
@@ -108,8 +122,30 @@ def test_batched_fragments_give_the_same_visibility():
     inv_z = rng.uniform(0.1, 1.0, 60)
     faces = np.arange(60)
     whole = raster2d(xs, ys, faces, inv_z)
-    batched = raster2d(xs, ys, faces, inv_z, batch_fragments=37)  # many batches, triangles split across them
+    # many batches, triangles split across them (the fragment enumeration: the loop has no batches)
+    batched = raster2d(xs, ys, faces, inv_z, batch_fragments=37, small_box=0)
     np.testing.assert_array_equal(triangle_image(whole), triangle_image(batched))
+
+
+def test_loop_and_fragment_enumerations_agree_bit_for_bit(enumeration):
+    """Small and large boxes in one mesh: the split between the two enumerations changes nothing."""
+    if enumeration == 0:
+        pytest.skip("compares the two enumerations; runs once")
+    rng = np.random.default_rng(11)
+    size, m = 96, 400
+    centres = rng.uniform(-10, size + 10, (m, 1, 2))
+    scale = np.where(rng.uniform(size=(m, 1, 1)) < 0.1, 60.0, rng.uniform(1, 12, (m, 1, 1)))  # 10% large
+    v = (centres + scale * rng.uniform(-1, 1, (m, 3, 2))).reshape(-1, 2)
+    inv_z = rng.uniform(0.1, 1.0, 3 * m)
+    faces = np.arange(3 * m)
+    split = raster2d(v[:, 0], v[:, 1], faces, inv_z, size, size, small_box=256)
+    loop = raster2d(v[:, 0], v[:, 1], faces, inv_z, size, size, small_box=size * size)
+    fragments = raster2d(v[:, 0], v[:, 1], faces, inv_z, size, size, small_box=0)
+    assert (triangle_image(fragments) != pipeline.NO_TRIANGLE).sum() > size * size // 2
+    for vb in (split, loop):
+        np.testing.assert_array_equal(triangle_image(vb), triangle_image(fragments))
+        np.testing.assert_array_equal(np.asarray(vb.depth), np.asarray(fragments.depth))
+        np.testing.assert_array_equal(np.asarray(vb.barycentric), np.asarray(fragments.barycentric))
 
 
 def camera_case():
@@ -138,7 +174,7 @@ def test_barycentrics_are_perspective_correct_and_sum_to_one():
     p_cam = pipeline.to_camera(points, camera.world_to_camera)
     x, y, inv_z = pipeline.project(p_cam, camera.focal_pixels, camera.width, camera.height)
     faces = [mi.UInt32([0]), mi.UInt32([1]), mi.UInt32([2])]
-    vb = pipeline.rasterize(x, y, inv_z, faces, camera.width, camera.height)
+    vb = pipeline.rasterize(x, y, inv_z, faces, camera.width, camera.height, **SMALL_BOX)
     bary = np.stack([np.asarray(vb.barycentric[c]) for c in range(3)], -1)
     assert len(bary) > 100
     np.testing.assert_allclose(bary.sum(-1), 1.0, atol=1e-5)
@@ -169,7 +205,7 @@ def test_interpolate_reproduces_linear_attributes():
     faces = [mi.UInt32([0]), mi.UInt32([1]), mi.UInt32([2])]
     geometry = pipeline.clip(p_cam, faces, camera.near, camera.far, camera.focal_pixels, camera.width, camera.height)
     x, y, inv_z = pipeline.project(geometry.positions, camera.focal_pixels, camera.width, camera.height)
-    vb = pipeline.rasterize(x, y, inv_z, geometry.faces, camera.width, camera.height)
+    vb = pipeline.rasterize(x, y, inv_z, geometry.faces, camera.width, camera.height, **SMALL_BOX)
     # World position is linear on the triangle: interpolating it must land on the pixel's ray.
     world = pipeline.interpolate(points, geometry, vb)
     back = pipeline.to_camera(world, camera.world_to_camera)

@@ -45,6 +45,11 @@ NO_TRIANGLE = 0xFFFFFFFF
 #: bounds peak memory (about 8 bytes per fragment) whatever the mesh size.
 DEFAULT_BATCH_FRAGMENTS = 1 << 24
 
+#: Default bound on the bounding-box area (samples) of the triangles that the
+#: per-triangle loop rasterizes (see :func:`rasterize`); larger boxes go through
+#: the fragment batches, which spread one triangle over many lanes.
+DEFAULT_SMALL_BOX = 1024
+
 
 def _types():
     return mi.Float, mi.UInt32, dr.uint64_array_t(mi.Float), dr.int32_array_t(mi.Float)
@@ -279,7 +284,7 @@ def _canonical_edge(ax, ay, bx, by):
 
 
 def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cull_backfaces=False,
-              batch_fragments=DEFAULT_BATCH_FRAGMENTS):
+              batch_fragments=DEFAULT_BATCH_FRAGMENTS, small_box=DEFAULT_SMALL_BOX):
     """The visibility buffer of a triangle list.
 
     Parameters
@@ -292,15 +297,25 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
     cull_backfaces : bool, drop triangles seen from behind (clockwise on
         screen for a counter-clockwise mesh, i.e. whose outward normal faces away)
     batch_fragments : int, bound on the bounding-box samples processed at once
+    small_box : int, triangles whose bounding box has at most this many samples
+        are rasterized by the per-triangle loop; 0 sends every triangle through
+        the fragment batches
 
     Returns
     -------
     VisibilityBuffer
 
-    Method: each triangle's bounding box (clamped to the raster) is enumerated
-    as fragments; fragments that pass the edge test scatter a 64-bit key
-    (depth bits << 32 | triangle id) with an atomic minimum into the z-buffer.
-    Fragments are processed in batches of ``batch_fragments``.
+    Method: each triangle's bounding box (clamped to the raster) is enumerated;
+    samples that pass the edge test scatter a 64-bit key (depth bits << 32 |
+    triangle id) with an atomic minimum into the z-buffer. Two enumerations,
+    which test a sample with the same arithmetic (same bits, same fill rule):
+
+    * small boxes (the bulk of a dense mesh): one lane per triangle runs a
+      symbolic loop over its box, with the triangle's setup in registers. One
+      kernel for all of them, no per-fragment memory, no host round trip.
+    * large boxes: the boxes are flattened into fragments (prefix sum of the box
+      areas), each lane one fragment, processed in batches of ``batch_fragments``
+      so that one huge triangle is spread over every core.
     """
     Float, UInt32, UInt64, Int32 = _types()
     m = dr.width(faces[0])
@@ -325,7 +340,13 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
         box_w = dr.select(valid, Int32(x_hi - x_lo) + 1, 0)
         box_h = dr.select(valid, Int32(y_hi - y_lo) + 1, 0)
         count = UInt32(box_w * box_h)
-        nonempty = dr.compress(count > 0)
+        if small_box > 0:
+            small = (count > 0) & (count <= small_box)
+            _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far)
+            large = count > small_box
+        else:
+            large = count > 0
+        nonempty = dr.compress(large)
         k = dr.width(nonempty)
         if k > 0:
             _rasterize_nonempty(zbuffer, nonempty, count, x_lo, y_lo, box_w, vx, vy, vw, orientation,
@@ -365,20 +386,7 @@ def _rasterize_nonempty(zbuffer, nonempty, count, x_lo, y_lo, box_w, vx, vy, vw,
     # Per-triangle setup, gathered once per fragment below.
     g = lambda a: dr.gather(Float, a, nonempty)  # noqa: E731
     tx, ty, tw = [g(a) for a in vx], [g(a) for a in vy], [g(a) for a in vw]
-    sign = g(orientation)
-    edges = []
-    for a, b in ((1, 2), (2, 0), (0, 1)):
-        ax, ay, bx, by, s = _canonical_edge(tx[a], ty[a], tx[b], ty[b])
-        # Top-left rule on the edge direction as the inside-positive orientation sees it.
-        dx, dy = s * sign * (bx - ax), s * sign * (by - ay)
-        top_left = (dy < 0) | ((dy == 0) & (dx > 0))
-        edges.append((ax, ay, bx - ax, by - ay, s * sign, top_left))
-    area = _edge(tx[0], ty[0], tx[1], ty[1], tx[2], ty[2])
-    # 1/z is affine in raster space: inv_z(p) = (l0 w0 + l1 w1 + l2 w2) / area.
-    inv_area = dr.rcp(area)
-    plane_x = ((ty[1] - ty[2]) * tw[0] + (ty[2] - ty[0]) * tw[1] + (ty[0] - ty[1]) * tw[2]) * inv_area
-    plane_y = ((tx[2] - tx[1]) * tw[0] + (tx[0] - tx[2]) * tw[1] + (tx[1] - tx[0]) * tw[2]) * inv_area
-    plane_0 = tw[0] - plane_x * tx[0] - plane_y * ty[0]
+    edges, (plane_x, plane_y, plane_0) = _triangle_setup(tx, ty, tw, g(orientation))
     box_x, box_y, box_width = g(x_lo), g(y_lo), dr.gather(Int32, box_w, nonempty)
     triangle_id = UInt64(nonempty)
     setup = [plane_x, plane_y, plane_0, box_x, box_y, box_width, triangle_id, offsets]
@@ -406,19 +414,72 @@ def _rasterize_nonempty(zbuffer, nonempty, count, x_lo, y_lo, box_w, vx, vy, vw,
         row = local // bw
         px = gi(box_x) + Float(local - row * bw)
         py = gi(box_y) + Float(row)
-        sx, sy = px + 0.5, py + 0.5
-        inside = dr.full(mi.Bool, True, length)
-        for ax, ay, ex, ey, s, top_left in edges:
-            value = gi(s) * (gi(ex) * (sy - gi(ay)) - gi(ey) * (sx - gi(ax)))
-            inside &= (value > 0) | ((value == 0) & gi(top_left))
-        inv_depth = gi(plane_0) + gi(plane_x) * sx + gi(plane_y) * sy
-        depth = dr.rcp(inv_depth)
-        inside &= (depth >= near * (1 - 1e-6)) & (depth <= far) & (inv_depth > 0)
-        key = (UInt64(dr.reinterpret_array(UInt32, depth)) << 32) | gi(triangle_id)
-        pixel = UInt32(py) * width + UInt32(px)
-        dr.scatter_reduce(dr.ReduceOp.Min, zbuffer, key, pixel, active=inside)
+        _test_and_store(zbuffer, px, py, [tuple(gi(a) for a in e) for e in edges],
+                        [gi(a) for a in (plane_x, plane_y, plane_0)], gi(triangle_id), width, near, far,
+                        dr.full(mi.Bool, True, length))
         dr.eval(zbuffer)
         start += length
+
+
+def _triangle_setup(tx, ty, tw, sign):
+    """Edge functions (canonical order, top-left flags) and the 1/z plane of triangles."""
+    edges = []
+    for a, b in ((1, 2), (2, 0), (0, 1)):
+        ax, ay, bx, by, s = _canonical_edge(tx[a], ty[a], tx[b], ty[b])
+        # Top-left rule on the edge direction as the inside-positive orientation sees it.
+        dx, dy = s * sign * (bx - ax), s * sign * (by - ay)
+        top_left = (dy < 0) | ((dy == 0) & (dx > 0))
+        edges.append((ax, ay, bx - ax, by - ay, s * sign, top_left))
+    area = _edge(tx[0], ty[0], tx[1], ty[1], tx[2], ty[2])
+    # 1/z is affine in raster space: inv_z(p) = (l0 w0 + l1 w1 + l2 w2) / area.
+    inv_area = dr.rcp(area)
+    plane_x = ((ty[1] - ty[2]) * tw[0] + (ty[2] - ty[0]) * tw[1] + (ty[0] - ty[1]) * tw[2]) * inv_area
+    plane_y = ((tx[2] - tx[1]) * tw[0] + (tx[0] - tx[2]) * tw[1] + (tx[1] - tx[0]) * tw[2]) * inv_area
+    plane_0 = tw[0] - plane_x * tx[0] - plane_y * ty[0]
+    return edges, (plane_x, plane_y, plane_0)
+
+
+def _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, active):
+    """Edge and depth test of the sample at pixel (px, py) (mi.Float, integral), atomic-min into the z-buffer.
+
+    The one place where a sample is tested: both enumerations call it, so they
+    agree bit for bit.
+    """
+    _, UInt32, UInt64, _ = _types()
+    sx, sy = px + 0.5, py + 0.5
+    inside = active
+    for ax, ay, ex, ey, s, top_left in edges:
+        value = s * (ex * (sy - ay) - ey * (sx - ax))
+        inside &= (value > 0) | ((value == 0) & top_left)
+    plane_x, plane_y, plane_0 = plane
+    inv_depth = plane_0 + plane_x * sx + plane_y * sy
+    depth = dr.rcp(inv_depth)
+    inside &= (depth >= near * (1 - 1e-6)) & (depth <= far) & (inv_depth > 0)
+    key = (UInt64(dr.reinterpret_array(UInt32, depth)) << 32) | triangle_id
+    pixel = UInt32(py) * width + UInt32(px)
+    dr.scatter_reduce(dr.ReduceOp.Min, zbuffer, key, pixel, active=inside)
+
+
+def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far):
+    """Every triangle flagged ``small``: one lane each, a symbolic loop over its bounding box.
+
+    The setup is computed once per lane and stays in registers; the loop walks
+    the box row by row. Lanes not flagged run no iteration.
+    """
+    Float, UInt32, UInt64, _ = _types()
+    m = dr.width(small)
+    edges, plane = _triangle_setup(vx, vy, vw, orientation)
+    triangle_id = UInt64(dr.arange(UInt32, m))
+    px = Float(x_lo)
+    py = dr.select(small, y_lo, y_hi + 1.0)  # not small: the loop condition fails at once
+
+    def body(px, py):
+        _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, dr.full(mi.Bool, True, m))
+        wrap = px >= x_hi
+        return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + 1.0, py)
+
+    dr.while_loop(state=(px, py), cond=lambda px, py: py <= y_hi, body=body, label="rasterize_small")
+    dr.eval(zbuffer)
 
 
 # --- 5. interpolate -----------------------------------------------------------
