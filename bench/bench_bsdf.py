@@ -6,7 +6,8 @@
    runs; medians and their ratio (target <= 1.02).
 2. Direct ``eval`` throughput over 2^22 random direction pairs, plugin vs
    built-in in one process, alternating, medians; ratio of evaluations per
-   second (target >= 0.95).
+   second (target >= 0.95), from the wall clock (tracing the Python plugin on
+   every call included) and from Dr.Jit's kernel history (execution only).
 
 Run: ``.venv/bin/python bench/bench_bsdf.py [--runs N] [--size PX] [--spp N]``.
 Prints the figures; asserts nothing.
@@ -37,12 +38,21 @@ def time_render(scene, spp, seed):
 
 
 def time_eval(bsdf, si, wo, ctx):
+    """Wall time of one ``eval`` call (tracing + kernel), and the kernels' own execution time.
+
+    The second figure comes from Dr.Jit's kernel history: it is what the
+    evaluations cost once traced, and is far less sensitive than the wall
+    clock to other processes on a shared machine. Both in seconds.
+    """
+    dr.kernel_history()  # clear
     dr.sync_thread()
     start = time.perf_counter()
     value = bsdf.eval(ctx, si, wo)
     dr.eval(value)
     dr.sync_thread()
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    kernels = sum(k.get("execution_time", 0.0) for k in dr.kernel_history()) * 1e-3  # reported in ms
+    return wall, kernels
 
 
 def main():
@@ -76,19 +86,24 @@ def main():
     wo_v = bc.to_vector3f(wo)
     dr.eval(si, wo_v)
     ctx = mi.BSDFContext()
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
     print(f"eval throughput over 2^{args.log2_pairs} = {n} random direction pairs (upper hemisphere)")
     for name, params, ref_name, ref_params in PAIRS:
         bsdfs = {name: mi.load_dict(params), ref_name: mi.load_dict(ref_params)}
         for b in bsdfs.values():
             time_eval(b, si, wo_v, ctx)
-        times = {k: [] for k in bsdfs}
+        walls = {k: [] for k in bsdfs}
+        kernels = {k: [] for k in bsdfs}
         # one eval is ~1-20 ms: many more runs than renders, or timer noise dominates
         for run in range(max(25, args.runs)):
             for k in (bsdfs if run % 2 == 0 else list(bsdfs)[::-1]):
-                times[k].append(time_eval(bsdfs[k], si, wo_v, ctx))
-        rate = {k: n / statistics.median(v) for k, v in times.items()}
-        print(f"eval    {name:>12}: {rate[name] / 1e6:8.1f} M/s    {ref_name:>14}: {rate[ref_name] / 1e6:8.1f} M/s    "
-              f"ratio {rate[name] / rate[ref_name]:.3f} (target >= 0.95)")
+                wall, kernel = time_eval(bsdfs[k], si, wo_v, ctx)
+                walls[k].append(wall)
+                kernels[k].append(kernel)
+        for label, times in (("wall  ", walls), ("kernel", kernels)):
+            rate = {k: n / statistics.median(v) for k, v in times.items()}
+            print(f"eval {label} {name:>12}: {rate[name] / 1e6:8.1f} M/s    {ref_name:>14}: "
+                  f"{rate[ref_name] / 1e6:8.1f} M/s    ratio {rate[name] / rate[ref_name]:.3f} (target >= 0.95)")
 
 
 if __name__ == "__main__":
