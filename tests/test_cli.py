@@ -105,6 +105,8 @@ def test_demo_renders_every_scene(tmp_path, capsys):
         image = io.read_image(out / f"{scene.stem}.exr")
         assert np.isfinite(image).all() and image.mean() > 0.005, scene.name
         assert (out / f"{scene.stem}.png").is_file()
+        row = io.read_image(out / f"{scene.stem}.raster.png")
+        assert row.shape[1] == 5 * image.shape[1] and row.shape[0] == image.shape[0] and row.mean() > 0.005
     assert (out / "lobes_phong_vs_roughplastic.png").stat().st_size > 10_000
     # A second run refuses before rendering anything.
     assert main(["demo", "--scenes", str(ROOT / "scenes"), "-o", str(out), "--spp", "1"]) == 2

@@ -89,7 +89,9 @@ def run_render(args) -> int:
 
 def add_demo_command(subparsers) -> None:
     p = subparsers.add_parser("demo", help="render every demo scene and write the pictures",
-                              description="Render each scene in SCENES (default: ./scenes) to OUT as EXR and PNG.")
+                              description="Path-trace each scene in SCENES (default: ./scenes) to OUT as EXR and PNG, "
+                                          "rasterize it (flat, Gouraud, Phong x classic, Phong x toon, Phong x bsdf) into "
+                                          "SCENE.raster.png, and plot the lobes of the phong demo's materials.")
     p.add_argument("--scenes", default="scenes", help="folder of XML scenes (default: ./scenes)")
     p.add_argument("-o", "--output", default="out/demo", help="output folder (default: out/demo)")
     p.add_argument("--spp", type=int, default=64, help="samples per pixel (default: 64)")
@@ -106,21 +108,40 @@ def run_demo(args) -> int:
     if not scenes:
         raise io.InputError(f"no .xml scenes in '{args.scenes}'")
     out = Path(args.output)
-    targets = [(s, out / f"{s.stem}.exr", out / f"{s.stem}.png") for s in scenes]
-    for _, exr, png in targets:  # refuse before rendering anything
-        io.check_output(exr, args.force)
-        io.check_output(png, args.force)
+    targets = [(s, out / f"{s.stem}.exr", out / f"{s.stem}.png", out / f"{s.stem}.raster.png") for s in scenes]
+    for _, *outputs in targets:  # refuse before rendering anything
+        for path in outputs:
+            io.check_output(path, args.force)
     lobe_figure = out / "lobes_phong_vs_roughplastic.png"
     io.check_output(lobe_figure, args.force)
     mitsuba_shade.set_variant(args.variant)
-    for scene_path, exr, png in targets:
+    for scene_path, exr, png, raster_png in targets:
         scene = io.load_scene(scene_path)
         image = io.render(scene, spp=args.spp, progress=_progress_printer(scene_path.stem))
         io.write_image(exr, image)
         io.write_image(png, image)
         print(f"wrote {exr} and {png}")
+        io.write_image(raster_png, _demo_raster_row(scene))
+        print(f"wrote {raster_png} (rasterized: {', '.join(f'{s} x {m}' for s, m in DEMO_RASTER_PANELS)})")
     _demo_lobe_figure(lobe_figure)
     return 0
+
+
+#: The rasterizer's panels of each demo scene, left to right: the three
+#: frequencies of the classic formula, toon bands, then the scene's own BSDFs per fragment.
+DEMO_RASTER_PANELS = [("flat", "classic"), ("gouraud", "classic"), ("phong", "classic"), ("phong", "toon"),
+                      ("phong", "bsdf")]
+
+
+def _demo_raster_row(scene):
+    """The scene rasterized once per :data:`DEMO_RASTER_PANELS` entry, side by side."""
+    import numpy as np
+
+    from mitsuba_shade import raster
+    from mitsuba_shade.raster.scene import from_mitsuba
+
+    renderer = raster.Renderer(from_mitsuba(scene))
+    return np.concatenate([renderer.render(shading, model) for shading, model in DEMO_RASTER_PANELS], axis=1)
 
 
 def _demo_lobe_figure(path: Path) -> None:
