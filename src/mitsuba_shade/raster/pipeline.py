@@ -457,7 +457,9 @@ def _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far
     inside &= (depth >= near * (1 - 1e-6)) & (depth <= far) & (inv_depth > 0)
     key = (UInt64(dr.reinterpret_array(UInt32, depth)) << 32) | triangle_id
     pixel = UInt32(py) * width + UInt32(px)
-    dr.scatter_reduce(dr.ReduceOp.Min, zbuffer, key, pixel, active=inside)
+    # Direct: plain atomics. (Auto would pick Expand on LLVM up to 1024^2 samples: a copy of
+    # the z-buffer per core, merged afterwards, which measures no faster and costs memory.)
+    dr.scatter_reduce(dr.ReduceOp.Min, zbuffer, key, pixel, active=inside, mode=dr.ReduceMode.Direct)
 
 
 def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far):
