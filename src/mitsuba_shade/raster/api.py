@@ -111,6 +111,10 @@ class Renderer:
             image[...] = np.asarray(self.scene.background, np.float32)
             return image
         colors = self.shade_samples(geometry, visibility, shading, model)
+        if ssaa == 1:  # shaded straight into the (h, w, 3) layout: one kernel, read back without a copy
+            image = pipeline.interleaved_image(colors, visibility, self.scene.background)
+            dr.eval(image)
+            return image.numpy().reshape(camera.height, camera.width, 3)
         image = pipeline.scatter_image(colors, visibility, self.scene.background)
         image = pipeline.resolve(image, camera.width, camera.height, ssaa)
         return to_numpy(image, camera.width, camera.height)
@@ -118,8 +122,9 @@ class Renderer:
 
 def to_numpy(image, width, height) -> np.ndarray:
     """A row-major mi.Color3f image as an ``(h, w, 3) float32`` array (reads it back to the host)."""
+    image = pipeline.interleave(image)
     dr.eval(image)
-    return np.stack([image[c].numpy() for c in range(3)], axis=-1).reshape(height, width, 3)
+    return image.numpy().reshape(height, width, 3)
 
 
 def render(scene, shading: str = "phong", model: str = "bsdf", ssaa: int = 1, cull_backfaces: bool = False,

@@ -14,7 +14,9 @@ per-triangle Python loop, so it runs on the LLVM and the CUDA backends):
                        depth per sample
 5. :func:`interpolate` any per-vertex attribute at every covered sample
 6. shading (:mod:`mitsuba_shade.raster.shade`), then
-7. :func:`resolve`     box-filter N x N supersamples down to pixels.
+7. :func:`resolve`     box-filter N x N supersamples down to pixels
+   (:func:`interleaved_image` / :func:`interleave`: the (h, w, 3) layout that
+   reads back to the host without a copy).
 
 Conventions
 -----------
@@ -531,6 +533,35 @@ def scatter_image(values, visibility: VisibilityBuffer, background):
     image = mi.Color3f(*(dr.full(mi.Float, float(background[c]), n) for c in range(3)))
     dr.scatter(image, values, visibility.covered)
     return image
+
+
+def interleaved_image(values, visibility: VisibilityBuffer, background):
+    """Covered-sample colours into a row-major, channel-interleaved image: mi.Float of width 3 w h.
+
+    The layout of an ``(h, w, 3)`` array, so that reading it back is a single
+    zero-copy ``.numpy()``. values : mi.Color3f of width k.
+    """
+    n = visibility.width * visibility.height
+    image = _background(background, n)
+    # One nested scatter (writes 3 i + c): three separate scatters into the same
+    # target would each launch a kernel and recompute the shading.
+    dr.scatter(image, values, visibility.covered)
+    return image
+
+
+def interleave(image):
+    """A row-major mi.Color3f image as mi.Float of width 3 n, channels interleaved."""
+    n = dr.width(image)
+    out = dr.empty(mi.Float, 3 * n)
+    dr.scatter(out, image, dr.arange(mi.UInt32, n))  # nested scatter: out[3 i + c] = image[c][i]
+    return out
+
+
+def _background(background, n):
+    values = [float(background[c]) for c in range(3)]
+    if values[0] == values[1] == values[2]:
+        return dr.full(mi.Float, values[0], 3 * n)
+    return dr.gather(mi.Float, mi.Float(values), dr.arange(mi.UInt32, 3 * n) % 3)
 
 
 def resolve(image, width, height, factor):
