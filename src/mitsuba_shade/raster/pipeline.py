@@ -71,7 +71,9 @@ def to_camera(positions, world_to_camera):
     -------
     mi.Point3f of width n: camera space, +z forward, +y up, +x to the image's left.
     """
-    m = [[float(world_to_camera[r][c]) for c in range(4)] for r in range(3)]
+    # Opaque (a value read by the kernel, not a literal compiled into it): a
+    # moving camera then reuses the compiled kernels instead of recompiling them.
+    m = [[dr.opaque(mi.Float, float(world_to_camera[r][c])) for c in range(4)] for r in range(3)]
     x, y, z = positions.x, positions.y, positions.z
     return mi.Point3f(m[0][0] * x + m[0][1] * y + m[0][2] * z + m[0][3],
                       m[1][0] * x + m[1][1] * y + m[1][2] * z + m[1][3],

@@ -50,11 +50,17 @@ class ShadingPoints:
 def _light_direction(light, position):
     """Unit direction to the light, and the factor the intensity is divided by (r^2 or 1)."""
     if light.kind == "point":
-        to_light = mi.Point3f(*(float(v) for v in light.vector)) - position
+        to_light = _opaque_point(light.vector) - position
         distance2 = dr.squared_norm(to_light)
         return to_light * dr.rsqrt(distance2), distance2
-    direction = mi.Vector3f(*(-float(v) for v in light.vector))
+    direction = mi.Vector3f(*(dr.opaque(mi.Float, -float(v)) for v in light.vector))
     return direction + dr.zeros(mi.Vector3f, dr.width(position)), mi.Float(1.0)
+
+
+def _opaque_point(values):
+    """A point as opaque scalars: kernels read it instead of compiling it in, so that a moving
+    eye or light reuses the compiled kernels."""
+    return mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in values))
 
 
 def _color(values):
@@ -63,7 +69,8 @@ def _color(values):
 
 def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, model):
     n = dr.normalize(points.normal)
-    view = dr.normalize(mi.Point3f(*(float(v) for v in eye)) - points.position)
+    eye = _opaque_point(eye)
+    view = dr.normalize(eye - points.position)
     kd = _color(material.kd)
     result = classic.ambient(kd, _color(ambient))
     if model == "bsdf":
@@ -75,7 +82,7 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
         si.sh_frame = mi.Frame3f(n)
         si.uv = points.uv
         si.wi = si.sh_frame.to_local(view)
-        si.t = dr.norm(mi.Point3f(*(float(v) for v in eye)) - points.position)
+        si.t = dr.norm(eye - points.position)
         ctx = mi.BSDFContext()
         for light in lights:
             direction, falloff = _light_direction(light, points.position)
