@@ -127,10 +127,12 @@ def test_batched_fragments_give_the_same_visibility():
     np.testing.assert_array_equal(triangle_image(whole), triangle_image(batched))
 
 
-def test_loop_and_fragment_enumerations_agree_bit_for_bit(enumeration):
+@pytest.mark.parametrize("loop_lanes", [1, pipeline.LOOP_LANES])  # 1: one lane per triangle, else several
+def test_loop_and_fragment_enumerations_agree_bit_for_bit(enumeration, loop_lanes, monkeypatch):
     """Small and large boxes in one mesh: the split between the two enumerations changes nothing."""
     if enumeration == 0:
         pytest.skip("compares the two enumerations; runs once")
+    monkeypatch.setattr(pipeline, "LOOP_LANES", loop_lanes)
     rng = np.random.default_rng(11)
     size, m = 96, 400
     centres = rng.uniform(-10, size + 10, (m, 1, 2))

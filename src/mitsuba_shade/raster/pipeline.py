@@ -301,9 +301,9 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
     cull_backfaces : bool, drop triangles seen from behind (clockwise on
         screen for a counter-clockwise mesh, i.e. whose outward normal faces away)
     batch_fragments : int, bound on the bounding-box samples processed at once
-    small_box : int, triangles whose bounding box has at most this many samples
-        are rasterized by the per-triangle loop; 0 sends every triangle through
-        the fragment batches
+    small_box : int, triangles whose bounding box gives each of its loop lanes
+        at most this many samples are rasterized by the per-triangle loop; 0
+        sends every triangle through the fragment batches
 
     Returns
     -------
@@ -316,7 +316,9 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
 
     * small boxes (the bulk of a dense mesh): one lane per triangle runs a
       symbolic loop over its box, with the triangle's setup in registers. One
-      kernel for all of them, no per-fragment memory, no host round trip.
+      kernel for all of them, no per-fragment memory, no host round trip. When
+      the mesh has few triangles (too few lanes to keep every core busy), each
+      triangle gets several lanes, which share its rows.
     * large boxes: the boxes are flattened into fragments (prefix sum of the box
       areas), each lane one fragment, processed in batches of ``batch_fragments``
       so that one huge triangle is spread over every core.
@@ -345,9 +347,12 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
         box_h = dr.select(valid, Int32(y_hi - y_lo) + 1, 0)
         count = UInt32(box_w * box_h)
         if small_box > 0:
-            small = (count > 0) & (count <= small_box)
-            _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far)
-            large = count > small_box
+            lanes = _loop_lanes(m)
+            per_lane = ((box_h + (lanes - 1)) // lanes) * box_w  # samples of the busiest lane
+            small = (count > 0) & (per_lane <= small_box)
+            _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far,
+                             lanes)
+            large = (count > 0) & ~small
         else:
             large = count > 0
         nonempty = dr.compress(large)
@@ -466,23 +471,48 @@ def _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far
     dr.scatter_reduce(dr.ReduceOp.Min, zbuffer, key, pixel, active=inside, mode=dr.ReduceMode.Direct)
 
 
-def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far):
-    """Every triangle flagged ``small``: one lane each, a symbolic loop over its bounding box.
+#: Lanes the per-triangle loop aims at: a mesh with fewer triangles gives each
+#: triangle several lanes (up to :data:`MAX_LANES_PER_TRIANGLE`), so that the
+#: kernel still spreads over every core (the LLVM backend splits kernels into
+#: blocks of 16384 lanes, one core each).
+LOOP_LANES = 1 << 16
+MAX_LANES_PER_TRIANGLE = 64
 
-    The setup is computed once per lane and stays in registers; the loop walks
-    the box row by row. Lanes not flagged run no iteration.
+
+def _loop_lanes(m):
+    """Lanes per triangle of the per-triangle loop for m triangles."""
+    return max(1, min(MAX_LANES_PER_TRIANGLE, -(-LOOP_LANES // max(m, 1))))
+
+
+def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far, lanes=1):
+    """Every triangle flagged ``small``: ``lanes`` lanes each, a symbolic loop over its bounding box.
+
+    The setup is computed once per lane and stays in registers; lane j of a
+    triangle walks rows j, j + lanes, ... of its box. Lanes of triangles not
+    flagged run no iteration.
     """
     Float, UInt32, UInt64, _ = _types()
     m = dr.width(small)
+    if lanes > 1:
+        index = dr.arange(UInt32, m * lanes)
+        tri = index // lanes
+        g = lambda a: dr.gather(type(a), a, tri)  # noqa: E731
+        vx, vy, vw = [g(a) for a in vx], [g(a) for a in vy], [g(a) for a in vw]
+        orientation, small, x_lo, x_hi, y_lo, y_hi = (g(a) for a in (orientation, small, x_lo, x_hi, y_lo, y_hi))
+        first_row = y_lo + Float(index % lanes)
+    else:
+        tri = dr.arange(UInt32, m)
+        first_row = y_lo
     edges, plane = _triangle_setup(vx, vy, vw, orientation)
-    triangle_id = UInt64(dr.arange(UInt32, m))
+    triangle_id = UInt64(tri)
+    n = dr.width(tri)
     px = Float(x_lo)
-    py = dr.select(small, y_lo, y_hi + 1.0)  # not small: the loop condition fails at once
+    py = dr.select(small, first_row, y_hi + 1.0)  # not small: the loop condition fails at once
 
     def body(px, py):
-        _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, dr.full(mi.Bool, True, m))
+        _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, dr.full(mi.Bool, True, n))
         wrap = px >= x_hi
-        return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + 1.0, py)
+        return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + float(lanes), py)
 
     dr.while_loop(state=(px, py), cond=lambda px, py: py <= y_hi, body=body, label="rasterize_small")
     dr.eval(zbuffer)
