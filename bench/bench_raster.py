@@ -70,7 +70,12 @@ def timed_pair(fn_a, fn_b, repeat):
             fn()
             dr.sync_thread()
             times.append((time.perf_counter() - start) * 1000)
-    return statistics.median(times_a), statistics.median(times_b)
+    return times_a, times_b
+
+
+def spread(times):
+    """Median and range of a list of ms, as text: other processes on the cores make timings noisy."""
+    return f"{statistics.median(times):7.1f} ms [{min(times):.0f}-{max(times):.0f}]"
 
 
 def ours(vertices, faces, size, cull=False):
@@ -215,7 +220,7 @@ def main():
         scaling_child(*args.child)
         return
     print(f"cores: {os.cpu_count()}, drjit {dr.__version__}, mitsuba {mi.__version__}, variant {mi.variant()}")
-    print("1024^2, phong frequency, classic model, median ms/frame including read-back to host memory "
+    print("1024^2, phong frequency, classic model, median ms/frame [min-max] including read-back to host memory "
           "(peers timed alternately with ours)")
     for subdivisions in (6, 7):
         vertices, faces = icosphere(subdivisions)
@@ -223,17 +228,19 @@ def main():
             ours_frame = ours(vertices, faces, 1024, cull)
             try:
                 frame, renderer_name = llvmpipe(vertices, faces, 1024, cull)
-                ours_ms, gl_ms = timed_pair(ours_frame, frame, args.repeat)
-                gl_text = f"llvmpipe {gl_ms:7.1f} ms   ratio ours/llvmpipe {ours_ms / gl_ms:5.2f}  ({renderer_name})"
+                ours_times, gl_times = timed_pair(ours_frame, frame, args.repeat)
+                ratio = statistics.median(ours_times) / statistics.median(gl_times)
+                gl_text = f"llvmpipe {spread(gl_times)}   ratio ours/llvmpipe {ratio:5.2f}  ({renderer_name})"
             except Exception as exc:  # no EGL/moderngl: say so, keep the other figures
-                ours_ms = timed(ours_frame, args.repeat)
+                ours_times = [timed(ours_frame, args.repeat)]
                 gl_text = f"llvmpipe unavailable ({type(exc).__name__}: {exc})"
-            print(f"  {len(faces):>7,d} tris  cull={'on ' if cull else 'off'}  ours {ours_ms:7.1f} ms   {gl_text}",
+            print(f"  {len(faces):>7,d} tris  cull={'on ' if cull else 'off'}  ours {spread(ours_times)}   {gl_text}",
                   flush=True)
-        ours_ms, rc_ms = timed_pair(ours(vertices, faces, 1024), mitsuba_raycast(vertices, faces, 1024),
-                                    max(3, args.repeat // 2))
-        print(f"  {len(faces):>7,d} tris  Mitsuba ray casting (direct, 1 spp) {rc_ms:7.1f} ms   "
-              f"ratio ours/Mitsuba {ours_ms / rc_ms:5.2f}", flush=True)
+        ours_times, rc_times = timed_pair(ours(vertices, faces, 1024), mitsuba_raycast(vertices, faces, 1024),
+                                          max(3, args.repeat // 2))
+        ratio = statistics.median(ours_times) / statistics.median(rc_times)
+        print(f"  {len(faces):>7,d} tris  ours {spread(ours_times)}   Mitsuba ray casting (direct, 1 spp) "
+              f"{spread(rc_times)}   ratio ours/Mitsuba {ratio:5.2f}", flush=True)
     if args.skip_scaling:
         return
     print("scaling vs triangle count (1024^2):")
