@@ -514,7 +514,9 @@ def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orienta
         wrap = px >= x_hi
         return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + float(lanes), py)
 
-    dr.while_loop(state=(px, py), cond=lambda px, py: py <= y_hi, body=body, label="rasterize_small")
+    # Symbolic whatever the JitFlag: one kernel (an evaluated loop would launch one per iteration).
+    dr.while_loop(state=(px, py), cond=lambda px, py: py <= y_hi, body=body, label="rasterize_small",
+                  mode="symbolic")
     dr.eval(zbuffer)
 
 
