@@ -62,6 +62,7 @@ class Renderer:
         geometry = pipeline.clip(p_camera, device.faces, camera.near, camera.far, camera.focal_pixels,
                                  camera.width, camera.height)
         x, y, inv_z = pipeline.project(geometry.positions, camera.focal_pixels, camera.width, camera.height)
+        dr.eval(x, y, inv_z, geometry.faces)  # one kernel (the rasterizer's gathers would evaluate each apart)
         visibility = pipeline.rasterize(x, y, inv_z, geometry.faces, camera.width, camera.height,
                                         camera.near, camera.far, cull_backfaces, batch_fragments)
         return geometry, visibility

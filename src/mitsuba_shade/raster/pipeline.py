@@ -361,7 +361,9 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
             _rasterize_nonempty(zbuffer, nonempty, count, x_lo, y_lo, box_w, vx, vy, vw, orientation,
                                 width, near, far, batch_fragments)
     triangle = UInt32(zbuffer & 0xFFFFFFFF)
-    covered = dr.compress(triangle != NO_TRIANGLE)
+    hit = triangle != NO_TRIANGLE
+    dr.eval(triangle, hit)  # one pass over the z-buffer (the shading gathers from triangle)
+    covered = dr.compress(hit)
     if dr.width(covered) == 0:  # Dr.Jit cannot mix empty arrays with literals below
         return VisibilityBuffer(width, height, triangle, covered, dr.zeros(mi.Vector3f, 0), dr.zeros(Float, 0))
     tri = dr.gather(UInt32, triangle, covered)
