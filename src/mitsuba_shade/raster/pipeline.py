@@ -350,8 +350,17 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
             lanes = _loop_lanes(m)
             per_lane = ((box_h + (lanes - 1)) // lanes) * box_w  # samples of the busiest lane
             small = (count > 0) & (per_lane <= small_box)
-            _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far,
-                             lanes)
+            if cull_backfaces:
+                _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near,
+                                 far, lanes)
+            else:
+                # Front faces first, then back faces, which mostly lie behind them (all of them, on a
+                # closed mesh): their samples read the z-buffer first and skip the costly atomic
+                # when it already holds a nearer key.
+                _rasterize_small(zbuffer, small & front, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width,
+                                 near, far, lanes)
+                _rasterize_small(zbuffer, small & ~front, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width,
+                                 near, far, lanes, read_first=True)
             large = (count > 0) & ~small
         else:
             large = count > 0
@@ -450,7 +459,7 @@ def _triangle_setup(tx, ty, tw, sign):
     return edges, (plane_x, plane_y, plane_0)
 
 
-def _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, active):
+def _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, active, read_first=False):
     """Edge and depth test of the sample at pixel (px, py) (mi.Float, integral), atomic-min into the z-buffer.
 
     The one place where a sample is tested: both enumerations call it, so they
@@ -470,6 +479,8 @@ def _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far
     pixel = UInt32(py) * width + UInt32(px)
     # Direct: plain atomics. (Auto would pick Expand on LLVM up to 1024^2 samples: a copy of
     # the z-buffer per core, merged afterwards, which measures no faster and costs memory.)
+    if read_first:  # a plain (vector) read: the atomic only where the key may win
+        inside &= key < dr.gather(UInt64, zbuffer, pixel, active=inside)
     dr.scatter_reduce(dr.ReduceOp.Min, zbuffer, key, pixel, active=inside, mode=dr.ReduceMode.Direct)
 
 
@@ -486,7 +497,8 @@ def _loop_lanes(m):
     return max(1, min(MAX_LANES_PER_TRIANGLE, -(-LOOP_LANES // max(m, 1))))
 
 
-def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far, lanes=1):
+def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far, lanes=1,
+                     read_first=False):
     """Every triangle flagged ``small``: ``lanes`` lanes each, a symbolic loop over its bounding box.
 
     The setup is computed once per lane and stays in registers; lane j of a
@@ -512,7 +524,8 @@ def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orienta
     py = dr.select(small, first_row, y_hi + 1.0)  # not small: the loop condition fails at once
 
     def body(px, py):
-        _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, dr.full(mi.Bool, True, n))
+        _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, dr.full(mi.Bool, True, n),
+                        read_first)
         wrap = px >= x_hi
         return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + float(lanes), py)
 
