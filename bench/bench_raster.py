@@ -189,11 +189,30 @@ def mitsuba_raycast(vertices, faces, size):
 def scaling_child(subdivisions, size):
     """One scaling configuration, in this (fresh) process: prints JSON."""
     vertices, faces = icosphere(subdivisions)
-    baseline = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    # Start the peak afresh here (Linux: "5" > clear_refs resets VmHWM), or the
+    # import-time peak of Mitsuba and LLVM hides what the frame itself adds.
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+    baseline = _rss_kb("VmRSS") or resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     ms = timed(ours(vertices, faces, size), 3)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = _rss_kb("VmHWM") or resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     print(json.dumps({"triangles": len(faces), "size": size, "ms": ms,
                       "peak_mb": peak / 1024, "growth_mb": (peak - baseline) / 1024}))
+
+
+def _rss_kb(field):
+    """A memory figure of this process from /proc/self/status, in kB (None off Linux)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
 
 
 def scaling(configs):
@@ -204,7 +223,7 @@ def scaling(configs):
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         r = rows[-1]
         print(f"  {r['triangles']:>9,d} tris  {r['size']:>5d}^2  {r['ms']:9.1f} ms  "
-              f"peak RSS {r['peak_mb']:7.0f} MB (+{r['growth_mb']:.0f} MB over the loaded mesh)", flush=True)
+              f"peak RSS {r['peak_mb']:7.0f} MB (+{r['growth_mb']:.0f} MB over the loaded mesh and libraries)", flush=True)
     return rows
 
 
