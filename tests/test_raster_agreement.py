@@ -36,8 +36,6 @@ BSDFS = {
 
 
 def sphere_scene(bsdf_name, subdivisions, face_normals):
-    if bsdf_name not in mitsuba_shade.PLUGINS and bsdf_name in ("cooktorrance", "toon"):
-        pytest.skip(f"plugin '{bsdf_name}' is not registered yet")
     ico = trimesh.creation.icosphere(subdivisions=subdivisions)
     mesh = Mesh(ico.vertices, ico.faces, ico.vertex_normals, name="sphere")
     bsdf = mi.load_dict(BSDFS[bsdf_name])

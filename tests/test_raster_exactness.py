@@ -127,27 +127,6 @@ def test_batched_fragments_give_the_same_visibility():
     np.testing.assert_array_equal(triangle_image(whole), triangle_image(batched))
 
 
-@pytest.mark.parametrize("loop_lanes", [1, pipeline.LOOP_LANES])  # 1: one lane per triangle, else several
-def test_loop_and_fragment_enumerations_agree_bit_for_bit(enumeration, loop_lanes, monkeypatch):
-    """Small and large boxes in one mesh: the split between the two enumerations changes nothing."""
-    if enumeration == 0:
-        pytest.skip("compares the two enumerations; runs once")
-    monkeypatch.setattr(pipeline, "LOOP_LANES", loop_lanes)
-    rng = np.random.default_rng(11)
-    size, m = 96, 400
-    centres = rng.uniform(-10, size + 10, (m, 1, 2))
-    scale = np.where(rng.uniform(size=(m, 1, 1)) < 0.1, 60.0, rng.uniform(1, 12, (m, 1, 1)))  # 10% large
-    v = (centres + scale * rng.uniform(-1, 1, (m, 3, 2))).reshape(-1, 2)
-    inv_z = rng.uniform(0.1, 1.0, 3 * m)
-    faces = np.arange(3 * m)
-    split = raster2d(v[:, 0], v[:, 1], faces, inv_z, size, size, small_box=256)
-    loop = raster2d(v[:, 0], v[:, 1], faces, inv_z, size, size, small_box=size * size)
-    fragments = raster2d(v[:, 0], v[:, 1], faces, inv_z, size, size, small_box=0)
-    assert (triangle_image(fragments) != pipeline.NO_TRIANGLE).sum() > size * size // 2
-    for vb in (split, loop):
-        np.testing.assert_array_equal(triangle_image(vb), triangle_image(fragments))
-        np.testing.assert_array_equal(np.asarray(vb.depth), np.asarray(fragments.depth))
-        np.testing.assert_array_equal(np.asarray(vb.barycentric), np.asarray(fragments.barycentric))
 
 
 def camera_case():

@@ -31,8 +31,6 @@ def test_other_bsdfs_map_to_diffuse_only():
 
 
 def test_toon_bsdf_bands_are_read():
-    if "toon" not in mitsuba_shade.PLUGINS:
-        pytest.skip("toon plugin not registered")
     material = material_from_bsdf(mi.load_dict({"type": "toon", "bands": 3, "smooth": 0.05}))
     assert material.bands == 3 and material.smooth == pytest.approx(0.05)
 
