@@ -26,9 +26,10 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
   exposure. Lights built by hand default to ``classic_intensity = intensity``.
 
 For the ``bsdf`` model the shape's BSDF object is evaluated itself; its
-ambient term is the ``constant`` radiance times the kd above (an
-approximation that is exact for a Lambertian surface without occlusion).
-Shadows are not computed by the rasterizer.
+ambient term is the ``constant`` radiance times the BSDF's directional albedo
+at the view direction (what a uniform environment gives an unoccluded
+surface; see :mod:`mitsuba_shade.raster.shade`). Shadows and occlusion are not
+computed by the rasterizer.
 """
 
 from __future__ import annotations
@@ -99,6 +100,9 @@ class Material:
     shininess : float > 0
     bands : int >= 1, toon bands; smooth : float >= 0, toon band-edge ramp width
     bsdf : mi.BSDF or None, evaluated by the ``bsdf`` model
+    albedo : (64, 3) float32 or None, the BSDF's directional-albedo table for the
+        ``bsdf`` model's ambient term, filled on first use (recreate the
+        Material if the BSDF's parameters change)
     """
 
     kd: np.ndarray = field(default_factory=lambda: np.full(3, 0.5))
@@ -107,6 +111,7 @@ class Material:
     bands: int = 4
     smooth: float = 0.0
     bsdf: object = None
+    albedo: np.ndarray | None = None
 
 
 @dataclass

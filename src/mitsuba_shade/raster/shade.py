@@ -7,7 +7,12 @@ vertices for Gouraud, fragments for Phong) to linear RGB radiance:
 * ``toon``    -- :func:`mitsuba_shade.brdf.classic.toon_direct` per light, plus ka Ia
 * ``bsdf``    -- the mesh's Mitsuba BSDF: ``bsdf.eval(ctx, si, wo)`` (f cos) times
   the point light's intensity / r^2 (or the directional irradiance), plus the
-  ambient approximation kd Ia (see :mod:`mitsuba_shade.raster.scene`).
+  ambient term Ia times the BSDF's directional albedo at ``wi``, which is what
+  a uniform environment of radiance Ia gives an unoccluded surface. The albedo
+  is tabulated once per material against cos(theta_i) (:func:`albedo_table`,
+  Monte Carlo with the BSDF's own sampling) and interpolated per shading point:
+  no noise in the picture, about 0.3% error. The table is taken at uv = (0.5,
+  0.5) and azimuth 0, so for textured or anisotropic BSDFs it is an approximation.
 """
 
 from __future__ import annotations
@@ -22,6 +27,11 @@ from mitsuba_shade.brdf import classic
 from mitsuba_shade.io import InputError
 
 MODELS = ("classic", "toon", "bsdf")
+
+#: Directional-albedo table of the ``bsdf`` model's ambient term: cos(theta_i)
+#: entries, and BSDF samples per entry (standard error ~ 0.5 / sqrt(samples)).
+ALBEDO_TABLE_SIZE = 64
+ALBEDO_TABLE_SAMPLES = 1 << 16
 
 
 @dataclass
@@ -72,7 +82,6 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
     eye = _opaque_point(eye)
     view = dr.normalize(eye - points.position)
     kd = _color(material.kd)
-    result = classic.ambient(kd, _color(ambient))
     if model == "bsdf":
         if material.bsdf is None:
             raise InputError("the bsdf model needs a Mitsuba BSDF on every mesh")
@@ -84,11 +93,17 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
         si.wi = si.sh_frame.to_local(view)
         si.t = dr.norm(eye - points.position)
         ctx = mi.BSDFContext()
+        result = dr.zeros(mi.Color3f, dr.width(points.position))
+        if np.any(np.asarray(ambient) > 0):
+            if material.albedo is None:  # once per material, on first use
+                material.albedo = albedo_table(material.bsdf)
+            result += _lookup_albedo(material.albedo, mi.Frame3f.cos_theta(si.wi)) * _color(ambient)
         for light in lights:
             direction, falloff = _light_direction(light, points.position)
             value = material.bsdf.eval(ctx, si, si.sh_frame.to_local(direction))
             result += value * _color(light.intensity) * dr.rcp(falloff)
         return result
+    result = classic.ambient(kd, _color(ambient))
     ks = _color(material.ks)
     for light in lights:
         direction, _ = _light_direction(light, points.position)
@@ -102,6 +117,41 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
                                        material.bands, material.smooth)
         result += term
     return result
+
+
+def albedo_table(bsdf, size: int = ALBEDO_TABLE_SIZE, samples: int = ALBEDO_TABLE_SAMPLES) -> np.ndarray:
+    """Directional albedo ``integral f cos dwo`` of ``bsdf`` at ``size`` values of cos(theta_i).
+
+    Returns
+    -------
+    (size, 3) float32: row j at cos(theta_i) = j / (size - 1), the mean sampled
+    weight of ``samples`` BSDF samples (fixed seed), at uv = (0.5, 0.5), azimuth 0.
+    """
+    mu = np.repeat(np.linspace(0.0, 1.0, size), samples)
+    mu[mu == 0] = 1e-4  # grazing: keep wi strictly above the horizon
+    si = dr.zeros(mi.SurfaceInteraction3f, mu.size)
+    si.wi = mi.Vector3f(mi.Float(np.sqrt(1 - mu * mu)), 0.0, mi.Float(mu))
+    si.uv = mi.Point2f(0.5, 0.5)
+    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+    rng = mi.PCG32(size=mu.size, initstate=0x853C49E6748FEA9B)
+    _, weight = bsdf.sample(mi.BSDFContext(), si, rng.next_float32(),
+                            mi.Point2f(rng.next_float32(), rng.next_float32()))
+    weight = np.asarray(mi.Color3f(weight), dtype=np.float64)  # (3, size * samples)
+    return weight.reshape(3, size, samples).mean(axis=2).T.astype(np.float32)
+
+
+def _lookup_albedo(table: np.ndarray, cos_theta):
+    """Linear interpolation of an :func:`albedo_table` at ``cos_theta`` (0 below the horizon)."""
+    size = table.shape[0]
+    x = dr.clip(cos_theta, 0.0, 1.0) * (size - 1)
+    i0 = mi.UInt32(dr.minimum(dr.floor(x), size - 2))
+    t = x - mi.Float(i0)
+    channels = []
+    for c in range(3):
+        column = mi.Float(table[:, c])
+        a, b = dr.gather(mi.Float, column, i0), dr.gather(mi.Float, column, i0 + 1)
+        channels.append(dr.select(cos_theta > 0, dr.lerp(a, b, t), 0.0))
+    return mi.Color3f(*channels)
 
 
 def _half(a, b):

@@ -1,0 +1,54 @@
+"""The bsdf model's ambient term: a constant environment on an unoccluded surface."""
+
+import mitsuba_shade  # noqa: F401
+import mitsuba as mi
+import numpy as np
+import pytest
+import trimesh
+
+from mitsuba_shade import raster
+from mitsuba_shade.raster.scene import Mesh, to_mitsuba_mesh
+
+AMBIENT = 0.7
+# The path tracer's estimate of the same image: enough samples for ~1% noise per pixel mean.
+REFERENCE_SPP = 256
+RES = 48
+
+
+def lit_by_environment(bsdf_dict):
+    ico = trimesh.creation.icosphere(subdivisions=4)
+    mesh = Mesh(ico.vertices, ico.faces, ico.vertex_normals, name="ball")
+    return mi.load_dict({
+        "type": "scene",
+        # Direct illumination of a lone convex ball by the environment (no interreflection).
+        "integrator": {"type": "path", "max_depth": 2},
+        "sensor": {"type": "perspective", "fov": 30,
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": RES, "height": RES, "rfilter": {"type": "box"}}},
+        "ball": to_mitsuba_mesh(mesh, mi.load_dict(bsdf_dict)),
+        "sky": {"type": "constant", "radiance": {"type": "rgb", "value": AMBIENT}},
+    })
+
+
+# Seen: ratios within 0.1% of 1; the bound leaves room for the reference's noise.
+TOLERANCE = 0.01
+
+
+@pytest.mark.parametrize("bsdf", [
+    {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.2]}},
+    {"type": "roughconductor", "alpha": 0.3, "material": "Cu"},
+    {"type": "cooktorrance", "alpha": 0.3, "material": "Au", "distribution": "ggx"},
+    {"type": "phong", "exponent": 20.0, "specular_reflectance": 0.3},
+    {"type": "toon"},
+], ids=lambda b: b["type"])
+def test_ambient_is_the_albedo_under_the_environment(bsdf):
+    mi.set_variant("llvm_ad_rgb")
+    scene = lit_by_environment(bsdf)
+    ours = raster.render(scene, shading="phong", model="bsdf")
+    reference = np.array(mi.render(scene, spp=REFERENCE_SPP, seed=1))
+    # Pixels well inside the silhouette (the ball covers the centre of the view).
+    ys, xs = np.mgrid[0:RES, 0:RES]
+    inside = (xs - RES / 2 + 0.5) ** 2 + (ys - RES / 2 + 0.5) ** 2 < (0.3 * RES) ** 2
+    ratio = ours[inside].mean(axis=0) / reference[inside].mean(axis=0)
+    assert reference[inside].mean() > 0.05
+    np.testing.assert_allclose(ratio, 1.0, atol=TOLERANCE)
