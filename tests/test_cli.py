@@ -77,7 +77,8 @@ def test_existing_output_is_kept_without_force(scene_file, tmp_path, capsys):
     (["render", "{scene}", "-o", "{tmp}/x.exr", "--resolution", "0x10"], "between 1x1"),
     (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "novalue"], "name=value"),
     (["render", "{scene}", "-o", "{tmp}/x.exr", "--spp", "0"], "--spp must be >= 1"),
-    (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "exponent=-1"], "'exponent'"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "exponent=-1"], "phong: parameter 'exponent' is -1;"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "exponent=abc"], "could not load scene"),
     (["render", "{malformed}", "-o", "{tmp}/x.exr"], "could not load scene"),
 ])
 def test_bad_input_is_one_clear_message(args, message, scene_file, tmp_path, capsys):
@@ -87,6 +88,7 @@ def test_bad_input_is_one_clear_message(args, message, scene_file, tmp_path, cap
     assert main(args) == 2
     err = capsys.readouterr().err
     assert err.startswith("mitsuba-shade: error:") and message in err
+    assert err.count("\n") == 1, err  # one line, no traceback
     assert not (tmp_path / "x.exr").exists()
 
 

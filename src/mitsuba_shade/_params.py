@@ -49,13 +49,18 @@ def texture_max(texture) -> float:
     return float(np.max(np.array(texture.max(), dtype=np.float64)))
 
 
+def _shown(values: np.ndarray) -> str:
+    """Channel values for a message: one number when all channels agree."""
+    return f"{values[0]:g}" if np.all(values == values[0]) else str([float(v) for v in values])
+
+
 def check_nonnegative(plugin: str, name: str, texture) -> None:
     values = uniform_values(texture)
     if values is not None and (np.any(values < 0) or not np.all(np.isfinite(values))):
-        fail(plugin, name, f"is {values.tolist()}; allowed: finite values >= 0")
+        fail(plugin, name, f"is {_shown(values)}; allowed: finite values >= 0")
 
 
 def check_positive(plugin: str, name: str, texture) -> None:
     values = uniform_values(texture)
     if values is not None and (np.any(values <= 0) or not np.all(np.isfinite(values))):
-        fail(plugin, name, f"is {values.tolist()}; allowed: finite values > 0")
+        fail(plugin, name, f"is {_shown(values)}; allowed: finite values > 0")

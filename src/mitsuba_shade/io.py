@@ -8,6 +8,7 @@ nothing and loses nothing. Images are never written with NaN or Inf pixels.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import drjit as dr
@@ -56,7 +57,24 @@ def load_scene(path, defines=None):
     try:
         return mi.load_file(str(path), **(defines or {}))
     except Exception as exc:  # Mitsuba raises RuntimeError/ValueError with parser details
-        raise InputError(f"could not load scene '{path}': {exc}") from exc
+        raise InputError(f"could not load scene '{path}': {mitsuba_error_message(exc)}") from exc
+
+
+def mitsuba_error_message(exc: BaseException) -> str:
+    """Mitsuba's loader error in one line: where (line, col) and the plugin's own message.
+
+    When a Python plugin's constructor raises, Mitsuba's parser embeds the whole
+    Python traceback in its message; a user needs only the location and the
+    last line (``ParameterError: phong: parameter 'exponent' ...``).
+    """
+    text = str(exc).strip()
+    where = re.search(r"\(line \d+, col \d+\)", text)
+    if "Traceback (most recent call last):" in text:
+        last = text.splitlines()[-1]
+        message = last.split(": ", 1)[1] if re.match(r"^\w+(Error|Exception): ", last) else last
+    else:
+        message = re.sub(r"^\[[\w.]+:\d+\] ", "", " ".join(line.strip() for line in text.splitlines()))
+    return f"{where.group(0)} {message}" if where and where.group(0) not in message else message
 
 
 def set_film_size(scene, resolution) -> None:

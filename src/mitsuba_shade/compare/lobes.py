@@ -137,7 +137,7 @@ def run_lobes(args) -> int:
         try:
             bsdfs[text] = mi.load_dict(spec)
         except Exception as exc:
-            raise InputError(f"could not load BSDF '{text}': {str(exc).splitlines()[-1]}") from exc
+            raise InputError(f"could not load BSDF '{text}': {io.mitsuba_error_message(exc)}") from exc
     theta_o, curves = lobe_curves(bsdfs, thetas)
     plot_lobes(theta_o, curves, thetas, output)
     print(f"wrote {output}")
