@@ -83,6 +83,7 @@ import mitsuba as mi
 
 from mitsuba_shade import _params
 from mitsuba_shade.brdf import toon as bands_math
+from mitsuba_shade.brdf.phong import half_vector
 
 PLUGIN = "toon"
 
@@ -144,7 +145,7 @@ class ToonBSDF(mi.BSDF):
         ks = self.m_specular_reflectance.eval(si, active) if has_highlight else None
         if has_bands and has_highlight:
             w_h = (8.0 * (1.0 - self.m_cos_highlight)) * dr.mean(ks, axis=0)
-            w_d = dr.mean(rho, axis=0) * (2.0 * bands_math.band_integral(self.m_bands))
+            w_d = dr.mean(rho, axis=0) * bands_math.band_albedo_factor(self.m_bands)
             total = w_h + w_d
             p_highlight = dr.select(total > 0, w_h / dr.select(total > 0, total, 1.0), 0.5)
         else:
@@ -168,12 +169,9 @@ class ToonBSDF(mi.BSDF):
             value = rho * (bands_math.band_quantize(cos_theta_o, self.m_bands, self.m_smooth) * dr.inv_pi)
             pdf = (1.0 - p_highlight) * bands_math.band_pdf(cos_theta_o, self.m_bands, self.m_smooth)
         if has_highlight:
-            h = si.wi + wo
-            length2 = dr.squared_norm(h)
-            valid_h = length2 > 0
-            h = h * dr.rsqrt(dr.select(valid_h, length2, 1.0))
-            lit = valid_h & (h.z >= self.m_cos_highlight)
-            value = value + dr.select(lit, ks * dr.inv_pi, 0.0)
+            h, valid_h = half_vector(si.wi, wo)
+            lit = bands_math.highlight_band(h.z, self.m_cos_highlight)
+            value = value + dr.select(valid_h, ks * (lit * dr.inv_pi), 0.0)
             pdf = pdf + p_highlight * self._highlight_pdf(si.wi, wo, h, valid_h)
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
@@ -214,7 +212,7 @@ class ToonBSDF(mi.BSDF):
         weight = value / dr.select(active, pdf, 1.0)
         if not has_highlight:
             # rho Q / pi over Q / (2 pi int Q) is the constant rho (N-1)/N: return it exactly.
-            weight = rho * (2.0 * bands_math.band_integral(self.m_bands))
+            weight = rho * bands_math.band_albedo_factor(self.m_bands)
         return bs, dr.select(active, weight, 0.0)
 
     def eval(self, ctx, si, wo, active=True):

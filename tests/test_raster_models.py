@@ -31,8 +31,12 @@ def test_other_bsdfs_map_to_diffuse_only():
 
 
 def test_toon_bsdf_bands_are_read():
-    material = material_from_bsdf(mi.load_dict({"type": "toon", "bands": 3, "smooth": 0.05}))
+    material = material_from_bsdf(mi.load_dict({"type": "toon", "bands": 3, "smooth": 0.05,
+                                                 "specular_reflectance": 0.4, "highlight_size": 0.2}))
     assert material.bands == 3 and material.smooth == pytest.approx(0.05)
+    # The plugin's hard highlight band: lit where n.h >= cos(0.2 * 90 degrees).
+    assert material.highlight_cos == pytest.approx(np.cos(np.radians(18.0)))
+    np.testing.assert_allclose(material.ks, 0.4, rtol=1e-6)
 
 
 @pytest.mark.parametrize("model", ["classic", "toon"])

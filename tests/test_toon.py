@@ -75,7 +75,8 @@ def test_highlight_band_is_hard_edged_on_n_dot_h():
     value = bc.evaluate(bsdf, wi, wo)["eval"][:, 0]
     np.testing.assert_allclose(value, [ks / np.pi, 0.0], rtol=1e-6)
     # the same function the rasterizer can use
-    assert list(np.array(toon_math.highlight_band(mi.Float(h[:, 2]), size))) == [1.0, 0.0]
+    cos_threshold = toon_math.highlight_cos_threshold(size)
+    assert list(np.array(toon_math.highlight_band(mi.Float(h[:, 2]), cos_threshold))) == [1.0, 0.0]
 
 
 def test_is_not_reciprocal_as_documented():

@@ -17,7 +17,7 @@ colours are ``Color3f`` (or anything multiplying like one), cosines ``Float``.
 import drjit as dr
 
 from mitsuba_shade.brdf.phong import power_cosine
-from mitsuba_shade.brdf.toon import band_quantize
+from mitsuba_shade.brdf.toon import band_quantize, highlight_band
 
 
 def diffuse_term(cos_ln):
@@ -44,15 +44,21 @@ def direct(cos_ln, cos_nh, kd, ks, shininess, light_intensity):
     return light_intensity * (kd * diffuse_term(cos_ln) + ks * specular_term(cos_ln, cos_nh, shininess))
 
 
-def toon_direct(cos_ln, cos_nh, kd, ks, shininess, light_intensity, bands=4, smooth=0.0,
-                highlight_threshold=0.5):
+def half_peak_cos(shininess):
+    """The n.h at which ``(n.h)^shininess`` falls to half its peak: ``0.5^(1/shininess)``."""
+    return 0.5 ** (1.0 / shininess)
+
+
+def toon_direct(cos_ln, cos_nh, kd, ks, highlight_cos, light_intensity, bands=4, smooth=0.0):
     """The toon variant of :func:`direct`: ``max(l.n, 0)`` replaced by its band.
 
-    The optional hard highlight is ``ks`` wherever the classic specular factor
-    ``max(n.h,0)^s`` reaches ``highlight_threshold`` (and l.n > 0), else 0.
+    The optional hard highlight is ``ks`` wherever ``n.h >= highlight_cos`` and
+    l.n > 0 (:func:`mitsuba_shade.brdf.toon.highlight_band`, as the toon
+    plugin), else 0. For a phong material the rasterizer passes
+    :func:`half_peak_cos` of its shininess.
     """
     quantized = band_quantize(cos_ln, bands, smooth)
-    highlight = dr.select(specular_term(cos_ln, cos_nh, shininess) >= highlight_threshold, 1.0, 0.0)
+    highlight = dr.select(cos_ln > 0, highlight_band(cos_nh, highlight_cos), 0.0)
     return light_intensity * (kd * quantized + ks * highlight)
 
 

@@ -37,8 +37,8 @@ def band_quantize(c, bands: int, smooth: float = 0.0):
 
 
 def band_albedo_factor(bands: int) -> float:
-    """``2 int_0^1 Q(mu) d mu`` for hard bands: ``(bands - 1) / bands``."""
-    return (bands - 1) / bands
+    """Albedo over rho, ``2 int_0^1 Q(mu) d mu = (bands - 1) / bands`` (hard bands or ramps inside [0, 1])."""
+    return 2.0 * band_integral(bands)
 
 
 # --- the toon BSDF: sampling proportional to the bands, highlight band -------
@@ -95,6 +95,10 @@ def highlight_cos_threshold(size: float) -> float:
     return math.cos(size * 0.5 * math.pi)
 
 
-def highlight_band(cos_nh, size: float):
-    """1 where ``n.h >= cos(size * 90 deg)`` (a hard-edged highlight), else 0."""
-    return dr.select(cos_nh >= highlight_cos_threshold(size), 1.0, 0.0)
+def highlight_band(cos_nh, cos_threshold: float):
+    """1 where ``n.h >= cos_threshold`` (a hard-edged highlight), else 0.
+
+    The toon plugin's threshold is :func:`highlight_cos_threshold` of its
+    ``highlight_size``; the rasterizer's toon model uses the same function.
+    """
+    return dr.select(cos_nh >= cos_threshold, 1.0, 0.0)

@@ -11,7 +11,9 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
 * ``phong`` BSDF: kd = ``diffuse_reflectance.value``, ks =
   ``specular_reflectance.value``, shininess = ``exponent.value``.
 * ``toon`` BSDF: kd = ``reflectance.value``, ks = ``specular_reflectance.value``
-  (if exposed), bands and smooth from the plugin (defaults 4 and 0).
+  (if exposed), bands, smooth and the highlight's n.h threshold from the plugin
+  (the same hard band the plugin has). Other materials in the toon model light
+  the highlight where the classic lobe is above half its peak.
 * Any other BSDF: kd = its ``reflectance.value`` or ``diffuse_reflectance.value``
   when it exposes one as a constant, else 0.5 grey; ks = 0 (no highlight);
   shininess 30.
@@ -99,6 +101,8 @@ class Material:
     kd, ks : (3,) float, diffuse and specular coefficients of classic/toon
     shininess : float > 0
     bands : int >= 1, toon bands; smooth : float >= 0, toon band-edge ramp width
+    highlight_cos : float or None, n.h above which the toon highlight is lit
+        (None: where the classic lobe ``(n.h)^shininess`` is above half its peak)
     bsdf : mi.BSDF or None, evaluated by the ``bsdf`` model
     albedo : (64, 3) float32 or None, the BSDF's directional-albedo table for the
         ``bsdf`` model's ambient term, filled on first use (recreate the
@@ -110,6 +114,7 @@ class Material:
     shininess: float = 30.0
     bands: int = 4
     smooth: float = 0.0
+    highlight_cos: float | None = None
     bsdf: object = None
     albedo: np.ndarray | None = None
 
@@ -241,6 +246,7 @@ def material_from_bsdf(bsdf) -> Material:
         material.ks = ks if ks is not None else np.zeros(3)
         material.bands = int(getattr(bsdf, "m_bands", 4))
         material.smooth = float(getattr(bsdf, "m_smooth", 0.0))
+        material.highlight_cos = float(bsdf.m_cos_highlight)
     return material
 
 

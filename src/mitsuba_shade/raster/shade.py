@@ -24,6 +24,7 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade.brdf import classic
+from mitsuba_shade.brdf.phong import half_vector
 from mitsuba_shade.io import InputError
 
 MODELS = ("classic", "toon", "bsdf")
@@ -107,13 +108,16 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
     ks = _color(material.ks)
     for light in lights:
         direction, _ = _light_direction(light, points.position)
-        half, _ = _half(direction, view)
+        half, _ = half_vector(direction, view)
         cos_ln, cos_nh = dr.dot(direction, n), dr.dot(n, half)
         intensity = _color(light.classic_intensity)
         if model == "classic":
             term = classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity)
         else:
-            term = classic.toon_direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity,
+            highlight_cos = material.highlight_cos
+            if highlight_cos is None:
+                highlight_cos = classic.half_peak_cos(material.shininess)
+            term = classic.toon_direct(cos_ln, cos_nh, kd, ks, highlight_cos, intensity,
                                        material.bands, material.smooth)
         result += term
     return result
@@ -152,12 +156,6 @@ def _lookup_albedo(table: np.ndarray, cos_theta):
         a, b = dr.gather(mi.Float, column, i0), dr.gather(mi.Float, column, i0 + 1)
         channels.append(dr.select(cos_theta > 0, dr.lerp(a, b, t), 0.0))
     return mi.Color3f(*channels)
-
-
-def _half(a, b):
-    h = a + b
-    length2 = dr.squared_norm(h)
-    return h * dr.rsqrt(dr.select(length2 > 0, length2, 1.0)), length2 > 0
 
 
 def shade(points: ShadingPoints, materials, lights, ambient, eye, model: str):
