@@ -80,6 +80,40 @@ def test_matches_roughconductor(params):
         assert r[key] <= MATCH_TOL, (key, r[key])
 
 
+@pytest.mark.parametrize("variant", ["llvm_ad_spectral", "llvm_ad_mono"])
+def test_presets_match_roughconductor_in_other_variants(variant):
+    # The tabulated IORs become an irregular spectrum (spectral) or a luminance
+    # (mono) there, built without a nested mi.load_dict.
+    mi.set_variant(variant)
+    try:
+        for material in ("Cu", "Au"):
+            params = {"material": material, "alpha": 0.2}
+            r = bc.compare_to_reference(load(**params), load("roughconductor", **params), n=20_000, seed=5,
+                                        floor=NOISE_FLOOR)
+            assert r["n_nonzero"] > 1000
+            for key in ("eval", "pdf", "sample_weight"):
+                assert r[key] <= MATCH_TOL, (material, key, r[key])
+    finally:
+        mi.set_variant("llvm_ad_rgb")
+
+
+# A parallel mi.load_file runs plugin constructors on worker threads; a nested
+# mi.load_dict in our constructor used to corrupt the load about once in 100.
+PARALLEL_LOADS = 300  # ~0.5 s; the old code failed within it almost always
+
+
+def test_parallel_scene_loading_with_presets_is_safe(tmp_path):
+    shapes = "".join(f'''<shape type="sphere"><transform name="to_world"><translate x="{i}"/></transform>
+        <bsdf type="{kind}"><string name="material" value="{m}"/><float name="alpha" value="0.2"/></bsdf></shape>'''
+                     for i, (kind, m) in enumerate([("cooktorrance", "Cu"), ("roughconductor", "Cu"),
+                                                    ("cooktorrance", "Au"), ("roughconductor", "Au")]))
+    scene_file = tmp_path / "presets.xml"
+    scene_file.write_text(f'<scene version="3.0.0">{shapes}</scene>')
+    for _ in range(PARALLEL_LOADS):
+        scene = mi.load_file(str(scene_file), parallel=True)
+        assert len(scene.shapes()) == 4
+
+
 def test_defaults_are_roughconductor_defaults():
     params = mi.traverse(load())
     assert set(params.keys()) == {"alpha.value", "eta.value", "k.value"}

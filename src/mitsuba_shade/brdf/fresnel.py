@@ -20,6 +20,7 @@ from pathlib import Path
 
 import drjit as dr
 import mitsuba as mi
+import numpy as np
 
 FRESNEL = ("conductor", "dielectric", "schlick")
 
@@ -82,13 +83,27 @@ def conductor_materials() -> list[str]:
 
 
 def _ior_texture(path: Path):
+    """The tabulated spectrum at ``path`` as a texture of the active variant.
+
+    Built through ``mi.Properties`` and the plugin manager, never
+    ``mi.load_dict``: this runs inside a plugin constructor, possibly on one of
+    ``mi.load_file``'s worker threads, and a nested ``load_dict`` there
+    corrupts the parallel load (seen: ``std::bad_alloc`` and crashes in a
+    neighbouring ``roughconductor`` about 1 load in 100).
+    """
     wavelengths, values = mi.spectrum_from_file(str(path))
     if mi.is_spectral:
-        return mi.load_dict({"type": "irregular", "wavelengths": wavelengths, "values": values})
+        props = mi.Properties("irregular")
+        props["wavelengths"] = ", ".join(repr(float(w)) for w in wavelengths)
+        props["values"] = ", ".join(repr(float(v)) for v in values)
+        return mi.PluginManager.instance().create_object(props)
     color = mi.spectrum_list_to_srgb(wavelengths, values, bounded=False, d65=False)
+    props = mi.Properties()
     if mi.is_monochromatic:
-        return mi.load_dict({"type": "uniform", "value": float(mi.luminance(color))})
-    return mi.load_dict({"type": "srgb", "color": color, "unbounded": True})
+        props["value"] = float(np.asarray(mi.luminance(color)).ravel()[0])  # a width-1 array in JIT variants
+    else:
+        props["value"] = mi.ScalarColor3f(color)
+    return props.get_unbounded_texture("value")
 
 
 def conductor_ior(material: str):
