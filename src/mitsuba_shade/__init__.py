@@ -5,10 +5,11 @@
 / ``mi.load_string`` in whatever variant is active, now or later.
 """
 
-from ._llvm import configure_llvm_path
+from ._llvm import configure_llvm_path, import_drjit
 
 # Must run before drjit is imported anywhere: Dr.Jit loads libLLVM at import.
 configure_llvm_path()
+import_drjit()
 
 import mitsuba as mi  # noqa: E402
 

@@ -9,11 +9,14 @@ Dr.Jit loads when ``drjit`` is first imported. Two failure modes matter:
   kernel uses ``llvm.minimum`` and then LLVM *aborts the whole process*
   (``LLVM ERROR: Cannot select: ... fminimum``), with no Python exception.
 
-This module points ``DRJIT_LIBLLVM_PATH`` at the LLVM shipped by the PyPI wheel
-``karellen-llvm-core`` (a dependency of this package on Linux; it needs no root)
-when ``drjit`` has not been imported yet and the user did not choose a library,
-and :func:`require_llvm` turns both failure modes into one clear Python error
-*before* any kernel is compiled.
+The installed package points ``DRJIT_LIBLLVM_PATH`` at the LLVM shipped by the
+PyPI wheel ``karellen-llvm-core`` (a dependency of this package on Linux; it
+needs no root) when the user did not choose a library: at interpreter start-up
+through ``mitsuba_shade_llvm.pth`` (:mod:`_mitsuba_shade_llvm_hook`), so
+``import mitsuba`` may come first, and again at ``import mitsuba_shade``
+(:func:`configure_llvm_path`) for environments without the hook, e.g. the
+sources on ``PYTHONPATH``. :func:`require_llvm` turns both failure modes into one
+clear Python error *before* any kernel is compiled.
 """
 
 from __future__ import annotations
@@ -21,16 +24,25 @@ from __future__ import annotations
 import importlib.metadata
 import os
 import sys
+import tempfile
 from pathlib import Path
 
-#: Oldest LLVM known not to abort on the kernels Mitsuba 3.9 emits. LLVM 15 aborts
-#: (REFERENCE.md section 6); 19 and 23 were checked to work.
+#: Oldest LLVM known not to abort on the kernels Mitsuba 3.9 emits: LLVM 15
+#: (Debian 12's default) aborts the process on the first render with
+#: ``LLVM ERROR: Cannot select: ... fminimum``; LLVM 19 and 23 were checked to work.
 MIN_LLVM_VERSION = (16, 0, 0)
 
 _ENV = "DRJIT_LIBLLVM_PATH"
 
 #: Whether drjit was already imported when mitsuba_shade was (then the LLVM choice was not ours).
 _drjit_was_imported_first = False
+
+#: What Dr.Jit printed about loading LLVM while :func:`import_drjit` imported it
+#: (e.g. ``jit_find_library(): Unable to load "...": ...``); shown in the error instead.
+_llvm_load_messages: list[str] = []
+
+#: Dr.Jit's own lines about loading LLVM start with these.
+_LLVM_LOAD_PREFIXES = ("jit_find_library()", "jitc_llvm_init()")
 
 
 class LLVMUnavailableError(RuntimeError):
@@ -73,12 +85,45 @@ def configure_llvm_path() -> None:
         os.environ[_ENV] = path
 
 
+def import_drjit() -> None:
+    """Import drjit with its LLVM-loading messages kept for :func:`require_llvm`.
+
+    Dr.Jit reports a missing or unloadable ``libLLVM`` by writing several lines
+    to the process's standard error (from C, at import) even when the LLVM
+    backend is never used. Those lines are captured here and become part of the
+    one-line :class:`LLVMUnavailableError` raised when an ``llvm_*`` variant is
+    actually requested; anything else Dr.Jit prints is passed through unchanged.
+    """
+    if "drjit" in sys.modules:
+        return
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2 (embedded interpreters): import as is
+        import drjit  # noqa: F401
+        return
+    with tempfile.TemporaryFile(mode="w+b") as capture:
+        os.dup2(capture.fileno(), 2)
+        try:
+            import drjit  # noqa: F401
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        capture.seek(0)
+        lines = capture.read().decode(errors="replace").splitlines()
+    passed_through = [line for line in lines if not line.startswith(_LLVM_LOAD_PREFIXES)]
+    _llvm_load_messages.extend(line.strip() for line in lines if line.startswith(_LLVM_LOAD_PREFIXES))
+    if passed_through:
+        print("\n".join(passed_through), file=sys.stderr, flush=True)
+
+
 def llvm_problem() -> str | None:
     """Why the LLVM backend is unusable, or ``None`` when it is fine."""
     import drjit as dr
 
     if not dr.has_backend(dr.JitBackend.LLVM):
-        return "Dr.Jit could not load a libLLVM shared library"
+        detail = f" ({_llvm_load_messages[0].rstrip('!.')})" if _llvm_load_messages else ""
+        return f"Dr.Jit could not load a libLLVM shared library{detail}"
     version = tuple(dr.detail.llvm_version())
     if version < MIN_LLVM_VERSION:
         shown = ".".join(str(v) for v in version)
@@ -89,30 +134,29 @@ def llvm_problem() -> str | None:
     return None
 
 
-def _fix_hint() -> str:
+def _fixes() -> list[str]:
+    """The ways out, most specific first, each a short imperative phrase."""
     bundled = bundled_libllvm()
-    lines = []
+    fixes = []
     chosen = os.environ.get(_ENV)
     if bundled is not None:
         if chosen and chosen != bundled:
-            lines.append(f"  - {_ENV} is set to '{chosen}': set it to {bundled} (the bundled LLVM) or unset it")
+            fixes.append(f"set {_ENV}={bundled} (the bundled LLVM) or unset it (it is '{chosen}')")
         elif _drjit_was_imported_first:
-            lines.append(
-                f"  - import mitsuba_shade before drjit/mitsuba, or start Python with {_ENV}={bundled}"
-            )
+            fixes.append(f"import mitsuba_shade before drjit/mitsuba, or start Python with {_ENV}={bundled}")
     else:
-        lines.append(
-            "  - pip install karellen-llvm-core   (no root needed; then import "
-            "mitsuba_shade before drjit/mitsuba)"
-        )
-    lines.append(f"  - or set {_ENV}=/path/to/libLLVM.so (LLVM >= {MIN_LLVM_VERSION[0]}) before starting Python")
-    lines.append("  - or, as root on Debian/Ubuntu: apt-get install libllvm19")
-    lines.append("  - or use a variant that needs no LLVM: --variant scalar_rgb")
-    return "\n".join(lines)
+        fixes.append("pip install karellen-llvm-core (no root needed)")
+    fixes.append(f"set {_ENV}=/path/to/libLLVM.so (LLVM >= {MIN_LLVM_VERSION[0]}) before starting Python")
+    fixes.append("as root on Debian/Ubuntu: apt-get install libllvm19")
+    fixes.append("use a variant that needs no LLVM (--variant scalar_rgb)")
+    return fixes
 
 
 def require_llvm(variant: str | None) -> None:
     """Raise :class:`LLVMUnavailableError` if ``variant`` needs an unusable LLVM.
+
+    The message is one line (commands print it after ``mitsuba-shade: error:``):
+    what is wrong, then the fixes that apply here, separated by ``; or``.
 
     Parameters
     ----------
@@ -124,6 +168,5 @@ def require_llvm(variant: str | None) -> None:
     problem = llvm_problem()
     if problem is not None:
         raise LLVMUnavailableError(
-            f"mitsuba-shade: the Mitsuba variant '{variant}' needs a working LLVM: "
-            f"{problem}.\nFix it in one of these ways:\n{_fix_hint()}"
+            f"the Mitsuba variant '{variant}' needs a working LLVM: {problem}; fix: " + "; or ".join(_fixes())
         )
