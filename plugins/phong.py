@@ -8,17 +8,19 @@ Phong (:monosp:`phong`)
 
  * - diffuse_reflectance
    - |spectrum| or |texture|
-   - Albedo of the Lambertian base, rho_d. (Default: 0.5)
+   - Albedo of the Lambertian base, rho_d, finite and >= 0. (Default: 0.5)
    - |exposed|, |differentiable|
 
  * - specular_reflectance
    - |spectrum| or |texture|
-   - Albedo of the specular lobe at normal incidence, rho_s. (Default: 0.2)
+   - Albedo of the specular lobe at normal incidence, rho_s, finite and >= 0. (Default: 0.2)
    - |exposed|, |differentiable|
 
  * - exponent
    - |float| or |texture|
-   - Phong exponent n > 0: larger is sharper. (Default: 30)
+   - Phong exponent n in (0, 1e6]: larger is sharper. A texture whose range
+     cannot be checked at load is clamped to [1e-4, 1e6] at evaluation.
+     (Default: 30)
    - |exposed|, |differentiable|
 
  * - lobe
@@ -74,22 +76,40 @@ Components: 0 = diffuse reflection, 1 = glossy reflection; front side only
         'exponent': 60.0,
 """
 
+import math
+from typing import NamedTuple
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade import _params
+from mitsuba_shade import _params, _plugin
 from mitsuba_shade.brdf import lambert
 from mitsuba_shade.brdf import phong as lobes
 
 PLUGIN = "phong"
 
 
-class PhongBSDF(mi.BSDF):
+class PhongSetup(NamedTuple):
+    """What ``eval``, ``pdf`` and ``sample`` need at one set of shading points."""
+
+    has_diffuse: bool  # the context enables component 0 (a Python bool: chosen at trace time)
+    has_specular: bool  # the context enables component 1
+    kd: object  # Spectrum, rho_d
+    ks: object  # Spectrum, rho_s
+    n: object  # Float, exponent (clamped to the valid range)
+    p_specular: object  # Float, probability of sampling the specular lobe
+
+    @property
+    def enabled(self) -> bool:
+        return self.has_diffuse or self.has_specular
+
+
+class PhongBSDF(_plugin.plugin_base()):
+    plugin_name = PLUGIN
+
     def __init__(self, props):
-        mi.BSDF.__init__(self, props)
-        if mi.is_polarized:
-            raise _params.ParameterError(f"{PLUGIN}: polarized variants are not supported (variant {mi.variant()})")
+        super().__init__(props)
         self.m_lobe = _params.get_choice(props, PLUGIN, "lobe", "blinn", lobes.LOBES)
         self._lobe_eval_pdf, self._lobe_sample = lobes.lobe_functions(self.m_lobe)
         self.m_diffuse_reflectance = props.get_texture("diffuse_reflectance", 0.5)
@@ -106,14 +126,16 @@ class PhongBSDF(mi.BSDF):
         kd, ks = self.m_diffuse_reflectance, self.m_specular_reflectance
         _params.check_nonnegative(PLUGIN, "diffuse_reflectance", kd)
         _params.check_nonnegative(PLUGIN, "specular_reflectance", ks)
-        _params.check_positive(PLUGIN, "exponent", self.m_exponent)
+        _params.check_range(PLUGIN, "exponent", self.m_exponent, 0.0, lobes.EXPONENT_MAX, low_inclusive=False)
         kd_values, ks_values = _params.uniform_values(kd), _params.uniform_values(ks)
         if kd_values is not None and ks_values is not None:
             total = float(np.max(kd_values + ks_values))
         else:
-            total = _params.texture_max(kd) + _params.texture_max(ks)
+            kd_max, ks_max = _params.texture_max(kd), _params.texture_max(ks)
+            # Unknown for textures without max(): the user's responsibility (class docstring).
+            total = kd_max + ks_max if kd_max is not None and ks_max is not None else None
         # A small slack absorbs float rounding of values such as 0.7 + 0.3.
-        if total > 1 + 1e-6:
+        if total is not None and not (math.isfinite(total) and total <= 1 + 1e-6):
             _params.fail(
                 PLUGIN,
                 "specular_reflectance",
@@ -129,56 +151,67 @@ class PhongBSDF(mi.BSDF):
     def parameters_changed(self, keys):
         self._validate()
 
+    # --- public accessors ----------------------------------------------------
+
+    @property
+    def lobe(self) -> str:
+        """``'blinn'`` or ``'mirror'``."""
+        return self.m_lobe
+
+    def classic_coefficients(self):
+        """``(kd, ks, shininess)`` of the classic shading formula, as numbers.
+
+        kd and ks are RGB triples (NumPy) and shininess the exponent, each the
+        uniform value of its parameter, or for a texture its mean where the
+        texture provides one (as a grey), else ``None``.
+        """
+        return (_plugin.representative_color(self.m_diffuse_reflectance),
+                _plugin.representative_color(self.m_specular_reflectance),
+                _params.texture_mean(self.m_exponent))
+
     # --- shared pieces -------------------------------------------------------
 
-    def _lobe_setup(self, ctx, si, active):
+    def _setup(self, ctx, si, active):
         """Reflectances, exponent and specular-lobe probability at ``si``."""
         has_diffuse = ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0)
         has_specular = ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 1)
         kd = self.m_diffuse_reflectance.eval(si, active)
         ks = self.m_specular_reflectance.eval(si, active)
-        n = self.m_exponent.eval_1(si, active)
+        n = lobes.clamp_exponent(self.m_exponent.eval_1(si, active))
         if has_diffuse and has_specular:
             mean_d, mean_s = dr.mean(kd, axis=0), dr.mean(ks, axis=0)
             total = mean_d + mean_s
             p_specular = dr.select(total > 0, mean_s / dr.select(total > 0, total, 1.0), 0.0)
         else:
             p_specular = mi.Float(1.0 if has_specular else 0.0)
-        return has_diffuse, has_specular, kd, ks, n, p_specular
+        return PhongSetup(has_diffuse, has_specular, kd, ks, n, p_specular)
 
-    def _eval_pdf(self, si, wo, setup, active):
+    def _eval_pdf(self, ctx, si, wo, setup, active, want_pdf=True):
         """``(f cos, pdf)`` of the enabled lobes, masked to the upper hemisphere."""
-        has_diffuse, has_specular, kd, ks, n, p_specular = setup
         cos_theta_i = mi.Frame3f.cos_theta(si.wi)
         cos_theta_o = mi.Frame3f.cos_theta(wo)
         active = active & (cos_theta_i > 0) & (cos_theta_o > 0)
 
         value = dr.zeros(mi.Color3f if not mi.is_spectral else mi.Spectrum)
         pdf = mi.Float(0.0)
-        if has_diffuse:
-            value = lambert.eval(kd, wo)
-            pdf = (1 - p_specular) * lambert.pdf(wo)
-        if has_specular:
-            lobe_value, lobe_pdf = self._lobe_eval_pdf(si.wi, wo, n)
-            value = value + ks * (lobe_value * cos_theta_o)
-            pdf = pdf + p_specular * lobe_pdf
+        if setup.has_diffuse:
+            value = lambert.eval(setup.kd, wo)
+            pdf = (1 - setup.p_specular) * lambert.pdf(wo)
+        if setup.has_specular:
+            lobe_value, lobe_pdf = self._lobe_eval_pdf(si.wi, wo, setup.n)
+            value = value + setup.ks * (lobe_value * cos_theta_o)
+            pdf = pdf + setup.p_specular * lobe_pdf
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
-    # --- BSDF interface ------------------------------------------------------
-
-    def sample(self, ctx, si, sample1, sample2, active=True):
+    def _sample(self, ctx, si, sample1, sample2, setup, active):
         cos_theta_i = mi.Frame3f.cos_theta(si.wi)
         active = active & (cos_theta_i > 0)
         bs = dr.zeros(mi.BSDFSample3f)
-        setup = self._lobe_setup(ctx, si, active)
-        has_diffuse, has_specular, kd, _, n, p_specular = setup
-        if not (has_diffuse or has_specular):
-            return bs, dr.zeros(mi.Spectrum)
 
-        choose_specular = sample1 < p_specular
+        choose_specular = sample1 < setup.p_specular
         wo_diffuse, _ = lambert.sample(sample2)
-        wo = dr.select(choose_specular, self._lobe_sample(si.wi, sample2, n), wo_diffuse)
-        value, pdf = self._eval_pdf(si, wo, setup, active)
+        wo = dr.select(choose_specular, self._lobe_sample(si.wi, sample2, setup.n), wo_diffuse)
+        value, pdf = self._eval_pdf(ctx, si, wo, setup, active)
 
         bs.wo = wo
         bs.pdf = pdf
@@ -193,28 +226,10 @@ class PhongBSDF(mi.BSDF):
         weight = value / dr.select(active, pdf, 1.0)
         # Where only the diffuse lobe can be chosen, f cos / pdf is rho_d
         # analytically; return it exactly, as the built-in `diffuse` does.
-        weight = dr.select(p_specular == 0, kd, weight)
+        weight = dr.select(setup.p_specular == 0, setup.kd, weight)
         return bs, dr.select(active, weight, 0.0)
 
-    def eval(self, ctx, si, wo, active=True):
-        setup = self._lobe_setup(ctx, si, active)
-        if not (setup[0] or setup[1]):
-            return dr.zeros(mi.Spectrum)
-        return self._eval_pdf(si, wo, setup, active)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        setup = self._lobe_setup(ctx, si, active)
-        if not (setup[0] or setup[1]):
-            return mi.Float(0.0)
-        return self._eval_pdf(si, wo, setup, active)[1]
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        setup = self._lobe_setup(ctx, si, active)
-        if not (setup[0] or setup[1]):
-            return dr.zeros(mi.Spectrum), mi.Float(0.0)
-        return self._eval_pdf(si, wo, setup, active)
-
-    def eval_diffuse_reflectance(self, si, active=True):
+    def _diffuse_reflectance(self, si, active):
         return self.m_diffuse_reflectance.eval(si, active)
 
     def to_string(self):

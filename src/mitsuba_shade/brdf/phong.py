@@ -34,6 +34,22 @@ import mitsuba as mi
 
 LOBES = ("blinn", "mirror")  # keys of LOBE_FUNCTIONS, in documentation order
 
+#: Valid exponents, for the clamp of :func:`clamp_exponent`. Above 1e6 the lobe
+#: is a mirror for float32 anyway, and (n+2)(n+4) overflows float32 near 1e19
+#: (an inf/inf NaN in the normalisation); below 1e-4 nothing changes visibly.
+EXPONENT_MIN = 1e-4
+EXPONENT_MAX = 1e6
+
+
+def clamp_exponent(n):
+    """The exponent clamped to [EXPONENT_MIN, EXPONENT_MAX].
+
+    A no-op for every value the plugin accepts at load; it matters for
+    textures whose range cannot be checked then (a negative texel would give a
+    negative or NaN pdf, a huge one an inf/inf normalisation).
+    """
+    return dr.clip(n, EXPONENT_MIN, EXPONENT_MAX)
+
 
 def blinn_normalization(n):
     """Exact normal-incidence normalisation of ``(n.h)^n``, see module docstring."""

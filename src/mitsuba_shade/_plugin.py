@@ -1,0 +1,133 @@
+"""What every BSDF plugin of mitsuba-shade shares: the plugin contract.
+
+A Python BSDF class must derive from the ``mi.BSDF`` of the variant it runs
+in, and the plugin modules are executed once per variant for that reason
+(:mod:`mitsuba_shade._registry`). A base class written at module level here
+would bind only the variant active at the first import, so the base is made
+by :func:`plugin_base`, once per variant, and the plugins write::
+
+    class PhongBSDF(_plugin.plugin_base()):
+        plugin_name = "phong"
+        def _setup(self, ctx, si, active): ...        # -> a NamedTuple with .enabled
+        def _eval_pdf(self, ctx, si, wo, setup, active, want_pdf=True): ...  # -> (f cos, pdf)
+        def _sample(self, ctx, si, sample1, sample2, setup, active): ...    # -> (BSDFSample3f, weight)
+
+(nanobind types take one base only, so a mixin combined with ``mi.BSDF``
+cannot be used.) Every ``mi.`` name in the base is looked up at call time.
+
+The base provides:
+
+* the refusal of polarized variants, naming the plugin (``__init__``);
+* ``eval``, ``pdf``, ``eval_pdf`` and ``sample``: coerce the arguments, call
+  ``_setup`` once, return zeros when no lobe is enabled by the context,
+  otherwise delegate. The coercion accepts what Mitsuba's built-in BSDFs
+  accept from Python: plain lists or tuples for directions and samples, a
+  Python float for ``sample1`` and a Python bool for ``active``. It runs in
+  Python at trace time only (JIT variants), so it adds nothing per sample;
+* ``plugin_name``: the XML ``type`` of the plugin, public (the rasterizer
+  reads it to know which coefficients a BSDF has).
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+from mitsuba_shade import _params
+
+_BASES: dict[str, type] = {}
+
+
+def _vector(v):
+    return v if isinstance(v, mi.Vector3f) else mi.Vector3f(v)
+
+
+def _float(v):
+    return v if isinstance(v, mi.Float) else mi.Float(v)
+
+
+def _point2(v):
+    return v if isinstance(v, mi.Point2f) else mi.Point2f(v)
+
+
+def _mask(v):
+    return v if isinstance(v, mi.Bool) else mi.Bool(v)
+
+
+def _make_base() -> type:
+    class PluginBSDF(mi.BSDF):
+        """Base of the mitsuba-shade BSDF plugins in one variant (see :mod:`mitsuba_shade._plugin`)."""
+
+        #: The plugin's XML ``type`` (set by each plugin).
+        plugin_name = "plugin"
+
+        def __init__(self, props):
+            mi.BSDF.__init__(self, props)
+            if mi.is_polarized:
+                raise _params.ParameterError(
+                    f"{self.plugin_name}: polarized variants are not supported (variant {mi.variant()}); "
+                    "use an rgb, spectral or mono variant")
+
+        # --- the dispatch every plugin shares ---------------------------------
+
+        def sample(self, ctx, si, sample1, sample2, active=True):
+            sample1, sample2, active = _float(sample1), _point2(sample2), _mask(active)
+            setup = self._setup(ctx, si, active)
+            if not setup.enabled:
+                return dr.zeros(mi.BSDFSample3f), dr.zeros(mi.Spectrum)
+            return self._sample(ctx, si, sample1, sample2, setup, active)
+
+        def eval(self, ctx, si, wo, active=True):
+            wo, active = _vector(wo), _mask(active)
+            setup = self._setup(ctx, si, active)
+            if not setup.enabled:
+                return dr.zeros(mi.Spectrum)
+            return self._eval_pdf(ctx, si, wo, setup, active, want_pdf=False)[0]
+
+        def pdf(self, ctx, si, wo, active=True):
+            wo, active = _vector(wo), _mask(active)
+            setup = self._setup(ctx, si, active)
+            if not setup.enabled:
+                return mi.Float(0.0)
+            return self._eval_pdf(ctx, si, wo, setup, active)[1]
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            wo, active = _vector(wo), _mask(active)
+            setup = self._setup(ctx, si, active)
+            if not setup.enabled:
+                return dr.zeros(mi.Spectrum), mi.Float(0.0)
+            return self._eval_pdf(ctx, si, wo, setup, active)
+
+        def eval_diffuse_reflectance(self, si, active=True):
+            return self._diffuse_reflectance(si, _mask(active))
+
+    return PluginBSDF
+
+
+def plugin_base() -> type:
+    """The plugins' base class for the active variant (made on first use in each variant)."""
+    variant = mi.variant()
+    if variant is None:
+        raise RuntimeError("mitsuba-shade: set a Mitsuba variant before loading the plugins")
+    base = _BASES.get(variant)
+    if base is None:
+        base = _BASES[variant] = _make_base()
+    return base
+
+
+def representative_color(texture):
+    """One RGB triple (NumPy, float64) standing for ``texture``, or ``None``.
+
+    A uniform texture gives its value (a single channel broadcast to three);
+    a spatially varying one its ``mean()`` as a grey where the texture
+    provides one (``bitmap``, ``checkerboard``); otherwise ``None``. Used by
+    the plugins' ``classic_coefficients()``: the rasterizer's classic and toon
+    models have one colour per mesh.
+    """
+    import numpy as np
+
+    values = _params.uniform_values(texture)
+    if values is not None:
+        return np.broadcast_to(values, (3,)).astype(np.float64).copy() if values.size in (1, 3) else None
+    mean = _params.texture_mean(texture)
+    return None if mean is None or not np.isfinite(mean) else np.full(3, mean)
