@@ -8,12 +8,16 @@ Toon (:monosp:`toon`)
 
  * - reflectance
    - |spectrum| or |texture|
-   - Albedo rho of the banded diffuse lobe, in [0, 1]. (Default: 0.5)
+   - Albedo rho of the banded diffuse lobe, in [0, 1] (checked at load for
+     uniform values and for textures that provide a ``max()``, such as
+     ``bitmap``; for others the user's responsibility). (Default: 0.5)
    - |exposed|, |differentiable|
 
  * - bands
    - |int|
-   - Number of bands N >= 1 of the cosine; edges at k/N. (Default: 4)
+   - Number of bands N, an integer in [1, 4096], of the cosine; edges at k/N.
+     The band is computed arithmetically: the cost does not grow with N.
+     (Default: 4)
 
  * - smooth
    - |float|
@@ -22,7 +26,7 @@ Toon (:monosp:`toon`)
 
  * - specular_reflectance
    - |spectrum| or |texture|
-   - Value k_s of the optional hard-edged highlight band. (Default: 0, no highlight)
+   - Value k_s >= 0 of the optional hard-edged highlight band. (Default: 0, no highlight)
    - |exposed|, |differentiable|
 
  * - highlight_size
@@ -39,7 +43,7 @@ is replaced by the lower end of its band, Q (``brdf.toon.band_quantize``),
         + \frac{k_s}{\pi}\,[\,n\cdot h \ge \cos(\mathrm{size}\cdot 90^\circ)\,],
 
 so for N = 4: cos in [0.75, 1] -> 0.75, [0.5, 0.75) -> 0.5, [0.25, 0.5) -> 0.25,
-[0, 0.25) -> 0 (the seed's table). The banded lobe's albedo is
+[0, 0.25) -> 0. The banded lobe's albedo is
 :math:`2\rho\int_0^1 Q = \rho (N-1)/N` at every incident angle: **0.75 rho**
 for the default four bands (ramps of ``smooth`` <= 1/N are symmetric about the
 edges and keep it). The model is **non-physical**: it is **not reciprocal**
@@ -51,7 +55,8 @@ not for physically based comparisons.
 *Sampling*: the banded lobe is sampled exactly proportionally to Q (a band
 step chosen by its integral, cos theta within the step, uniform azimuth), so
 its weight is the constant rho (N-1)/N. The highlight draws h uniformly in
-its cone about the normal and reflects wi, pdf 1/(2 pi (1 - cos theta_h) 4 wo.h).
+its cone about the normal (``mi.warp.square_to_uniform_cone``) and reflects
+wi, pdf 1/(2 pi (1 - cos theta_h) 4 wo.h).
 With both lobes, ``sample1`` chooses the highlight with probability
 :math:`p_h = 8 \bar k_s (1 - \cos\theta_h) / (8 \bar k_s (1 - \cos\theta_h) + \bar\rho (N-1)/N)`
 (its approximate albedo against the band albedo) and the pdf and weight are
@@ -59,6 +64,7 @@ those of the mixture.
 
 Components: 0 = diffuse reflection (the bands), 1 = glossy reflection (the
 highlight, only when ``specular_reflectance`` is not 0); front side only.
+Polarized variants are not supported.
 
 .. tabs::
     .. code-tab:: xml
@@ -78,40 +84,54 @@ highlight, only when ``specular_reflectance`` is not 0); front side only.
         'bands': 3,
 """
 
+from typing import NamedTuple
+
 import drjit as dr
 import mitsuba as mi
 
-from mitsuba_shade import _params
+from mitsuba_shade import _params, _plugin
+from mitsuba_shade.brdf import safe_divide
 from mitsuba_shade.brdf import toon as bands_math
 from mitsuba_shade.brdf.phong import half_vector
 
 PLUGIN = "toon"
 
 
-class ToonBSDF(mi.BSDF):
+class ToonSetup(NamedTuple):
+    """What ``eval``, ``pdf`` and ``sample`` need at one set of shading points."""
+
+    has_bands: bool  # the banded lobe is there (bands > 1) and enabled (a Python bool)
+    has_highlight: bool  # the highlight is there and enabled
+    rho: object  # Spectrum, band albedo
+    ks: object  # Spectrum or None, highlight value
+    p_highlight: object  # Float, probability of sampling the highlight
+
+    @property
+    def enabled(self) -> bool:
+        return self.has_bands or self.has_highlight
+
+
+class ToonBSDF(_plugin.plugin_base()):
+    plugin_name = PLUGIN
+
     def __init__(self, props):
-        mi.BSDF.__init__(self, props)
-        if mi.is_polarized:
-            raise _params.ParameterError(f"{PLUGIN}: polarized variants are not supported (variant {mi.variant()})")
-        bands = props.get("bands", 4)
-        if isinstance(bands, bool) or not isinstance(bands, (int, float)) or int(bands) != bands or bands < 1:
-            _params.fail(PLUGIN, "bands", f"is {bands!r}; allowed: an integer >= 1")
-        self.m_bands = int(bands)
+        super().__init__(props)
+        self.m_bands = _params.get_int(props, PLUGIN, "bands", 4, 1, bands_math.MAX_BANDS)
+        max_smooth = bands_math.max_smooth(self.m_bands)
         smooth = props.get("smooth", 0.0)
-        if not isinstance(smooth, (int, float)) or not (0 <= smooth <= bands_math.max_smooth(self.m_bands)):
+        if not (_params._is_number(smooth) and 0 <= smooth <= max_smooth):
             _params.fail(PLUGIN, "smooth", f"is {smooth!r}; allowed: 0 <= smooth <= 1/bands "
-                         f"= {bands_math.max_smooth(self.m_bands):.4g} (ramps must stay inside [0, 1])")
+                         f"= {max_smooth:.4g} (ramps must stay inside [0, 1])")
         self.m_smooth = float(smooth)
-        size = props.get("highlight_size", 0.1)
-        if not isinstance(size, (int, float)) or not (0 < size <= 1):
-            _params.fail(PLUGIN, "highlight_size", f"is {size!r}; allowed: 0 < highlight_size <= 1 (1 = 90 degrees)")
-        self.m_highlight_size = float(size)
+        self.m_highlight_size = _params.get_float(props, PLUGIN, "highlight_size", 0.1, 0.0, 1.0,
+                                                  low_inclusive=False)
         self.m_cos_highlight = bands_math.highlight_cos_threshold(self.m_highlight_size)
         self.m_reflectance = props.get_texture("reflectance", 0.5)
         self.m_specular_reflectance = props.get_texture("specular_reflectance", 0.0)
         self._validate()
-        self.m_has_highlight = "specular_reflectance" in props and \
-            _params.texture_max(self.m_specular_reflectance) > 0
+        ks_max = _params.texture_max(self.m_specular_reflectance)
+        # A texture of unknown range may be non-zero somewhere: keep the highlight.
+        self.m_has_highlight = "specular_reflectance" in props and (ks_max is None or ks_max > 0)
 
         diffuse = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
         self.m_components = [diffuse]
@@ -122,10 +142,7 @@ class ToonBSDF(mi.BSDF):
             self.m_flags = self.m_flags | glossy
 
     def _validate(self):
-        _params.check_nonnegative(PLUGIN, "reflectance", self.m_reflectance)
-        top = _params.texture_max(self.m_reflectance)
-        if top > 1 + 1e-6:
-            _params.fail(PLUGIN, "reflectance", f"reaches {top:.4g}; allowed: values in [0, 1]")
+        _params.check_range(PLUGIN, "reflectance", self.m_reflectance, 0.0, 1.0)
         _params.check_nonnegative(PLUGIN, "specular_reflectance", self.m_specular_reflectance)
 
     def traverse(self, callback):
@@ -135,6 +152,40 @@ class ToonBSDF(mi.BSDF):
 
     def parameters_changed(self, keys):
         self._validate()
+
+    # --- public accessors ----------------------------------------------------
+
+    @property
+    def bands(self) -> int:
+        """Number of bands N."""
+        return self.m_bands
+
+    @property
+    def smooth(self) -> float:
+        """Width of the ramp at each band edge (0: hard edges)."""
+        return self.m_smooth
+
+    @property
+    def highlight_size(self) -> float:
+        """The highlight's size on n.h, in (0, 1] (1 = 90 degrees)."""
+        return self.m_highlight_size
+
+    @property
+    def highlight_cos(self) -> float:
+        """The n.h at and above which the highlight band is lit: cos(highlight_size * 90 deg)."""
+        return self.m_cos_highlight
+
+    def classic_coefficients(self):
+        """``(kd, ks, None)``: the band colour and the highlight colour (RGB, NumPy).
+
+        Each is the uniform value of its parameter, or for a texture its mean
+        where the texture provides one (as a grey), else ``None``; ks is zero
+        without a highlight. Toon has no exponent (the third entry).
+        """
+        import numpy as np
+
+        ks = _plugin.representative_color(self.m_specular_reflectance) if self.m_has_highlight else np.zeros(3)
+        return _plugin.representative_color(self.m_reflectance), ks, None
 
     # --- shared pieces -------------------------------------------------------
 
@@ -150,48 +201,40 @@ class ToonBSDF(mi.BSDF):
             p_highlight = dr.select(total > 0, w_h / dr.select(total > 0, total, 1.0), 0.5)
         else:
             p_highlight = mi.Float(1.0 if has_highlight else 0.0)
-        return has_bands, has_highlight, rho, ks, p_highlight
+        return ToonSetup(has_bands, has_highlight, rho, ks, p_highlight)
 
     def _highlight_pdf(self, wi, wo, h, valid_h):
-        cone = 2.0 * dr.pi * (1.0 - self.m_cos_highlight)
+        """Density of wo = reflect(wi, h) with h uniform in the highlight cone."""
         wo_h = dr.dot(wo, h)
         ok = valid_h & (h.z >= self.m_cos_highlight) & (wo_h > 0) & (dr.dot(wi, h) > 0)
-        return dr.select(ok, dr.rcp(cone * 4.0 * dr.select(ok, wo_h, 1.0)), 0.0)
+        pdf_h = mi.warp.square_to_uniform_cone_pdf(h, self.m_cos_highlight)
+        return dr.select(ok, safe_divide(pdf_h, 4.0 * wo_h), 0.0)
 
-    def _eval_pdf(self, si, wo, setup, active):
-        has_bands, has_highlight, rho, ks, p_highlight = setup
+    def _eval_pdf(self, ctx, si, wo, setup, active, want_pdf=True):
         cos_theta_i = mi.Frame3f.cos_theta(si.wi)
         cos_theta_o = mi.Frame3f.cos_theta(wo)
         active = active & (cos_theta_i > 0) & (cos_theta_o > 0)
         value = dr.zeros(mi.Spectrum)
         pdf = mi.Float(0.0)
-        if has_bands:
-            value = rho * (bands_math.band_quantize(cos_theta_o, self.m_bands, self.m_smooth) * dr.inv_pi)
-            pdf = (1.0 - p_highlight) * bands_math.band_pdf(cos_theta_o, self.m_bands, self.m_smooth)
-        if has_highlight:
+        if setup.has_bands:
+            value = setup.rho * (bands_math.band_quantize(cos_theta_o, self.m_bands, self.m_smooth) * dr.inv_pi)
+            pdf = (1.0 - setup.p_highlight) * bands_math.band_pdf(cos_theta_o, self.m_bands, self.m_smooth)
+        if setup.has_highlight:
             h, valid_h = half_vector(si.wi, wo)
             lit = bands_math.highlight_band(h.z, self.m_cos_highlight)
-            value = value + dr.select(valid_h, ks * (lit * dr.inv_pi), 0.0)
-            pdf = pdf + p_highlight * self._highlight_pdf(si.wi, wo, h, valid_h)
+            value = value + dr.select(valid_h, setup.ks * (lit * dr.inv_pi), 0.0)
+            pdf = pdf + setup.p_highlight * self._highlight_pdf(si.wi, wo, h, valid_h)
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
-    # --- BSDF interface ------------------------------------------------------
-
-    def sample(self, ctx, si, sample1, sample2, active=True):
+    def _sample(self, ctx, si, sample1, sample2, setup, active):
         cos_theta_i = mi.Frame3f.cos_theta(si.wi)
         active = active & (cos_theta_i > 0)
         bs = dr.zeros(mi.BSDFSample3f)
-        setup = self._setup(ctx, si, active)
-        has_bands, has_highlight, rho, _, p_highlight = setup
-        if not (has_bands or has_highlight):
-            return bs, dr.zeros(mi.Spectrum)
+        has_bands, has_highlight, p_highlight = setup.has_bands, setup.has_highlight, setup.p_highlight
 
         choose_highlight = sample1 < p_highlight
         if has_highlight:
-            cos_t = 1.0 - sample2.x * (1.0 - self.m_cos_highlight)
-            sin_t = dr.safe_sqrt(1.0 - cos_t * cos_t)
-            sin_p, cos_p = dr.sincos(2.0 * dr.pi * sample2.y)
-            h = mi.Vector3f(sin_t * cos_p, sin_t * sin_p, cos_t)
+            h = mi.warp.square_to_uniform_cone(sample2, self.m_cos_highlight)
             wo_highlight = mi.reflect(si.wi, h)
         if has_bands:
             u_band = (sample1 - p_highlight) / dr.select(p_highlight < 1, 1.0 - p_highlight, 1.0)
@@ -200,7 +243,7 @@ class ToonBSDF(mi.BSDF):
             wo = dr.select(choose_highlight, wo_highlight, wo_bands)
         else:
             wo = wo_highlight if has_highlight else wo_bands
-        value, pdf = self._eval_pdf(si, wo, setup, active)
+        value, pdf = self._eval_pdf(ctx, si, wo, setup, active)
 
         bs.wo = wo
         bs.pdf = pdf
@@ -212,28 +255,10 @@ class ToonBSDF(mi.BSDF):
         weight = value / dr.select(active, pdf, 1.0)
         if not has_highlight:
             # rho Q / pi over Q / (2 pi int Q) is the constant rho (N-1)/N: return it exactly.
-            weight = rho * bands_math.band_albedo_factor(self.m_bands)
+            weight = setup.rho * bands_math.band_albedo_factor(self.m_bands)
         return bs, dr.select(active, weight, 0.0)
 
-    def eval(self, ctx, si, wo, active=True):
-        setup = self._setup(ctx, si, active)
-        if not (setup[0] or setup[1]):
-            return dr.zeros(mi.Spectrum)
-        return self._eval_pdf(si, wo, setup, active)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        setup = self._setup(ctx, si, active)
-        if not (setup[0] or setup[1]):
-            return mi.Float(0.0)
-        return self._eval_pdf(si, wo, setup, active)[1]
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        setup = self._setup(ctx, si, active)
-        if not (setup[0] or setup[1]):
-            return dr.zeros(mi.Spectrum), mi.Float(0.0)
-        return self._eval_pdf(si, wo, setup, active)
-
-    def eval_diffuse_reflectance(self, si, active=True):
+    def _diffuse_reflectance(self, si, active):
         return self.m_reflectance.eval(si, active)
 
     def to_string(self):

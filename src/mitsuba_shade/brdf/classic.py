@@ -1,10 +1,10 @@
-r"""The seed's classic (OpenGL-style) Phong / Blinn-Phong illumination formula.
+r"""The classic (OpenGL-style) Phong / Blinn-Phong illumination formula.
 
 .. math::
 
     I = k_a I_a + k_d I_d \max(l\cdot n, 0) + k_s I_s \max(n\cdot h, 0)^{s}
 
-with the specular term dropped where ``l.n <= 0`` (the seed's fragment shader)
+with the specular term dropped where ``l.n <= 0`` (the classic fragment shader)
 and no distance falloff. This is *not* a BSDF (it is neither reciprocal nor
 energy-conserving); it is the formula the rasterizer's ``classic`` model
 evaluates, kept here so that it exists in exactly one place. The toon variant

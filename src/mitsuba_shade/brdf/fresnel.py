@@ -4,7 +4,7 @@ All three take the cosine between the incident direction and the (micro)normal
 and work per channel on any array type (``Float``, ``Color3f``, spectra).
 
 * :func:`conductor` -- unpolarised reflectance of a conductor with complex IOR
-  :math:`\eta + i k` (REFERENCE.md 4, the expression Mitsuba's
+  :math:`\eta + i k` (the expression Mitsuba's
   ``fresnel_conductor`` evaluates). :math:`\eta = 0, k = 1` gives exactly 1.
 * :func:`dielectric` -- unpolarised reflectance of a dielectric interface with
   relative IOR :math:`\eta` (``int_ior / ext_ior``), total internal reflection

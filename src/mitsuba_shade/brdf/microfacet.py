@@ -1,7 +1,7 @@
 r"""Microfacet distributions (Beckmann, GGX), shadowing and normal sampling.
 
 Written from the formulas Mitsuba's ``MicrofacetDistribution`` implements
-(``include/mitsuba/render/microfacet.h``, summarised in REFERENCE.md 4), in
+(``include/mitsuba/render/microfacet.h``), in
 the same order of operations, so that a plugin composed from these pieces
 reproduces ``roughconductor`` to float rounding. Everything works in the local
 shading frame (z = normal) on the array types of the active variant.

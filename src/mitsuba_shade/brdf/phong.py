@@ -3,7 +3,7 @@ r"""Phong-family specular lobes, energy-normalised.
 Both lobes are powers of a cosine, ``cos^n``, about an axis:
 
 * **blinn** -- the axis is the normal and the cosine is ``n.h`` with
-  ``h = normalize(wi + wo)`` (Blinn 1977; the seed's fragment shader).
+  ``h = normalize(wi + wo)`` (Blinn 1977; the classic fragment shader).
   BRDF ``f = N_b(n) (n.h)^n`` with the *exact* normal-incidence normalisation
 
   .. math:: N_b(n) = \frac{(n+2)(n+4)}{8\pi\,(2^{-n/2} + n)}

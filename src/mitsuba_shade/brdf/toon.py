@@ -4,7 +4,7 @@ With ``bands = N`` the band edges are ``k/N`` (k = 1 .. N-1) and
 
 .. math:: Q(c) = \frac{1}{N} \sum_{k=1}^{N-1} \mathrm{step}(c - k/N),
 
-so the seed's table comes out for N = 4: [0.75, 1] -> 0.75, [0.5, 0.75) -> 0.5,
+so for N = 4: [0.75, 1] -> 0.75, [0.5, 0.75) -> 0.5,
 [0.25, 0.5) -> 0.25, [0, 0.25) -> 0. With ``smooth = s > 0`` each step is a
 linear ramp of width ``s`` centred on its edge (Blender's Toon BSDF ``smooth``):
 the ramps are symmetric, so the integral of Q, and hence the albedo
@@ -15,24 +15,50 @@ rho for the default four bands.
 
 import drjit as dr
 
+#: Largest number of bands the toon plugin accepts. The band is computed
+#: arithmetically (cost independent of N); the bound keeps a band wider than
+#: float32's resolution of the cosine (1/4096 against 6e-8) and the value
+#: meaningful: beyond a few hundred bands the picture is a smooth cosine.
+MAX_BANDS = 4096
+
+
+def _band_index(c, bands: int):
+    """Number of band edges k/N (k = 1 .. N-1) at or below ``c``: an integer-valued float.
+
+    ``floor(c N)`` clamped to [0, N-1], then corrected by one step where the
+    rounding of ``c N`` disagrees with the comparison ``c >= k/N`` against the
+    edge itself, so the band edges are exactly those of the definition.
+    """
+    k = dr.clip(dr.floor(c * bands), 0.0, bands - 1.0)
+    up = (k < bands - 1) & (c >= (k + 1.0) / bands)
+    k = dr.select(up, k + 1.0, k)
+    down = (k > 0) & (c < k / bands)
+    return dr.select(down, k - 1.0, k)
+
 
 def band_quantize(c, bands: int, smooth: float = 0.0):
     """Q(c): the banded replacement of a cosine ``c`` (values below 0 give 0).
 
+    Computed arithmetically, with a cost independent of ``bands``: hard bands
+    count the edges below ``c`` (:func:`_band_index`); with ramps (which do not
+    overlap, since ``smooth <= 1/N``) every edge below the nearest one is a
+    full step and only the nearest edge ``k/N``, ``k = round(c N)`` clamped to
+    [1, N-1], can be on its ramp.
+
     Parameters
     ----------
     c : Float, the cosine (l.n)
-    bands : int >= 1, number of bands (a Python int: the loop unrolls at trace time)
-    smooth : float >= 0, width of the linear ramp at each band edge
+    bands : int in [1, MAX_BANDS], number of bands (a Python int)
+    smooth : float in [0, 1/bands], width of the linear ramp at each band edge
     """
-    q = dr.zeros(type(c), dr.width(c)) if dr.is_array_v(c) else 0.0
-    for k in range(1, bands):
-        edge = k / bands
-        if smooth > 0:
-            step = dr.clip((c - edge) / smooth + 0.5, 0.0, 1.0)
-        else:
-            step = dr.select(c >= edge, 1.0, 0.0)
-        q = q + step
+    if bands < 2:
+        return dr.zeros(type(c), dr.width(c)) if dr.is_array_v(c) else 0.0
+    if smooth > 0:
+        k = dr.clip(dr.round(c * bands), 1.0, bands - 1.0)
+        ramp = dr.clip((c - k / bands) / smooth + 0.5, 0.0, 1.0)
+        q = (k - 1.0) + ramp
+    else:
+        q = _band_index(c, bands)
     return q * (1.0 / bands)
 
 
@@ -72,12 +98,23 @@ def sample_bands(u_band, sample2, bands: int, smooth: float = 0.0):
     """
     import mitsuba as mi
 
-    total = (bands - 1) / 2.0  # sum over k of (1 - k/N)
-    edge = mi.Float(1.0 / bands)
-    cdf = 0.0
-    for k in range(1, bands):
-        edge = dr.select(u_band >= cdf, k / bands, edge)
-        cdf += (1.0 - k / bands) / total
+    # The step k is the largest one whose cdf, S(k-1) / S(N-1) with
+    # S(m) = sum_{j<=m} (1 - j/N) = m - m(m+1)/(2N), is <= u_band: solve
+    # S(m) = u S(N-1) for m (a quadratic), then correct the rounding by one
+    # step each way against the cdf itself. Constant cost in N.
+    total = (bands - 1) / 2.0  # S(N-1)
+    width = 2.0 * bands - 1.0
+
+    def cdf(k):  # probability of the steps below k
+        m = k - 1.0
+        return (m - m * (m + 1.0) * (0.5 / bands)) * (1.0 / total)
+
+    u = dr.clip(u_band, 0.0, 1.0)
+    m = 0.5 * (width - dr.safe_sqrt(width * width - 8.0 * bands * total * u))
+    k = dr.clip(dr.floor(m) + 1.0, 1.0, bands - 1.0)
+    k = dr.select((k < bands - 1) & (u >= cdf(k + 1.0)), k + 1.0, k)
+    k = dr.select((k > 1) & (u < cdf(k)), k - 1.0, k)
+    edge = k / bands
     t = sample2.x * (1.0 - edge)
     half = 0.5 * smooth
     on_ramp = t < half
