@@ -14,14 +14,17 @@ Cook-Torrance microfacet BSDF (:monosp:`cooktorrance`)
    - |texture| or |float|
    - Roughness (root mean square slope for Beckmann). ``alpha`` gives an
      isotropic surface; ``alpha_u`` (tangent) and ``alpha_v`` (bitangent),
-     given together and without ``alpha``, an anisotropic one. Values below
-     1e-4 are clamped to it. (Default: ``alpha`` = 0.1)
+     given together and without ``alpha``, an anisotropic one. Allowed: (0, 100]
+     (checked at load for uniform values and for textures providing a
+     ``max()``); at evaluation every value, texels of any texture included,
+     is clamped to [1e-4, 100]. (Default: ``alpha`` = 0.1)
    - |exposed|, |differentiable|
 
  * - sample_visible
    - |bool|
    - Sample visible normals (true) or the distribution D cos(theta_m) (false).
-     (Default: true)
+     A boolean only (XML ``<boolean>``, Python ``bool``): a string such as
+     "false" or a number is refused. (Default: true)
 
  * - shadowing
    - |string|
@@ -43,13 +46,15 @@ Cook-Torrance microfacet BSDF (:monosp:`cooktorrance`)
 
  * - eta, k
    - |spectrum| or |texture|
-   - ``fresnel=conductor``: real and imaginary part of the IOR. (Default: 0 and 1)
+   - ``fresnel=conductor``: real and imaginary part of the IOR, finite, in
+     [0, 10000]. (Default: 0 and 1)
    - |exposed|, |differentiable|
 
  * - int_ior, ext_ior
    - |float| or |string|
    - ``fresnel=dielectric``: interior / exterior IOR, a number or a name
-     (``polypropylene``, ``bk7``, ...). (Default: ``polypropylene`` 1.49 / ``air``)
+     (``polypropylene``, ``bk7``, ...); a number must be finite, in (0, 1000].
+     (Default: ``polypropylene`` 1.49 / ``air``)
 
  * - f0
    - |spectrum| or |texture|
@@ -58,14 +63,21 @@ Cook-Torrance microfacet BSDF (:monosp:`cooktorrance`)
 
  * - specular_reflectance
    - |spectrum| or |texture|
-   - Optional multiplier of the specular lobe (as ``roughconductor``'s).
-     (Default: none, i.e. 1)
+   - Optional multiplier of the specular lobe (as ``roughconductor``'s),
+     finite and >= 0. (Default: none, i.e. 1)
    - |exposed|, |differentiable|
 
  * - diffuse_reflectance
    - |spectrum| or |texture|
    - Optional Lambertian base under a ``dielectric`` or ``schlick`` layer,
      in [0, 1]. (Default: none)
+
+Every spectrum/texture parameter takes a uniform value (a number, ``rgb``,
+``spectrum``) or any texture (``bitmap``, ``checkerboard``, a Python texture).
+Ranges are checked at load for uniform values and, through ``max()``, for
+textures that provide one (``bitmap``); for the others (``checkerboard``)
+keeping ``f0`` and ``diffuse_reflectance`` within [0, 1] is the user's
+responsibility, and the roughness is clamped as stated above.
    - |exposed|, |differentiable|
 
 The specular lobe is the Walter et al. 2007 form of the Cook-Torrance model,
@@ -134,13 +146,16 @@ front side only. Polarized variants are not supported.
         'material': 'Au',
 """
 
+from typing import NamedTuple
+
 import drjit as dr
 import mitsuba as mi
 
-from mitsuba_shade import _params
+from mitsuba_shade import _params, _plugin
 from mitsuba_shade.brdf import fresnel as fresnel_terms
 from mitsuba_shade.brdf import lambert
 from mitsuba_shade.brdf import microfacet
+from mitsuba_shade.brdf import safe_divide
 
 PLUGIN = "cooktorrance"
 
@@ -151,27 +166,43 @@ _FRESNEL_PARAMETERS = {
     "schlick": ("f0",),
 }
 
+#: Largest dielectric IOR accepted (a finite number; far above any real material).
+IOR_MAX = 1000.0
+#: Largest conductor eta and k accepted: beyond it 4 k^2 eta^2 overflows float32 (a NaN Fresnel term).
+CONDUCTOR_IOR_MAX = 1e4
+
 
 def _read_ior(props, name, default_name):
-    try:
-        value = props.get(name, default_name)
-        if isinstance(value, str):
+    value = props.get(name, default_name)
+    if isinstance(value, str):
+        try:
             return float(mi.lookup_ior(props, name, default_name))
-        return float(value)
-    except Exception as exc:  # Mitsuba's lookup error lists the known names
-        known = str(exc).split("Valid choices are:", 1)[-1].strip()
-        _params.fail(PLUGIN, name, f"is '{props.get(name)}'; allowed: a number > 0 or one of {known}")
+        except Exception as exc:  # Mitsuba's lookup error lists the known names
+            known = str(exc).split("Valid choices are:", 1)[-1].strip()
+            _params.fail(PLUGIN, name, f"is '{value}'; allowed: a finite number in (0, {IOR_MAX:g}] or one of {known}")
+    return _params.get_float(props, PLUGIN, name, default_name, 0.0, IOR_MAX, low_inclusive=False)
 
 
-class CookTorranceBSDF(mi.BSDF):
+class CookTorranceSetup(NamedTuple):
+    """Which lobes the context enables (Python bools: chosen at trace time)."""
+
+    has_glossy: bool
+    has_diffuse: bool
+
+    @property
+    def enabled(self) -> bool:
+        return self.has_glossy or self.has_diffuse
+
+
+class CookTorranceBSDF(_plugin.plugin_base()):
+    plugin_name = PLUGIN
+
     def __init__(self, props):
-        mi.BSDF.__init__(self, props)
-        if mi.is_polarized:
-            raise _params.ParameterError(f"{PLUGIN}: polarized variants are not supported (variant {mi.variant()})")
+        super().__init__(props)
         self.m_distribution = _params.get_choice(props, PLUGIN, "distribution", "beckmann", microfacet.DISTRIBUTIONS)
         self.m_shadowing = _params.get_choice(props, PLUGIN, "shadowing", "smith", microfacet.SHADOWING)
         self.m_fresnel = _params.get_choice(props, PLUGIN, "fresnel", "conductor", fresnel_terms.FRESNEL)
-        self.m_sample_visible = bool(props.get("sample_visible", True))
+        self.m_sample_visible = _params.get_bool(props, PLUGIN, "sample_visible", True)
 
         for mode, names in _FRESNEL_PARAMETERS.items():
             for name in names:
@@ -215,13 +246,9 @@ class CookTorranceBSDF(mi.BSDF):
                                  + ", ".join(fresnel_terms.conductor_materials()))
             self.m_material = material
         elif self.m_fresnel == "dielectric":
-            int_ior = _read_ior(props, "int_ior", "polypropylene")
-            ext_ior = _read_ior(props, "ext_ior", "air")
-            for name, value in (("int_ior", int_ior), ("ext_ior", ext_ior)):
-                if not value > 0:
-                    _params.fail(PLUGIN, name, f"is {value}; allowed: an index of refraction > 0")
-            self.m_int_ior, self.m_ext_ior = int_ior, ext_ior
-            self.m_eta_dielectric = int_ior / ext_ior
+            self.m_int_ior = _read_ior(props, "int_ior", "polypropylene")
+            self.m_ext_ior = _read_ior(props, "ext_ior", "air")
+            self.m_eta_dielectric = self.m_int_ior / self.m_ext_ior
         else:
             self.m_f0 = props.get_texture("f0", 0.04)
 
@@ -246,18 +273,16 @@ class CookTorranceBSDF(mi.BSDF):
 
     def _validate(self):
         for name in ("alpha_u", "alpha_v") if self.m_anisotropic else ("alpha",):
-            _params.check_positive(PLUGIN, name, self.m_alpha_u if name != "alpha_v" else self.m_alpha_v)
+            _params.check_range(PLUGIN, name, self.m_alpha_u if name != "alpha_v" else self.m_alpha_v,
+                                0.0, microfacet.ALPHA_MAX, low_inclusive=False)
         if self.m_eta is not None:
-            _params.check_nonnegative(PLUGIN, "eta", self.m_eta)
-            _params.check_nonnegative(PLUGIN, "k", self.m_k)
+            _params.check_range(PLUGIN, "eta", self.m_eta, 0.0, CONDUCTOR_IOR_MAX)
+            _params.check_range(PLUGIN, "k", self.m_k, 0.0, CONDUCTOR_IOR_MAX)
         if self.m_specular_reflectance is not None:
             _params.check_nonnegative(PLUGIN, "specular_reflectance", self.m_specular_reflectance)
         for name, texture in (("f0", self.m_f0), ("diffuse_reflectance", self.m_diffuse_reflectance)):
             if texture is not None:
-                _params.check_nonnegative(PLUGIN, name, texture)
-                top = _params.texture_max(texture)
-                if top > 1 + 1e-6:
-                    _params.fail(PLUGIN, name, f"reaches {top:.4g}; allowed: values in [0, 1]")
+                _params.check_range(PLUGIN, name, texture, 0.0, 1.0)
 
     def traverse(self, callback):
         flags = mi.ParamFlags.Differentiable
@@ -279,6 +304,17 @@ class CookTorranceBSDF(mi.BSDF):
     def parameters_changed(self, keys):
         self._validate()
 
+    # --- public accessors ----------------------------------------------------
+
+    def classic_coefficients(self):
+        """``(kd, None, None)``: the diffuse base's colour (RGB, NumPy) if there is one, else ``None``.
+
+        A microfacet lobe has no classic specular coefficient or exponent.
+        """
+        if self.m_diffuse_reflectance is None:
+            return None, None, None
+        return _plugin.representative_color(self.m_diffuse_reflectance), None, None
+
     # --- shared pieces -------------------------------------------------------
 
     def _distribution(self, si, active):
@@ -295,10 +331,10 @@ class CookTorranceBSDF(mi.BSDF):
             return mi.UnpolarizedSpectrum(fresnel_terms.dielectric(cos_theta, self.m_eta_dielectric))
         return fresnel_terms.schlick(mi.UnpolarizedSpectrum(cos_theta), self.m_f0.eval(si, active))
 
-    def _enabled(self, ctx):
+    def _setup(self, ctx, si, active):
         has_glossy = ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 0)
         has_diffuse = self.m_diffuse_reflectance is not None and ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 1)
-        return has_glossy, has_diffuse
+        return CookTorranceSetup(has_glossy, has_diffuse)
 
     def _diffuse_setup(self, si, has_glossy, active):
         """``(rho, F(cos theta_i), p_glossy)`` for the diffuse base."""
@@ -319,18 +355,18 @@ class CookTorranceBSDF(mi.BSDF):
         """f cos of the specular lobe (no hemisphere mask), in roughconductor's order."""
         d = distr.eval(h)
         g = microfacet.shadowing(self.m_shadowing, distr, si.wi, wo, h)
-        result = mi.UnpolarizedSpectrum(d * g / (4.0 * mi.Frame3f.cos_theta(si.wi)))
+        result = mi.UnpolarizedSpectrum(safe_divide(d * g, 4.0 * mi.Frame3f.cos_theta(si.wi)))
         if self.m_specular_reflectance is not None:
             result = result * self.m_specular_reflectance.eval(si, active)
         return self._fresnel(si, dr.dot(si.wi, h), active) * result, d
 
     def _glossy_pdf(self, si, wo, h, distr):
         if self.m_sample_visible:
-            return distr.eval(h) * distr.smith_g1(si.wi, h) / (4.0 * mi.Frame3f.cos_theta(si.wi))
-        return distr.pdf(si.wi, h) / (4.0 * dr.dot(wo, h))
+            return safe_divide(distr.eval(h) * distr.smith_g1(si.wi, h), 4.0 * mi.Frame3f.cos_theta(si.wi))
+        return safe_divide(distr.pdf(si.wi, h), 4.0 * dr.dot(wo, h))
 
-    def _eval_pdf(self, ctx, si, wo, active, want_value=True, want_pdf=True):
-        has_glossy, has_diffuse = self._enabled(ctx)
+    def _eval_pdf(self, ctx, si, wo, setup, active, want_pdf=True):
+        has_glossy, has_diffuse = setup
         cos_theta_i = mi.Frame3f.cos_theta(si.wi)
         cos_theta_o = mi.Frame3f.cos_theta(wo)
         active = active & (cos_theta_i > 0) & (cos_theta_o > 0)
@@ -358,13 +394,11 @@ class CookTorranceBSDF(mi.BSDF):
 
     # --- BSDF interface ------------------------------------------------------
 
-    def sample(self, ctx, si, sample1, sample2, active=True):
-        has_glossy, has_diffuse = self._enabled(ctx)
+    def _sample(self, ctx, si, sample1, sample2, setup, active):
+        has_glossy, has_diffuse = setup
         bs = dr.zeros(mi.BSDFSample3f)
         cos_theta_i = mi.Frame3f.cos_theta(si.wi)
         active = active & (cos_theta_i > 0)
-        if not (has_glossy or has_diffuse):
-            return bs, dr.zeros(mi.Spectrum)
 
         bs.eta = 1.0
         if has_glossy:
@@ -380,15 +414,15 @@ class CookTorranceBSDF(mi.BSDF):
             if self.m_shadowing == "smith" and self.m_sample_visible:
                 weight = distr.smith_g1(bs.wo, m)
             elif self.m_shadowing == "smith":
-                weight = distr.smith_g(si.wi, bs.wo, m) * dr.dot(si.wi, m) / (cos_theta_i * m.z)
+                weight = safe_divide(distr.smith_g(si.wi, bs.wo, m) * dr.dot(si.wi, m), cos_theta_i * m.z)
             elif self.m_sample_visible:
                 g1_i = distr.smith_g1(si.wi, m)
                 weight = microfacet.vcavity_g(si.wi, bs.wo, m) / dr.select(g1_i > 0, g1_i, 1.0)
             else:
-                weight = microfacet.vcavity_g(si.wi, bs.wo, m) * dr.dot(si.wi, m) / (cos_theta_i * m.z)
+                weight = safe_divide(microfacet.vcavity_g(si.wi, bs.wo, m) * dr.dot(si.wi, m), cos_theta_i * m.z)
             # roughconductor leaves bs.pdf unmasked (negative or NaN for rejected
             # samples); here it is 0 there, the weight is 0 in both.
-            bs.pdf = dr.select(active, pdf_m / (4.0 * dr.dot(bs.wo, m)), 0.0)
+            bs.pdf = dr.select(active, safe_divide(pdf_m, 4.0 * dr.dot(bs.wo, m)), 0.0)
             weight = mi.UnpolarizedSpectrum(weight)
             if self.m_specular_reflectance is not None:
                 weight = weight * self.m_specular_reflectance.eval(si, active)
@@ -407,27 +441,12 @@ class CookTorranceBSDF(mi.BSDF):
         bs.sampled_component = dr.select(choose_glossy, mi.UInt32(0), mi.UInt32(1))
         bs.sampled_type = dr.select(choose_glossy, mi.UInt32(+mi.BSDFFlags.GlossyReflection),
                                     mi.UInt32(+mi.BSDFFlags.DiffuseReflection))
-        value, pdf = self._eval_pdf(ctx, si, bs.wo, active)
+        value, pdf = self._eval_pdf(ctx, si, bs.wo, setup, active)
         bs.pdf = pdf
         active = active & (pdf > 0)
         return bs, dr.select(active, value / dr.select(active, pdf, 1.0), 0.0)
 
-    def eval(self, ctx, si, wo, active=True):
-        if not any(self._enabled(ctx)):
-            return dr.zeros(mi.Spectrum)
-        return self._eval_pdf(ctx, si, wo, active, want_pdf=False)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        if not any(self._enabled(ctx)):
-            return mi.Float(0.0)
-        return self._eval_pdf(ctx, si, wo, active)[1]
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        if not any(self._enabled(ctx)):
-            return dr.zeros(mi.Spectrum), mi.Float(0.0)
-        return self._eval_pdf(ctx, si, wo, active)
-
-    def eval_diffuse_reflectance(self, si, active=True):
+    def _diffuse_reflectance(self, si, active):
         if self.m_diffuse_reflectance is None:
             return dr.zeros(mi.Spectrum)
         return self.m_diffuse_reflectance.eval(si, active)

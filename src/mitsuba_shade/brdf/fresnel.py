@@ -22,6 +22,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade.brdf import safe_divide
+
 FRESNEL = ("conductor", "dielectric", "schlick")
 
 
@@ -35,10 +37,10 @@ def conductor(cos_theta_i, eta, k):
     a = dr.safe_sqrt(0.5 * (a_2_pb_2 + temp_1))
     term_1 = a_2_pb_2 + cos_theta_i_2
     term_2 = 2.0 * cos_theta_i * a
-    r_s = (term_1 - term_2) / (term_1 + term_2)
+    r_s = safe_divide(term_1 - term_2, term_1 + term_2)
     term_3 = a_2_pb_2 * cos_theta_i_2 + sin_theta_i_4
     term_4 = term_2 * sin_theta_i_2
-    r_p = r_s * (term_3 - term_4) / (term_3 + term_4)
+    r_p = safe_divide(r_s * (term_3 - term_4), term_3 + term_4)
     return 0.5 * (r_s + r_p)
 
 
@@ -57,8 +59,8 @@ def dielectric(cos_theta_i, eta):
     cos_t = dr.safe_sqrt(cos_theta_t_sqr)
     index_matched = eta == 1.0
     special = index_matched | (cos_i == 0)
-    a_s = dr.fma(-eta_it, cos_t, cos_i) / dr.fma(eta_it, cos_t, cos_i)
-    a_p = dr.fma(-eta_it, cos_i, cos_t) / dr.fma(eta_it, cos_i, cos_t)
+    a_s = safe_divide(dr.fma(-eta_it, cos_t, cos_i), dr.fma(eta_it, cos_t, cos_i))
+    a_p = safe_divide(dr.fma(-eta_it, cos_i, cos_t), dr.fma(eta_it, cos_i, cos_t))
     r = 0.5 * (dr.square(a_s) + dr.square(a_p))
     return dr.select(special, dr.select(index_matched, 0.0, 1.0), r)
 

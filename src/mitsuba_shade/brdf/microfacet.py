@@ -7,7 +7,7 @@ reproduces ``roughconductor`` to float rounding. Everything works in the local
 shading frame (z = normal) on the array types of the active variant.
 
 Distributions, anisotropic with roughness :math:`\alpha_u` (x) and
-:math:`\alpha_v` (y), both clamped to ``ALPHA_MIN`` = 1e-4:
+:math:`\alpha_v` (y), both clamped to [``ALPHA_MIN``, ``ALPHA_MAX``] = [1e-4, 100]:
 
 .. math::
 
@@ -35,11 +35,18 @@ Sampling of the microfacet normal ``m``:
 import drjit as dr
 import mitsuba as mi
 
+from mitsuba_shade.brdf import safe_divide
+
 DISTRIBUTIONS = ("beckmann", "ggx")
 SHADOWING = ("smith", "vcavity")
 
 #: Roughness below this is clamped (as Mitsuba does): the formulas overflow otherwise.
 ALPHA_MIN = 1e-4
+#: Roughness above this is clamped (Mitsuba does not): a texel of a texture
+#: whose range is unknown at load cannot reach values where alpha_u alpha_v
+#: overflows float32. 100 is far rougher than any surface (alpha = 1 is
+#: already nearly Lambertian-wide).
+ALPHA_MAX = 100.0
 
 
 class Microfacet:
@@ -58,8 +65,8 @@ class Microfacet:
         if kind not in DISTRIBUTIONS:
             raise ValueError(f"unknown microfacet distribution '{kind}'; allowed: {', '.join(DISTRIBUTIONS)}")
         self.kind = kind
-        self.alpha_u = dr.maximum(alpha_u, ALPHA_MIN)
-        self.alpha_v = dr.maximum(alpha_v, ALPHA_MIN)
+        self.alpha_u = dr.minimum(dr.maximum(alpha_u, ALPHA_MIN), ALPHA_MAX)
+        self.alpha_v = dr.minimum(dr.maximum(alpha_v, ALPHA_MIN), ALPHA_MAX)
         self.sample_visible = sample_visible
         self.isotropic = isotropic
 
@@ -71,7 +78,8 @@ class Microfacet:
         cos_theta = m.z
         cos_theta_2 = dr.square(cos_theta)
         if self.kind == "beckmann":
-            result = dr.exp(-(dr.square(m.x / self.alpha_u) + dr.square(m.y / self.alpha_v)) / cos_theta_2) / (
+            result = safe_divide(
+                dr.exp(safe_divide(-(dr.square(m.x / self.alpha_u) + dr.square(m.y / self.alpha_v)), cos_theta_2)),
                 dr.pi * alpha_uv * dr.square(cos_theta_2))
         else:
             result = dr.rcp(dr.pi * alpha_uv * dr.square(
@@ -81,7 +89,7 @@ class Microfacet:
     def smith_g1(self, v, m):
         """Smith's masking G1(v, m); 1 at normal incidence, 0 where v sees the back of m."""
         xy_alpha_2 = dr.square(self.alpha_u * v.x) + dr.square(self.alpha_v * v.y)
-        tan_theta_alpha_2 = xy_alpha_2 / dr.square(v.z)
+        tan_theta_alpha_2 = safe_divide(xy_alpha_2, dr.square(v.z))
         if self.kind == "beckmann":
             a = dr.rsqrt(tan_theta_alpha_2)
             a_sqr = dr.square(a)
@@ -99,7 +107,7 @@ class Microfacet:
         """Density of :meth:`sample` for the normal ``m`` (per solid angle of m)."""
         result = self.eval(m)
         if self.sample_visible:
-            return result * (self.smith_g1(wi, m) * dr.abs(dr.dot(wi, m)) / wi.z)
+            return result * safe_divide(self.smith_g1(wi, m) * dr.abs(dr.dot(wi, m)), wi.z)
         return result * m.z
 
     # --- sampling ----------------------------------------------------------
@@ -126,9 +134,9 @@ class Microfacet:
             cos_theta = dr.rsqrt(dr.fma(-alpha_2, dr.log(1.0 - sample2.x), 1.0))
             cos_theta_2 = dr.square(cos_theta)
             cos_theta_3 = dr.maximum(cos_theta_2 * cos_theta, 1e-20)
-            pdf = (1.0 - sample2.x) / (dr.pi * au * av * cos_theta_3)
+            pdf = safe_divide(1.0 - sample2.x, dr.pi * au * av * cos_theta_3)
         else:
-            tan_theta_m_2 = alpha_2 * sample2.x / (1.0 - sample2.x)
+            tan_theta_m_2 = safe_divide(alpha_2 * sample2.x, 1.0 - sample2.x)
             cos_theta = dr.rsqrt(1.0 + tan_theta_m_2)
             cos_theta_2 = dr.square(cos_theta)
             temp = 1.0 + tan_theta_m_2 / alpha_2
@@ -148,7 +156,7 @@ class Microfacet:
         sy = dr.fma(sin_phi, slope_x, cos_phi * slope_y) * self.alpha_v
         # 4. normal and density
         m = mi.Normal3f(dr.normalize(mi.Vector3f(-sx, -sy, 1.0)))
-        pdf = self.eval(m) * self.smith_g1(wi, m) * dr.abs(dr.dot(wi, m)) / wi.z
+        pdf = safe_divide(self.eval(m) * self.smith_g1(wi, m) * dr.abs(dr.dot(wi, m)), wi.z)
         return m, pdf
 
     def sample_visible_11(self, cos_theta_i, sample2):
@@ -159,7 +167,7 @@ class Microfacet:
         projected-hemisphere construction of Heitz 2018.
         """
         if self.kind == "beckmann":
-            tan_theta_i = dr.safe_sqrt(dr.fma(-cos_theta_i, cos_theta_i, 1.0)) / cos_theta_i
+            tan_theta_i = safe_divide(dr.safe_sqrt(dr.fma(-cos_theta_i, cos_theta_i, 1.0)), cos_theta_i)
             cot_theta_i = dr.rcp(tan_theta_i)
             maxval = dr.erf(cot_theta_i)
             ux = dr.maximum(dr.minimum(sample2.x, 1.0 - 1e-6), 1e-6)
@@ -170,7 +178,7 @@ class Microfacet:
                 slope = dr.erfinv(x)
                 value = 1.0 + x + dr.inv_sqrt_pi * tan_theta_i * dr.exp(-dr.square(slope)) - ux
                 derivative = 1.0 - slope * tan_theta_i
-                x = x - value / derivative
+                x = x - safe_divide(value, derivative)
             return dr.erfinv(x), dr.erfinv(dr.fma(2.0, uy, -1.0))
         p = mi.warp.square_to_uniform_disk_concentric(sample2)
         s = 0.5 * (1.0 + cos_theta_i)
