@@ -8,12 +8,16 @@ a frame then touches only those.
 
 Material mapping (documented contract of the ``classic`` and ``toon`` models)
 ----------------------------------------------------------------------------
-* ``phong`` BSDF: kd = ``diffuse_reflectance.value``, ks =
-  ``specular_reflectance.value``, shininess = ``exponent.value``.
-* ``toon`` BSDF: kd = ``reflectance.value``, ks = ``specular_reflectance.value``
-  (if exposed), bands, smooth and the highlight's n.h threshold from the plugin
-  (the same hard band the plugin has). Other materials in the toon model light
-  the highlight where the classic lobe is above half its peak.
+* ``phong`` BSDF: kd = ``diffuse_reflectance``, ks = ``specular_reflectance``,
+  shininess = ``exponent`` (the plugin's ``classic_coefficients()``; a
+  texture gives its mean as a grey where it provides one, e.g. ``bitmap`` or
+  ``checkerboard``, otherwise the default below).
+* ``toon`` BSDF: kd = ``reflectance``, ks = ``specular_reflectance`` (0
+  without a highlight), and the plugin's ``bands``, ``smooth`` and
+  ``highlight_cos`` (the same hard band the plugin has). Other materials in
+  the toon model light the highlight where the classic lobe is above half its peak.
+* ``cooktorrance`` BSDF: kd = its ``diffuse_reflectance`` if it has a base,
+  else 0.5 grey; ks = 0; shininess 30.
 * Any other BSDF: kd = its ``reflectance.value`` or ``diffuse_reflectance.value``
   when it exposes one as a constant, else 0.5 grey; ks = 0 (no highlight);
   shininess 30.
@@ -220,7 +224,32 @@ def camera_from_sensor(sensor) -> Camera:
 
 
 def material_from_bsdf(bsdf) -> Material:
-    """The classic/toon coefficients of a Mitsuba BSDF (mapping in the module docstring)."""
+    """The classic/toon coefficients of a Mitsuba BSDF (mapping in the module docstring).
+
+    The plugins of mitsuba-shade are recognised by their public ``plugin_name``
+    and report their coefficients through ``classic_coefficients()`` (and the
+    toon plugin its ``bands``, ``smooth`` and ``highlight_cos``). A textured
+    coefficient becomes the texture's mean as a grey where the texture provides
+    a mean (``bitmap``, ``checkerboard``), else the default of :class:`Material`
+    (kd 0.5 grey, ks 0, shininess 30).
+    """
+    material = Material(bsdf=bsdf)
+    plugin = getattr(bsdf, "plugin_name", None) if bsdf is not None else None
+    if plugin in ("phong", "toon", "cooktorrance"):
+        kd, ks, shininess = bsdf.classic_coefficients()
+        if kd is not None:
+            material.kd = kd
+        if plugin == "phong":
+            material.ks = ks if ks is not None else np.zeros(3)
+            if shininess is not None:
+                material.shininess = float(shininess)
+        elif plugin == "toon":
+            material.ks = ks if ks is not None else np.zeros(3)
+            material.bands = int(bsdf.bands)
+            material.smooth = float(bsdf.smooth)
+            material.highlight_cos = float(bsdf.highlight_cos)
+        return material
+
     params = mi.traverse(bsdf) if bsdf is not None else {}
     keys = set(params.keys()) if bsdf is not None else set()
 
@@ -232,21 +261,10 @@ def material_from_bsdf(bsdf) -> Material:
                 return value
         return None
 
-    material = Material(bsdf=bsdf)
     kd = constant("diffuse_reflectance")
     kd = kd if kd is not None else constant("reflectance")
     if kd is not None:
         material.kd = kd
-    if "exponent.value" in keys:  # the phong plugin
-        ks = constant("specular_reflectance")
-        material.ks = ks if ks is not None else np.zeros(3)
-        material.shininess = float(_vector(params["exponent.value"])[0])
-    elif hasattr(bsdf, "m_bands"):  # the toon plugin (a Python object exposing its band count)
-        ks = constant("specular_reflectance")
-        material.ks = ks if ks is not None else np.zeros(3)
-        material.bands = int(getattr(bsdf, "m_bands", 4))
-        material.smooth = float(getattr(bsdf, "m_smooth", 0.0))
-        material.highlight_cos = float(bsdf.m_cos_highlight)
     return material
 
 
