@@ -99,9 +99,10 @@ def uniform_values(texture) -> np.ndarray | None:
 def _provided(texture, method: str) -> float | None:
     """``texture.max()`` / ``texture.mean()`` as a float, or ``None`` where the texture does not provide it.
 
-    Mitsuba's base ``Texture`` raises "not implemented" (``checkerboard``), a
-    Python texture without the method raises "pure virtual function"; both are
-    RuntimeErrors and mean "unknown", never a failure of the plugin.
+    Mitsuba's base ``Texture`` raises "not implemented" (``checkerboard``, and
+    ``bitmap``'s ``max()``), a Python texture without the method raises "pure
+    virtual function"; both are RuntimeErrors and mean "unknown", never a
+    failure of the plugin.
     """
     try:
         value = getattr(texture, method)()
@@ -111,12 +112,70 @@ def _provided(texture, method: str) -> float | None:
     return float(np.max(array)) if array.size else None
 
 
-def texture_max(texture) -> float | None:
-    """Largest value a texture takes (over channels), or ``None`` where it cannot be known."""
+#: Largest bitmap whose texels are all evaluated at load in the scalar variants
+#: (one Python call per texel there); larger ones count as of unknown range.
+SCALAR_BITMAP_TEXELS = 1 << 16
+
+
+def _bitmap_range(texture) -> tuple[float, float] | None:
+    """``(min, max)`` over the texels of a ``bitmap`` texture, or ``None``.
+
+    Mitsuba's bitmap provides no ``max()``, but its texels can be evaluated:
+    the texture at each texel centre is that texel's value (bilinear and
+    nearest filtering alike), and filtering only forms convex combinations of
+    texels, so these bound every value it takes. Spectral variants store
+    spectral coefficients, not values: ``None`` there.
+    """
+    if mi.is_spectral or not texture.class_name().startswith("BitmapTexture"):
+        return None
+    params = mi.traverse(texture)
+    if "data" not in params.keys() or "to_uv" not in params.keys():
+        return None
+    shape = np.array(params["data"]).shape
+    height, width = shape[0], shape[1]
+    count = height * width
+    if not dr.is_jit_v(mi.Float) and count > SCALAR_BITMAP_TEXELS:
+        return None
+    to_uv = np.array(params["to_uv"].matrix, dtype=np.float64).reshape(3, 3)
+    j, i = np.mgrid[0:height, 0:width]
+    centres = np.stack([(i.ravel() + 0.5) / width, (j.ravel() + 0.5) / height, np.ones(count)])
+    uv = np.linalg.solve(to_uv, centres)[:2]  # the surface uv that maps onto each texel centre
+    if dr.is_jit_v(mi.Float):
+        si = dr.zeros(mi.SurfaceInteraction3f, count)
+        si.uv = mi.Point2f(mi.Float(uv[0].astype(np.float32)), mi.Float(uv[1].astype(np.float32)))
+        values = np.array(texture.eval(si), dtype=np.float64)
+    else:
+        si = dr.zeros(mi.SurfaceInteraction3f)
+        values = []
+        for u, v in uv.T:
+            si.uv = mi.Point2f(float(u), float(v))
+            values.append(np.array(texture.eval(si), dtype=np.float64).ravel())
+        values = np.array(values)
+    return float(values.min()), float(values.max())
+
+
+def texture_range(texture) -> tuple[float | None, float | None] | None:
+    """``(min, max)`` of the values a texture takes, as far as they can be known.
+
+    Uniform textures: their channel values. ``bitmap``: over its texels
+    (:func:`_bitmap_range`). Other textures: ``(None, max())`` where they
+    provide a ``max()``. ``None`` where nothing is known (``checkerboard``,
+    most Python textures).
+    """
     values = uniform_values(texture)
     if values is not None:
-        return float(values.max())
-    return _provided(texture, "max")
+        return float(values.min()), float(values.max())
+    bitmap = _bitmap_range(texture)
+    if bitmap is not None:
+        return bitmap
+    top = _provided(texture, "max")
+    return None if top is None else (None, top)
+
+
+def texture_max(texture) -> float | None:
+    """Largest value a texture takes (over channels), or ``None`` where it cannot be known."""
+    known = texture_range(texture)
+    return None if known is None else known[1]
 
 
 def texture_mean(texture) -> float | None:
@@ -135,8 +194,8 @@ def _shown(values: np.ndarray) -> str:
 def check_range(plugin: str, name: str, texture, low: float, high: float, low_inclusive: bool = True) -> None:
     """Values of ``texture`` finite and in [low, high] (or (low, high]) where they can be known.
 
-    Uniform textures are checked per channel; spatially varying ones through
-    their ``max()`` where provided (the lower bound of a bitmap is not known).
+    Uniform textures are checked per channel, bitmaps over their texels, other
+    textures through their ``max()`` where they provide one (upper bound only).
     """
     values = uniform_values(texture)
     interval = f"{'[' if low_inclusive else '('}{low:g}, {high:g}]"
@@ -145,21 +204,19 @@ def check_range(plugin: str, name: str, texture, low: float, high: float, low_in
         if bad_low or np.any(values > high) or not np.all(np.isfinite(values)):
             fail(plugin, name, f"is {_shown(values)}; allowed: finite values in {interval}")
         return
-    top = _provided(texture, "max")
-    if top is not None and not (math.isfinite(top) and top <= high):
+    known = texture_range(texture)
+    if known is None:
+        return
+    bottom, top = known
+    if bottom is not None and not (math.isfinite(bottom) and (bottom >= low if low_inclusive else bottom > low)):
+        fail(plugin, name, f"reaches {bottom:.4g} (the texture's min); allowed: finite values in {interval}")
+    if not (math.isfinite(top) and top <= high):
         fail(plugin, name, f"reaches {top:.4g} (the texture's max); allowed: finite values in {interval}")
 
 
 def check_nonnegative(plugin: str, name: str, texture) -> None:
-    values = uniform_values(texture)
-    if values is not None and (np.any(values < 0) or not np.all(np.isfinite(values))):
-        fail(plugin, name, f"is {_shown(values)}; allowed: finite values >= 0")
-    top = _provided(texture, "max") if values is None else None
-    if top is not None and not math.isfinite(top):
-        fail(plugin, name, f"reaches {top:g} (the texture's max); allowed: finite values >= 0")
+    check_range(plugin, name, texture, 0.0, math.inf)
 
 
 def check_positive(plugin: str, name: str, texture) -> None:
-    values = uniform_values(texture)
-    if values is not None and (np.any(values <= 0) or not np.all(np.isfinite(values))):
-        fail(plugin, name, f"is {_shown(values)}; allowed: finite values > 0")
+    check_range(plugin, name, texture, 0.0, math.inf, low_inclusive=False)
