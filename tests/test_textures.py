@@ -175,31 +175,30 @@ def texture_value(tex, uv, as_float):
     return float(np.array(value, dtype=np.float64).ravel()[0])
 
 
-#: Every (kind, parameter) pair, except a nested ``rgb`` for values above 1: Mitsuba's
-#: nested rgb is a reflectance bounded to [0, 1] (the exponent takes the float kinds).
-TEXTURE_CASES = [(kind, *p) for p in PARAMETERS for kind in KINDS if not (kind == "rgb" and p[2] > 1)]
-
-
 @pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"], indirect=True)
-@pytest.mark.parametrize("kind,plugin,name,lo,hi,others,directions", TEXTURE_CASES,
-                         ids=[f"{c[1]}.{c[2]}-{c[0]}" for c in TEXTURE_CASES])
-def test_every_texture_parameter_takes_every_kind_of_texture(variant, kind, plugin, name, lo, hi, others, directions):
+@pytest.mark.parametrize("plugin,name,lo,hi,others,directions", PARAMETERS, ids=[f"{p[0]}.{p[1]}" for p in PARAMETERS])
+def test_every_texture_parameter_takes_every_kind_of_texture(variant, plugin, name, lo, hi, others, directions):
     # Catches: a load failure on textures without max() ("Texture::max(): not
     # implemented!" for checkerboard, "pure virtual" for a Python texture), a
     # texture evaluated at the wrong point or not at all (both uv points alike),
     # and a textured value that differs from the same value given uniformly.
-    bsdf = mi.load_dict({"type": plugin, name: texture(kind, lo, hi), **others})
-    values, pdfs = evaluate_at(bsdf, *directions, [UV_LO, UV_HI])
-    assert np.all(np.isfinite(values)) and np.all(values >= 0) and np.all(np.isfinite(pdfs)) and np.all(pdfs >= 0)
-    tex = mi.load_dict(texture(kind, lo, hi))  # a fresh dict: a bitmap's data moves into its first load
-    for row, uv in enumerate((UV_LO, UV_HI)):
-        here = texture_value(tex, uv, name in FLOAT_PARAMETERS)
-        assert np.isclose(here, lo, rtol=1e-5) or np.isclose(here, hi, rtol=1e-5)
-        expected, expected_pdf = evaluate_at(mi.load_dict({"type": plugin, name: here, **others}), *directions, [uv])
-        np.testing.assert_allclose(values[row], expected[0], rtol=2e-5, atol=1e-7)
-        np.testing.assert_allclose(pdfs[row], expected_pdf[0], rtol=2e-5, atol=1e-7)
-    if kind in ("checkerboard", "bitmap", "python"):
-        assert not np.allclose(values[0][:3], values[1][:3], rtol=1e-3)  # the pattern is there
+    # (One test per parameter, looping over the kinds: a variant switch per test is the slow part.)
+    for kind in KINDS:
+        if kind == "rgb" and lo > 1:
+            continue  # Mitsuba's nested rgb is a reflectance, bounded to [0, 1]; the float kinds cover it
+        bsdf = mi.load_dict({"type": plugin, name: texture(kind, lo, hi), **others})
+        values, pdfs = evaluate_at(bsdf, *directions, [UV_LO, UV_HI])
+        assert np.all(np.isfinite(values)) and np.all(values >= 0), kind
+        assert np.all(np.isfinite(pdfs)) and np.all(pdfs >= 0), kind
+        tex = mi.load_dict(texture(kind, lo, hi))  # a fresh dict: a bitmap's data moves into its first load
+        for row, uv in enumerate((UV_LO, UV_HI)):
+            here = texture_value(tex, uv, name in FLOAT_PARAMETERS)
+            assert np.isclose(here, lo, rtol=1e-5) or np.isclose(here, hi, rtol=1e-5), kind
+            expected, expected_pdf = evaluate_at(mi.load_dict({"type": plugin, name: here, **others}), *directions, [uv])
+            np.testing.assert_allclose(values[row], expected[0], rtol=2e-5, atol=1e-7, err_msg=kind)
+            np.testing.assert_allclose(pdfs[row], expected_pdf[0], rtol=2e-5, atol=1e-7, err_msg=kind)
+        if kind in ("checkerboard", "bitmap", "python"):
+            assert not np.allclose(values[0][:3], values[1][:3], rtol=1e-3), kind  # the pattern is there
 
 
 # --- load-time checks where the range is known, clamps where it is not -----------------
