@@ -219,11 +219,11 @@ class CookTorranceBSDF(_plugin.plugin_base()):
                              "is given without its partner; allowed: both alpha_u and alpha_v, or alpha alone")
             if "alpha" in props:
                 _params.fail(PLUGIN, "alpha", "is given together with alpha_u/alpha_v; allowed: one of the two forms")
-            self.m_alpha_u = props.get_texture("alpha_u")
-            self.m_alpha_v = props.get_texture("alpha_v")
+            self.m_alpha_u = _params.get_texture(props, PLUGIN, "alpha_u")
+            self.m_alpha_v = _params.get_texture(props, PLUGIN, "alpha_v")
             self.m_anisotropic = True
         else:
-            self.m_alpha_u = self.m_alpha_v = props.get_texture("alpha", 0.1)
+            self.m_alpha_u = self.m_alpha_v = _params.get_texture(props, PLUGIN, "alpha", 0.1)
             self.m_anisotropic = False
 
         # Fresnel term
@@ -236,8 +236,8 @@ class CookTorranceBSDF(_plugin.plugin_base()):
             if "eta" in props or "k" in props or material == "none":
                 if material != "none":
                     _params.fail(PLUGIN, "material", f"is '{material}' and eta/k are given too; allowed: one of the two")
-                self.m_eta = props.get_unbounded_texture("eta", 0.0)
-                self.m_k = props.get_unbounded_texture("k", 1.0)
+                self.m_eta = _params.get_texture(props, PLUGIN, "eta", 0.0, unbounded=True)
+                self.m_k = _params.get_texture(props, PLUGIN, "k", 1.0, unbounded=True)
             else:
                 try:
                     self.m_eta, self.m_k = fresnel_terms.conductor_ior(material)
@@ -250,11 +250,11 @@ class CookTorranceBSDF(_plugin.plugin_base()):
             self.m_ext_ior = _read_ior(props, "ext_ior", "air")
             self.m_eta_dielectric = self.m_int_ior / self.m_ext_ior
         else:
-            self.m_f0 = props.get_texture("f0", 0.04)
+            self.m_f0 = _params.get_texture(props, PLUGIN, "f0", 0.04)
 
-        self.m_specular_reflectance = (props.get_texture("specular_reflectance", 1.0)
+        self.m_specular_reflectance = (_params.get_texture(props, PLUGIN, "specular_reflectance", 1.0)
                                        if "specular_reflectance" in props else None)
-        self.m_diffuse_reflectance = (props.get_texture("diffuse_reflectance", 0.5)
+        self.m_diffuse_reflectance = (_params.get_texture(props, PLUGIN, "diffuse_reflectance", 0.5)
                                       if "diffuse_reflectance" in props else None)
         if self.m_diffuse_reflectance is not None and self.m_fresnel == "conductor":
             _params.fail(PLUGIN, "diffuse_reflectance", "needs a layer that transmits light; "

@@ -112,9 +112,9 @@ class PhongBSDF(_plugin.plugin_base()):
         super().__init__(props)
         self.m_lobe = _params.get_choice(props, PLUGIN, "lobe", "blinn", lobes.LOBES)
         self._lobe_eval_pdf, self._lobe_sample = lobes.lobe_functions(self.m_lobe)
-        self.m_diffuse_reflectance = props.get_texture("diffuse_reflectance", 0.5)
-        self.m_specular_reflectance = props.get_texture("specular_reflectance", 0.2)
-        self.m_exponent = props.get_unbounded_texture("exponent", 30.0)
+        self.m_diffuse_reflectance = _params.get_texture(props, PLUGIN, "diffuse_reflectance", 0.5)
+        self.m_specular_reflectance = _params.get_texture(props, PLUGIN, "specular_reflectance", 0.2)
+        self.m_exponent = _params.get_texture(props, PLUGIN, "exponent", 30.0, unbounded=True)
         self._validate()
 
         glossy = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide

@@ -126,8 +126,8 @@ class ToonBSDF(_plugin.plugin_base()):
         self.m_highlight_size = _params.get_float(props, PLUGIN, "highlight_size", 0.1, 0.0, 1.0,
                                                   low_inclusive=False)
         self.m_cos_highlight = bands_math.highlight_cos_threshold(self.m_highlight_size)
-        self.m_reflectance = props.get_texture("reflectance", 0.5)
-        self.m_specular_reflectance = props.get_texture("specular_reflectance", 0.0)
+        self.m_reflectance = _params.get_texture(props, PLUGIN, "reflectance", 0.5)
+        self.m_specular_reflectance = _params.get_texture(props, PLUGIN, "specular_reflectance", 0.0)
         self._validate()
         ks_max = _params.texture_max(self.m_specular_reflectance)
         # A texture of unknown range may be non-zero somewhere: keep the highlight.

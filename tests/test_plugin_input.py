@@ -101,6 +101,12 @@ BAD_PARAMETERS = [
     ("phong", {"diffuse_reflectance": INF}, "diffuse_reflectance"),
     ("phong", {"specular_reflectance": NAN}, "specular_reflectance"),
     ("phong", {"lobe": 1.0}, "lobe"),
+    # a string or bool for a texture: Mitsuba's "wrong type" error named no plugin
+    ("phong", {"exponent": True}, "exponent"),
+    ("phong", {"diffuse_reflectance": "red"}, "diffuse_reflectance"),
+    ("toon", {"reflectance": "0.5"}, "reflectance"),
+    ("cooktorrance", {"alpha": "0.1"}, "alpha"),
+    ("cooktorrance", {"eta": "x"}, "eta"),
 ]
 
 

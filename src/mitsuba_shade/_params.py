@@ -84,6 +84,24 @@ def get_int(props, plugin: str, name: str, default: int, low: int, high: int) ->
     return int(value)
 
 
+def get_texture(props, plugin: str, name: str, default=None, unbounded: bool = False):
+    """A texture parameter (a number, ``rgb``, ``spectrum`` or any texture plugin).
+
+    Mitsuba's own "wrong type" error (a string or a bool given for a texture)
+    names the property but not the plugin; it becomes a ParameterError in the
+    usual form. ``unbounded`` reads values outside [0, 1] (exponent, IORs).
+    """
+    getter = props.get_unbounded_texture if unbounded else props.get_texture
+    try:
+        return getter(name) if default is None else getter(name, default)
+    except RuntimeError as exc:
+        if "wrong type" not in str(exc):
+            raise
+        value = props.get(name)
+        fail(plugin, name, f"is {_quoted(value)} (a {type(value).__name__}); allowed: a number, "
+             "an rgb or spectrum, or a texture")
+
+
 def uniform_values(texture) -> np.ndarray | None:
     """Channel values of a texture that is not spatially varying, else ``None``.
 
