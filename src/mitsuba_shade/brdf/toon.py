@@ -22,28 +22,16 @@ import drjit as dr
 MAX_BANDS = 4096
 
 
-def _band_index(c, bands: int):
-    """Number of band edges k/N (k = 1 .. N-1) at or below ``c``: an integer-valued float.
-
-    ``floor(c N)`` clamped to [0, N-1], then corrected by one step where the
-    rounding of ``c N`` disagrees with the comparison ``c >= k/N`` against the
-    edge itself, so the band edges are exactly those of the definition.
-    """
-    k = dr.clip(dr.floor(c * bands), 0.0, bands - 1.0)
-    up = (k < bands - 1) & (c >= (k + 1.0) / bands)
-    k = dr.select(up, k + 1.0, k)
-    down = (k > 0) & (c < k / bands)
-    return dr.select(down, k - 1.0, k)
-
-
 def band_quantize(c, bands: int, smooth: float = 0.0):
     """Q(c): the banded replacement of a cosine ``c`` (values below 0 give 0).
 
-    Computed arithmetically, with a cost independent of ``bands``: hard bands
-    count the edges below ``c`` (:func:`_band_index`); with ramps (which do not
-    overlap, since ``smooth <= 1/N``) every edge below the nearest one is a
-    full step and only the nearest edge ``k/N``, ``k = round(c N)`` clamped to
-    [1, N-1], can be on its ramp.
+    Computed arithmetically, with a cost independent of ``bands`` (and below
+    that of a loop over the edges already for N = 4): hard bands count the
+    edges below ``c`` as ``floor(c N)`` clamped to [0, N-1] (float32: an edge
+    is where ``c N`` rounds to k, which is ``c >= k/N`` up to one ulp exactly at
+    an edge); with ramps, which do not overlap since ``smooth <= 1/N``, every
+    edge below the nearest one is a full step and only the nearest edge
+    ``k/N``, ``k = round(c N)`` clamped to [1, N-1], can be on its ramp.
 
     Parameters
     ----------
@@ -55,10 +43,9 @@ def band_quantize(c, bands: int, smooth: float = 0.0):
         return dr.zeros(type(c), dr.width(c)) if dr.is_array_v(c) else 0.0
     if smooth > 0:
         k = dr.clip(dr.round(c * bands), 1.0, bands - 1.0)
-        ramp = dr.clip((c - k / bands) / smooth + 0.5, 0.0, 1.0)
-        q = (k - 1.0) + ramp
+        q = (k - 1.0) + dr.clip((c - k * (1.0 / bands)) / smooth + 0.5, 0.0, 1.0)
     else:
-        q = _band_index(c, bands)
+        q = dr.clip(dr.floor(c * bands), 0.0, bands - 1.0)
     return q * (1.0 / bands)
 
 
