@@ -20,6 +20,9 @@ import drjit as dr
 #: float32's resolution of the cosine (1/4096 against 6e-8) and the value
 #: meaningful: beyond a few hundred bands the picture is a smooth cosine.
 MAX_BANDS = 4096
+#: Up to this many bands :func:`sample_bands` picks the band with a chain of
+#: selects (a smaller kernel for the usual few bands); above, arithmetically.
+UNROLLED_BANDS = 16
 
 
 def band_quantize(c, bands: int, smooth: float = 0.0):
@@ -85,23 +88,30 @@ def sample_bands(u_band, sample2, bands: int, smooth: float = 0.0):
     """
     import mitsuba as mi
 
-    # The step k is the largest one whose cdf, S(k-1) / S(N-1) with
-    # S(m) = sum_{j<=m} (1 - j/N) = m - m(m+1)/(2N), is <= u_band: solve
-    # S(m) = u S(N-1) for m (a quadratic), then correct the rounding by one
-    # step each way against the cdf itself. Constant cost in N.
-    total = (bands - 1) / 2.0  # S(N-1)
-    width = 2.0 * bands - 1.0
+    total = (bands - 1) / 2.0  # S(N-1), with S(m) = sum_{j<=m} (1 - j/N) = m - m(m+1)/(2N)
+    if bands <= UNROLLED_BANDS:
+        # Few steps: a chain of selects over the step cdf is the cheapest kernel.
+        edge = mi.Float(1.0 / bands)
+        cdf = 0.0
+        for k in range(1, bands):
+            edge = dr.select(u_band >= cdf, k / bands, edge)
+            cdf += (1.0 - k / bands) / total
+    else:
+        # Many steps: solve S(m) = u S(N-1) for m (a quadratic), then correct
+        # the rounding by one step each way against the cdf S(k-1) / S(N-1)
+        # itself. Constant cost in N.
+        width = 2.0 * bands - 1.0
 
-    def cdf(k):  # probability of the steps below k
-        m = k - 1.0
-        return (m - m * (m + 1.0) * (0.5 / bands)) * (1.0 / total)
+        def cdf(k):  # probability of the steps below k
+            m = k - 1.0
+            return (m - m * (m + 1.0) * (0.5 / bands)) * (1.0 / total)
 
-    u = dr.clip(u_band, 0.0, 1.0)
-    m = 0.5 * (width - dr.safe_sqrt(width * width - 8.0 * bands * total * u))
-    k = dr.clip(dr.floor(m) + 1.0, 1.0, bands - 1.0)
-    k = dr.select((k < bands - 1) & (u >= cdf(k + 1.0)), k + 1.0, k)
-    k = dr.select((k > 1) & (u < cdf(k)), k - 1.0, k)
-    edge = k / bands
+        u = dr.clip(u_band, 0.0, 1.0)
+        m = 0.5 * (width - dr.safe_sqrt(width * width - 8.0 * bands * total * u))
+        k = dr.clip(dr.floor(m) + 1.0, 1.0, bands - 1.0)
+        k = dr.select((k < bands - 1) & (u >= cdf(k + 1.0)), k + 1.0, k)
+        k = dr.select((k > 1) & (u < cdf(k)), k - 1.0, k)
+        edge = k / bands
     t = sample2.x * (1.0 - edge)
     half = 0.5 * smooth
     on_ramp = t < half
