@@ -392,7 +392,7 @@ class CookTorranceBSDF(_plugin.plugin_base()):
                 pdf = pdf + dr.select(pdf_active, glossy_pdf, 0.0)
         return value, pdf
 
-    # --- BSDF interface ------------------------------------------------------
+    # --- sampling (eval, pdf, eval_pdf and sample dispatch in the base) -----
 
     def _sample(self, ctx, si, sample1, sample2, setup, active):
         has_glossy, has_diffuse = setup

@@ -119,7 +119,7 @@ class ToonBSDF(_plugin.plugin_base()):
         self.m_bands = _params.get_int(props, PLUGIN, "bands", 4, 1, bands_math.MAX_BANDS)
         max_smooth = bands_math.max_smooth(self.m_bands)
         smooth = props.get("smooth", 0.0)
-        if not (_params._is_number(smooth) and 0 <= smooth <= max_smooth):
+        if not (_params.is_number(smooth) and 0 <= smooth <= max_smooth):
             _params.fail(PLUGIN, "smooth", f"is {smooth!r}; allowed: 0 <= smooth <= 1/bands "
                          f"= {max_smooth:.4g} (ramps must stay inside [0, 1])")
         self.m_smooth = float(smooth)

@@ -44,7 +44,7 @@ def _quoted(value) -> str:
     return f"'{value}'" if isinstance(value, str) else repr(value)
 
 
-def _is_number(value) -> bool:
+def is_number(value) -> bool:
     # bool is an int in Python, but true/false for a number is a mistake, not a value.
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -66,7 +66,7 @@ def get_float(props, plugin: str, name: str, default: float, low: float, high: f
               low_inclusive: bool = True, high_inclusive: bool = True) -> float:
     """A finite float parameter in the interval [low, high] (ends as given)."""
     value = props.get(name, default)
-    ok = _is_number(value) and math.isfinite(value)
+    ok = is_number(value) and math.isfinite(value)
     if ok:
         ok = (value >= low if low_inclusive else value > low) and (value <= high if high_inclusive else value < high)
     if not ok:
@@ -78,7 +78,7 @@ def get_float(props, plugin: str, name: str, default: float, low: float, high: f
 def get_int(props, plugin: str, name: str, default: int, low: int, high: int) -> int:
     """An integer parameter in [low, high]; an integral float (``4.0``) is accepted."""
     value = props.get(name, default)
-    ok = _is_number(value) and math.isfinite(value) and float(value).is_integer() and low <= value <= high
+    ok = is_number(value) and math.isfinite(value) and float(value).is_integer() and low <= value <= high
     if not ok:
         fail(plugin, name, f"is {_quoted(value)}; allowed: an integer in [{low}, {high}]")
     return int(value)
