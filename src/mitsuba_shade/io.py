@@ -1,14 +1,28 @@
 """Scene loading, image writing and the output policy shared by every command.
 
-Policy: an existing output file is never overwritten unless ``force`` is
-given, and the check happens *before* any rendering, so a refused run costs
-nothing and loses nothing. Images are never written with NaN or Inf pixels.
+Policy:
+
+* :func:`check_output` runs *before* any rendering: a known extension, no
+  existing file unless ``force`` is given, and a folder that exists (or can be
+  created) and is writable. A refused run costs nothing and loses nothing.
+* Every file is written through :func:`atomic_output`: to a uniquely named
+  temporary file in the target folder, then published in one step. Without
+  ``force`` the publication refuses a target that appeared meanwhile (another
+  process writing the same path), so two concurrent writers never corrupt a
+  file and never overwrite each other; with ``force`` the last one wins whole.
+  The temporary file is removed on any exit, Ctrl-C included.
+* Images are never written with NaN or Inf pixels.
+* :func:`render` estimates its memory before it starts and refuses a render
+  that would not fit (:func:`check_render_memory`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
 import re
+import tempfile
 from pathlib import Path
 
 import drjit as dr
@@ -52,12 +66,38 @@ def load_scene(path, defines=None):
     malformed scene (Mitsuba's own message is kept).
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"scene '{path}' is a directory; give the path of a Mitsuba XML scene file")
     if not path.is_file():
         raise InputError(f"scene file '{path}' does not exist")
     try:
-        return mi.load_file(str(path), **(defines or {}))
+        scene = mi.load_file(str(path), **(defines or {}))
     except Exception as exc:  # Mitsuba raises RuntimeError/ValueError with parser details
         raise InputError(f"could not load scene '{path}': {mitsuba_error_message(exc)}") from exc
+    check_film(scene, path, defines)
+    return scene
+
+
+def check_film(scene, path, defines=None) -> None:
+    """Refuse a scene whose film has no pixels (Mitsuba accepts ``width = 0`` and fails at render).
+
+    The message names the film parameter and, when a ``-D`` value set it, that value.
+    """
+    for sensor in scene.sensors():
+        width, height = (int(v) for v in sensor.film().size())
+        for name, value in (("width", width), ("height", height)):
+            if value < 1:
+                culprits = [f"-D {k}={v}" for k, v in (defines or {}).items() if _same_number(v, value)]
+                hint = f" (set by {' or '.join(culprits)})" if culprits else ""
+                raise InputError(f"scene '{path}': the film's '{name}' is {value}{hint}; "
+                                 "it must be at least 1 pixel")
+
+
+def _same_number(text, value) -> bool:
+    try:
+        return float(text) == value
+    except ValueError:
+        return False
 
 
 def mitsuba_error_message(exc: BaseException) -> str:
@@ -88,15 +128,98 @@ def set_film_size(scene, resolution) -> None:
 
 
 def check_output(path, force: bool = False, extensions=IMAGE_EXTENSIONS) -> Path:
-    """Validate an output path before any work: known extension, no clobbering."""
+    """Validate an output path before any work.
+
+    Refuses (:class:`InputError`, naming the path and the fix) an unknown
+    extension, a directory, an existing file without ``force``, and a target
+    folder that cannot be written: one under a regular file, or one without
+    write permission (tested by creating and removing a temporary file there, so
+    read-only mounts and ``/sys`` are caught too).
+    """
     path = Path(path)
     if path.suffix.lower() not in extensions:
         raise InputError(f"output '{path}' must end in one of {', '.join(extensions)}")
+    if path.is_dir():
+        raise InputError(f"output '{path}' is a directory; give a file name inside it")
     if path.exists() and not force:
         raise InputError(f"output '{path}' exists; pass --force to overwrite it")
-    if path.exists() and path.is_dir():
-        raise InputError(f"output '{path}' is a directory")
+    check_output_folder(path.parent, f"output '{path}'")
     return path
+
+
+def check_output_folder(folder, label: str | None = None) -> Path:
+    """Refuse a folder that neither exists as a writable folder nor can be created as one."""
+    folder = Path(folder)
+    label = label or f"output folder '{folder}'"
+    existing = folder
+    while not existing.exists() and not existing.is_symlink() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"{label}: '{existing}' is not a folder (it is a file); choose another output path")
+    try:
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".mitsuba-shade-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"{label}: cannot write in '{existing}' ({exc.strerror or exc}); "
+                         "choose a writable folder") from None
+    return folder
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def atomic_output(path, force: bool = False):
+    """Context manager: yields a temporary path beside ``path``; publishes it on success.
+
+    The temporary name is unique (``tempfile.mkstemp`` in the target folder,
+    ``.NAME.XXXXXXXX.tmp.EXT``, so writers that pick the format by extension
+    still see ``.EXT``) and never a user's file. On success it becomes ``path``
+    atomically: without ``force`` by a hard link, which fails if ``path`` has
+    appeared meanwhile (then :class:`InputError`, and the existing file is
+    untouched); with ``force`` by ``os.replace``. On any exit the temporary
+    file is removed.
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+    except OSError as exc:
+        raise InputError(f"cannot write '{path}': {exc.strerror or exc}") from None
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; outputs get the usual permissions
+        yield tmp
+        _publish(tmp, path, force)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def _publish(tmp: Path, path: Path, force: bool) -> None:
+    if force:
+        os.replace(tmp, path)
+        return
+    exists = InputError(f"output '{path}' was created by another process while this one worked; "
+                        "it was kept: pass --force to overwrite it")
+    try:
+        os.link(tmp, path)  # atomic, and fails if path exists
+    except FileExistsError:
+        raise exists from None
+    except OSError as exc:
+        if exc.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK):
+            raise
+        # A file system without hard links: claim the name exclusively, then replace the claim.
+        try:
+            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+        except FileExistsError:
+            raise exists from None
+        os.replace(tmp, path)
 
 
 def to_numpy_image(image) -> np.ndarray:
@@ -107,31 +230,32 @@ def to_numpy_image(image) -> np.ndarray:
     return array
 
 
-def write_image(path, image) -> Path:
+def write_image(path, image, force: bool = False) -> Path:
     """Write a linear float image: EXR as is, PNG converted to sRGB 8-bit.
 
     Parameters
     ----------
     path : str or Path, ending in .exr or .png
     image : (h, w, c) float array or Mitsuba tensor, linear radiance
+    force : bool. Replace an existing ``path``; without it an existing file
+        (even one created by another process during this call) is kept and
+        :class:`InputError` raised.
 
     Refuses (``InputError``) an image with NaN or Inf pixels instead of writing it.
-    The file is written to a temporary name first and renamed, so an
-    interrupted write never leaves a truncated file in place of an old one.
+    Written through :func:`atomic_output`: an interrupted or concurrent write
+    never leaves a truncated file, nor a temporary file, behind.
     """
     path = Path(path)
     array = to_numpy_image(image)
     bad = ~np.isfinite(array)
     if bad.any():
         raise InputError(f"refusing to write '{path}': {int(bad.any(axis=-1).sum())} pixels are NaN or Inf")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     bitmap = mi.Bitmap(array)
     if path.suffix.lower() == ".png":
         bitmap = bitmap.convert(mi.Bitmap.PixelFormat.RGB if array.shape[-1] >= 3 else mi.Bitmap.PixelFormat.Y,
                                 mi.Struct.Type.UInt8, srgb_gamma=True)
-    bitmap.write(str(tmp))
-    os.replace(tmp, path)
+    with atomic_output(path, force) as tmp:
+        bitmap.write(str(tmp))
     return path
 
 
@@ -140,6 +264,86 @@ def read_image(path) -> np.ndarray:
     bitmap = mi.Bitmap(str(path))
     bitmap = bitmap.convert(component_format=mi.Struct.Type.Float32, srgb_gamma=False)
     return to_numpy_image(bitmap)
+
+
+#: Environment variable overriding :func:`memory_budget` (bytes, or with a K/M/G/T suffix).
+MEMORY_BUDGET_ENV = "MITSUBA_SHADE_MEMORY_BUDGET"
+#: Default budget: this fraction of the machine's physical memory.
+MEMORY_BUDGET_FRACTION = 0.5
+#: Bytes per film pixel and channel: Mitsuba's image block (float32), the developed
+#: tensor, and this module's float32 copy and running sum.
+FILM_BYTES_PER_PIXEL_CHANNEL = 4 * 4
+#: Bytes of integrator state per sample of one pass. Measured on llvm_ad_rgb with the
+#: path integrator: about 8 (the loop runs as one kernel); wavefront execution and
+#: AD integrators hold more, so the estimate is deliberately generous.
+BYTES_PER_SAMPLE = 64
+#: Dr.Jit's largest array (entries).
+JIT_MAX_ENTRIES = 1 << 32
+
+
+def memory_budget() -> int:
+    """Bytes a render may use: ``$MITSUBA_SHADE_MEMORY_BUDGET``, else half the physical memory."""
+    text = os.environ.get(MEMORY_BUDGET_ENV, "").strip()
+    if text:
+        match = re.fullmatch(r"(\d+(?:\.\d+)?)\s*([kmgt]?)i?b?", text.lower())
+        if not match:
+            raise InputError(f"{MEMORY_BUDGET_ENV}='{text}' is not a size; use bytes or e.g. 16G")
+        return int(float(match.group(1)) * 1024 ** "_kmgt".index(match.group(2) or "_"))
+    try:
+        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        physical = 16 << 30  # unknown (non-POSIX): assume a 16 GiB machine
+    return int(physical * MEMORY_BUDGET_FRACTION)
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+
+
+def render_memory(width: int, height: int, spp_per_pass: int, channels: int = 5) -> int:
+    """Conservative bytes of one render pass: the film and the samples in flight."""
+    return width * height * (channels * FILM_BYTES_PER_PIXEL_CHANNEL + spp_per_pass * BYTES_PER_SAMPLE)
+
+
+def check_render_memory(width: int, height: int, spp_per_pass: int, channels: int = 5, budget=None) -> None:
+    """Refuse, before any work, a render that would exceed the memory budget or Dr.Jit's array limit.
+
+    The message gives the estimate, the budget and the fix (a smaller
+    resolution, fewer samples per pass, or a larger ``$MITSUBA_SHADE_MEMORY_BUDGET``).
+    """
+    samples = width * height * spp_per_pass
+    fix = "use a smaller --resolution" + (" or fewer samples per pass" if spp_per_pass > 1 else "")
+    need = render_memory(width, height, spp_per_pass, channels)
+    budget = memory_budget() if budget is None else budget
+    if need > budget:
+        raise InputError(f"a {width}x{height} render ({spp_per_pass} spp per pass) needs about {_gb(need)}, more "
+                         f"than the memory budget of {_gb(budget)}; {fix}, or raise the budget with "
+                         f"{MEMORY_BUDGET_ENV}=BYTES")
+    if samples >= JIT_MAX_ENTRIES or width * height * channels >= JIT_MAX_ENTRIES:
+        raise InputError(f"a {width}x{height} render with {spp_per_pass} spp per pass exceeds Dr.Jit's limit "
+                         f"of 2^32 entries per array; {fix}")
+
+
+def render_passes(spp: int, per_pass: int):
+    """The sample counts of the passes, lazily: ``per_pass`` each, the remainder last."""
+    full, rest = divmod(spp, per_pass)
+    for _ in range(full):
+        yield per_pass
+    if rest:
+        yield rest
+
+
+def pass_size(scene, spp=None, max_samples_per_pass: int = 1 << 22) -> tuple[int, int]:
+    """``(spp, spp_per_pass)`` that :func:`render` uses for ``scene``; checks its memory first."""
+    sensor = scene.sensors()[0]
+    if spp is None:
+        spp = sensor.sampler().sample_count()
+    if spp < 1:
+        raise InputError(f"spp must be >= 1, got {spp}")
+    width, height = (int(v) for v in sensor.film().crop_size())
+    per_pass = max(1, min(spp, max_samples_per_pass // max(1, width * height)))
+    check_render_memory(width, height, per_pass, int(sensor.film().base_channels_count()) + 2)
+    return spp, per_pass
 
 
 def render(scene, spp=None, seed: int = 0, max_samples_per_pass: int = 1 << 22, progress=None):
@@ -156,18 +360,14 @@ def render(scene, spp=None, seed: int = 0, max_samples_per_pass: int = 1 << 22, 
     Returns
     -------
     (h, w, c) float32 numpy array, the average of the passes.
+
+    Raises :class:`InputError` before rendering when the estimated memory of a
+    pass exceeds :func:`memory_budget` (see :func:`check_render_memory`).
     """
-    sensor = scene.sensors()[0]
-    if spp is None:
-        spp = sensor.sampler().sample_count()
-    if spp < 1:
-        raise InputError(f"spp must be >= 1, got {spp}")
-    width, height = sensor.film().crop_size()
-    per_pass = max(1, min(spp, max_samples_per_pass // max(1, width * height)))
-    passes = [per_pass] * (spp // per_pass) + ([spp % per_pass] if spp % per_pass else [])
+    spp, per_pass = pass_size(scene, spp, max_samples_per_pass)
     total = None
     done = 0
-    for i, n in enumerate(passes):
+    for i, n in enumerate(render_passes(spp, per_pass)):
         image = to_numpy_image(mi.render(scene, spp=n, seed=(seed + i * 7919) % (1 << 32)))
         total = image * n if total is None else total + image * n
         done += n

@@ -16,12 +16,9 @@ two CPU cores (JIT kernel compilation dominates).
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 from typing import Callable
 
 #: A plugin equals its reference when every relative error is at most this.
@@ -394,60 +391,3 @@ def default_variant() -> str:
         except Exception:
             pass
     return "llvm_ad_rgb"
-
-
-def add_verify_command(subparsers) -> None:
-    p = subparsers.add_parser(
-        "verify", help="check every plugin against Mitsuba's built-ins and print the report",
-        description="Run the verification battery (reference match, chi-square, weight = eval/pdf, furnace) "
-                    "for every plugin and print one table. Exit status 1 if any row fails.")
-    p.add_argument("--variant", default=None,
-                   help="Mitsuba JIT variant (default: cuda_ad_rgb where a GPU exists, else llvm_ad_rgb)")
-    p.add_argument("--plugin", action="append", choices=("phong", "cooktorrance", "toon"),
-                   help="only this plugin's rows (repeatable; default: all)")
-    p.add_argument("--json", metavar="OUT", help="also write the rows to OUT (.json)")
-    p.add_argument("-f", "--force", action="store_true", help="overwrite an existing --json file")
-    p.set_defaults(run=run_verify)
-
-
-def run_verify(args) -> int:
-    import mitsuba_shade
-    from mitsuba_shade.io import InputError
-
-    out = Path(args.json) if args.json else None
-    if out is not None:
-        if out.suffix.lower() != ".json":
-            raise InputError(f"--json output '{out}' must end in .json")
-        if out.exists() and not args.force:
-            raise InputError(f"output '{out}' exists; pass --force to overwrite it")
-        if out.exists() and out.is_dir():
-            raise InputError(f"output '{out}' is a directory")
-    import mitsuba as mi
-
-    variant = args.variant or default_variant()
-    if variant not in mi.variants():
-        raise InputError(f"--variant '{variant}' is not available; available: {', '.join(mi.variants())}")
-    if not (variant.startswith("llvm_") or variant.startswith("cuda_")):
-        raise InputError(f"verify needs a JIT variant (llvm_* or cuda_*), not '{variant}': "
-                         "the chi-square harness does not run in scalar variants")
-    mitsuba_shade.set_variant(variant)
-
-    checks = [c for c in all_checks() if not args.plugin or c.plugin in args.plugin]
-    start = time.perf_counter()
-
-    def progress(row):
-        print(f"  {'pass' if row.passed else 'FAIL'}  {row.plugin}: {row.configuration} ({row.seconds:.1f} s)",
-              file=sys.stderr, flush=True)
-
-    rows = run_checks(checks, progress)
-    elapsed = time.perf_counter() - start
-    print(f"mitsuba-shade verify: variant {variant}, {len(rows)} rows, {elapsed:.1f} s")
-    print(format_table(rows))
-    failed = [r for r in rows if not r.passed]
-    print(f"\n{len(rows) - len(failed)} passed, {len(failed)} failed")
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({"variant": variant, "seconds": elapsed, "rows": [asdict(r) for r in rows]},
-                                  indent=2, allow_nan=True))
-        print(f"wrote {out}")
-    return 1 if failed else 0

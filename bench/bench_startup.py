@@ -1,0 +1,74 @@
+"""Start-up cost of the command line: ``mitsuba-shade raster`` against a bare scene load.
+
+Times, each in a fresh subprocess and alternating so that machine noise hits
+both alike,
+
+* (a) ``mitsuba-shade raster SCENE -o TMP.exr --resolution 256x256``, and
+* (b) ``python -c "import mitsuba_shade, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); mi.load_file(SCENE)"``,
+
+the unavoidable part: importing Mitsuba, setting the variant (which loads
+its AD integrators) and loading the same scene. It prints the median and the
+range of each and the ratio of the medians a/b against the target <= 1.3.
+Kernel compilation is cached by Dr.Jit on disk, so one untimed warm-up run of
+each comes first.
+
+Usage: ``.venv/bin/python bench/bench_startup.py [--runs N] [--scene XML]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGET = 1.3
+
+
+def _timed(cmd, cwd) -> float:
+    start = time.perf_counter()
+    result = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    elapsed = time.perf_counter() - start
+    if result.returncode != 0:
+        sys.exit(f"bench_startup: {' '.join(map(str, cmd))} failed ({result.returncode}):\n{result.stderr}")
+    return elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=7, help="timed runs of each command (default: 7)")
+    parser.add_argument("--scene", default=str(ROOT / "scenes" / "phong_vs_roughplastic.xml"))
+    args = parser.parse_args()
+
+    exe = shutil.which("mitsuba-shade", path=str(Path(sys.executable).parent)) or shutil.which("mitsuba-shade")
+    if exe is None:
+        sys.exit("bench_startup: the mitsuba-shade console script is not installed next to this python")
+    scene = str(Path(args.scene).resolve())
+    with tempfile.TemporaryDirectory() as tmp:
+        output = Path(tmp) / "startup.exr"
+        cli = [exe, "raster", scene, "-o", str(output), "--resolution", "256x256", "--force"]
+        bare = [sys.executable, "-c",
+                "import mitsuba_shade, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); "
+                f"mi.load_file({scene!r})"]
+        commands = {"cli raster 256x256": cli, "bare import+set_variant+load_file": bare}
+        times = {name: [] for name in commands}
+        for cmd in commands.values():  # warm-up: fills Dr.Jit's kernel cache
+            _timed(cmd, tmp)
+        for _ in range(args.runs):
+            for name, cmd in commands.items():
+                times[name].append(_timed(cmd, tmp))
+    print(f"start-up, {args.runs} runs each, alternating, fresh processes ({os.cpu_count()} CPUs)")
+    for name, values in times.items():
+        print(f"  {name:36s} median {statistics.median(values):.3f} s  range {min(values):.3f}-{max(values):.3f} s")
+    a, b = (statistics.median(v) for v in times.values())
+    print(f"ratio cli / bare = {a / b:.2f}  (target <= {TARGET})  {'ok' if a / b <= TARGET else 'ABOVE TARGET'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,198 @@
+"""What every subcommand shares: the parser class, option types, the scene
+options, the variant check, the progress bar and the output policy.
+
+Importing this module is cheap (no Mitsuba, Dr.Jit, NumPy or plotting): the
+commands import their heavy modules inside ``run``, so ``--help`` and the
+commands that do not need them stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+PROG = "mitsuba-shade"
+DEFAULT_VARIANT = "llvm_ad_rgb"
+#: Mitsuba's sample counts and seeds are 32-bit unsigned integers.
+MAX_UINT32 = (1 << 32) - 1
+
+
+class UsageError(Exception):
+    """A command line that argparse rejected; ``main`` prints it as one line, exit status 2.
+
+    ``prog`` is the parser that rejected it (``mitsuba-shade`` or ``mitsuba-shade COMMAND``).
+    """
+
+    def __init__(self, message: str, prog: str = PROG):
+        super().__init__(message)
+        self.message, self.prog = message, prog
+
+    def hint(self, command: str | None = None) -> str:
+        """The message and where to read the usage: the command's own ``--help`` where one was named."""
+        prog = f"{PROG} {command}" if self.prog == PROG and command else self.prog
+        return f"{self.message} (see '{prog} --help')"
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line naming the fix, not usage + error.
+
+    ``error`` raises :class:`UsageError` instead of printing the usage and
+    exiting, so ``main`` prints ``mitsuba-shade: error: ...`` like every other
+    user error. Subparsers created by ``add_subparsers`` are of the same class.
+    ``--help`` still prints the full help.
+    """
+
+    def error(self, message):
+        raise UsageError(message, self.prog)
+
+
+def bounded_int(low: int, high: int):
+    """An argparse ``type``: an integer in ``[low, high]``, else a one-line error saying so."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text, 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer from {low} to {high}, got '{text}'") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be from {low} to {high}, got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def finite_float(text: str) -> float:
+    """An argparse ``type``: a finite float (refuses nan and inf)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got '{text}'")
+    return value
+
+
+def add_variant_argument(parser, default=DEFAULT_VARIANT, help_text=None) -> None:
+    parser.add_argument("--variant", default=default,
+                        help=help_text or f"Mitsuba variant (default: {default})")
+
+
+def add_force_argument(parser, what="an existing output file") -> None:
+    parser.add_argument("-f", "--force", action="store_true", help=f"overwrite {what}")
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments shared by every command that reads a scene."""
+    parser.add_argument("scene", help="Mitsuba XML scene file")
+    parser.add_argument("-o", "--output",
+                        help="output image (.exr linear or .png sRGB); default: SCENE.exr beside the scene")
+    parser.add_argument("--resolution", metavar="WxH", help="override the film resolution")
+    add_variant_argument(parser)
+    parser.add_argument("-D", dest="defines", action="append", default=[], metavar="name=value",
+                        help="set the scene parameter $name (repeatable), as Mitsuba's own command does")
+    add_force_argument(parser)
+
+
+def check_variant(name: str, jit_only: bool = False) -> str:
+    """Refuse, before any work, a variant this machine cannot run; returns ``name``.
+
+    Catches a name Mitsuba was not built with, a ``cuda_*`` variant without a
+    usable CUDA device (Dr.Jit would raise an ``ImportError`` from deep inside
+    ``set_variant``) and, with ``jit_only``, a scalar variant.
+    """
+    import mitsuba as mi
+
+    from mitsuba_shade.io import InputError
+
+    available = list(mi.variants())
+    if name not in available:
+        raise InputError(f"--variant '{name}' is not a variant of this Mitsuba; choose one of: {', '.join(available)}")
+    if jit_only and not name.startswith(("llvm_", "cuda_")):
+        raise InputError(f"this command needs a JIT variant (llvm_* or cuda_*), not '{name}'")
+    if name.startswith("cuda_"):
+        import drjit as dr
+
+        if not dr.has_backend(dr.JitBackend.CUDA):
+            cpu = "llvm_" + name[len("cuda_"):]
+            raise InputError(f"--variant '{name}' needs a CUDA GPU and driver, and none is usable on this machine; "
+                             f"use --variant {cpu if cpu in available else DEFAULT_VARIANT} (CPU)")
+    return name
+
+
+def use_variant(name: str, jit_only: bool = False) -> None:
+    """:func:`check_variant`, then make it the active variant (with the LLVM check)."""
+    import mitsuba_shade
+    from mitsuba_shade.io import InputError
+
+    check_variant(name, jit_only)
+    try:
+        mitsuba_shade.set_variant(name)
+    except ImportError as exc:  # what Dr.Jit raises for a backend it cannot start
+        raise InputError(f"cannot use --variant '{name}': {one_line(exc)}") from None
+
+
+def prepare_scene(args, default_suffix=".exr"):
+    """Check the output, the options and the variant, then load the scene: in that order.
+
+    Returns ``(scene, output_path)``; nothing is rendered before every check passed.
+    """
+    from mitsuba_shade import io
+
+    output = Path(args.output) if args.output else Path(args.scene).with_suffix(default_suffix)
+    io.check_output(output, args.force)
+    defines = io.parse_defines(args.defines)
+    resolution = io.parse_resolution(args.resolution) if args.resolution else None
+    scene_path = Path(args.scene)
+    if scene_path.is_dir():  # before the variant switch: the cheapest checks first
+        raise io.InputError(f"scene '{scene_path}' is a directory; give the path of a Mitsuba XML scene file")
+    if not scene_path.is_file():
+        raise io.InputError(f"scene file '{scene_path}' does not exist")
+    use_variant(args.variant)
+    scene = io.load_scene(scene_path, defines)
+    if resolution is not None:
+        io.set_film_size(scene, resolution)
+    return scene, output
+
+
+class ProgressBar:
+    """A ``progress(done, total)`` callable for :func:`mitsuba_shade.io.render`, drawn by tqdm on stderr.
+
+    Use it as a context manager: on success the finished bar stays; on an
+    exception it is erased, so the one-line error that ``main`` prints next
+    starts at the beginning of a clean line. Off when stderr is not a terminal
+    (tqdm's ``disable=None``), unless ``enabled`` says otherwise.
+    """
+
+    def __init__(self, label: str, unit: str = "spp", file=None, enabled: bool | None = None):
+        self.label, self.unit, self.file = label, unit, file
+        self.disable = None if enabled is None else not enabled
+        self._bar = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=self.label, unit=self.unit, file=self.file or sys.stderr,
+                             disable=self.disable, dynamic_ncols=True, unit_scale=True)
+        self._bar.update(done - self._bar.n)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, value, traceback):
+        if self._bar is not None:
+            self._bar.leave = kind is None
+            self._bar.close()
+        return False
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message as one line without a leading ``mitsuba-shade:`` / ``error:`` prefix."""
+    text = " ".join(line.strip() for line in str(exc).strip().splitlines() if line.strip())
+    for prefix in (f"{PROG}: ", "error: "):
+        if text.startswith(prefix):
+            text = text[len(prefix):]
+    return text or type(exc).__name__
