@@ -76,7 +76,7 @@ def test_existing_output_is_kept_without_force(scene_file, tmp_path, capsys):
     (["render", "{scene}", "-o", "{tmp}/x.exr", "--resolution", "big"], "expects WxH"),
     (["render", "{scene}", "-o", "{tmp}/x.exr", "--resolution", "0x10"], "between 1x1"),
     (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "novalue"], "name=value"),
-    (["render", "{scene}", "-o", "{tmp}/x.exr", "--spp", "0"], "--spp must be >= 1"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "--spp", "0"], "--spp: must be from 1 to"),
     (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "exponent=-1"], "phong: parameter 'exponent' is -1;"),
     (["render", "{scene}", "-o", "{tmp}/x.exr", "-D", "exponent=abc"], "could not load scene"),
     (["render", "{malformed}", "-o", "{tmp}/x.exr"], "could not load scene"),

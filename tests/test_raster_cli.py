@@ -26,13 +26,27 @@ def test_raster_writes_an_image(tmp_path):
     assert np.isfinite(image).all() and image.max() > 0
 
 
+#: Mean |raster - path traced| allowed for the demo scene at 48x27 and 4 spp (measured: 0.012;
+#: the traced image's own mean is 0.064, so a black raster misses it by far).
+COMPARE_TOL = 0.03
+
+
 def test_compare_writes_the_path_traced_render_and_the_difference(tmp_path):
-    out = tmp_path / "r.png"
+    out = tmp_path / "r.exr"  # EXR: float32, so the difference can be checked exactly
     assert main(["raster", SCENE, "-o", str(out), "--compare", "--spp", "4"] + SMALL) == 0
-    for name in ("r.png", "r.pt.png", "r.diff.png"):
-        assert (tmp_path / name).is_file()
-    raster_image, traced = io.read_image(tmp_path / "r.png"), io.read_image(tmp_path / "r.pt.png")
-    assert np.abs(raster_image - traced).mean() < 0.1  # same scene, same view
+    raster_image, traced, diff = (io.read_image(tmp_path / name) for name in ("r.exr", "r.pt.exr", "r.diff.exr"))
+    assert raster_image.shape == traced.shape == diff.shape == (27, 48, 3)
+    # Close to the traced render (same scene, same view) ...
+    assert np.abs(raster_image - traced).mean() < COMPARE_TOL
+    # ... with a tolerance that has teeth: a black image (an empty raster, or a camera looking
+    # away) is rejected by the same bound; the old bound of 0.1 accepted it.
+    black = np.zeros_like(traced)
+    assert np.abs(black - traced).mean() > COMPARE_TOL
+    assert np.abs(raster_image - black).mean() > COMPARE_TOL
+    # The difference image is |raster - traced| of the two images written (a swapped or signed
+    # difference, or one against the wrong image, fails).
+    np.testing.assert_allclose(diff, np.abs(raster_image - traced), atol=1e-6)
+    assert diff.max() > 0
 
 
 def test_existing_output_is_refused_before_work_and_kept(tmp_path, capsys):

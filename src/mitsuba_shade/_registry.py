@@ -2,16 +2,32 @@
 
 A Python BSDF class must derive from the ``mi.BSDF`` of the variant it is used
 in, so each plugin module in :mod:`mitsuba_shade.plugins` is executed once per
-variant (while that variant is active) and its class is registered under the
-plugin name. :func:`register` runs at ``import mitsuba_shade`` for the current
-variant and again, through Mitsuba's variant callback, on every
-``mi.set_variant``. Registering a variant twice is a no-op.
+variant (while that variant is active) to create its class there.
+
+What this costs, and what is done about it (measured on the 2-core
+development machine, llvm_ad_rgb): the first registration took 0.15 s, of
+which 0.14 s was the first ``import numpy`` (made by ``plugins/phong.py``;
+any command needs NumPy anyway) and about 15 ms compiling and executing the
+three modules. Hence:
+
+* :func:`register` only registers a *factory* per plugin name in a variant
+  (microseconds); a plugin's module is executed the first time that plugin is
+  instantiated in that variant, so a variant that is set but never loads a
+  plugin, or a scene that uses only ``phong``, executes nothing it does not use;
+* each module's code object is compiled once and re-executed per variant;
+* a variant is registered once: :func:`register` runs at ``import
+  mitsuba_shade`` for the current variant (if any) and, through Mitsuba's
+  variant callback, on every ``mi.set_variant``; repeating it is a no-op.
+
+Factories may be called from Mitsuba's parallel scene loader threads; a lock
+makes each variant's class creation happen once.
 """
 
 from __future__ import annotations
 
 import importlib.util
-from types import ModuleType
+import threading
+from types import CodeType, ModuleType
 
 import mitsuba as mi
 
@@ -24,22 +40,42 @@ PLUGINS: dict[str, str] = {
     "toon": "ToonBSDF",
 }
 
+#: variant -> {plugin name: class, once created}; a variant is a key once its factories are registered.
 _registered: dict[str, dict[str, type]] = {}
+#: module name -> (spec, compiled code), shared by every variant.
+_compiled: dict[str, tuple] = {}
+_lock = threading.RLock()
 
 
 def _load_fresh(module_name: str) -> ModuleType:
     """Execute a plugin module anew, so its classes bind the current variant."""
-    spec = importlib.util.find_spec(module_name)
-    if spec is None or spec.loader is None:
-        raise ImportError(f"mitsuba-shade: plugin module {module_name} not found")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    if module_name not in _compiled:
+        spec = importlib.util.find_spec(module_name)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"mitsuba-shade: plugin module {module_name} not found")
+        _compiled[module_name] = (spec, spec.loader.get_code(module_name))
+    spec, code = _compiled[module_name]
+    module: ModuleType = importlib.util.module_from_spec(spec)
+    exec(code, module.__dict__)  # noqa: S102  (our own module, as importlib would run it)
     return module
 
 
-def _make_factory(cls: type):
+def _class_in(variant: str, name: str) -> type:
+    """The class of plugin ``name`` in ``variant``, created on first use (``variant`` must be active)."""
+    with _lock:
+        classes = _registered.setdefault(variant, {})
+        cls = classes.get(name)
+        if cls is None:
+            if variant != mi.variant():
+                raise ValueError(f"mitsuba-shade: the '{name}' plugin of variant {variant} is created while "
+                                 f"that variant is active, not under {mi.variant()}")
+            cls = classes[name] = getattr(_load_fresh(f"mitsuba_shade.plugins.{name}"), PLUGINS[name])
+        return cls
+
+
+def _make_factory(variant: str, name: str):
     def factory(props):
-        return cls(props)
+        return _class_in(variant, name)(props)
 
     return factory
 
@@ -47,8 +83,8 @@ def _make_factory(cls: type):
 def register(variant: str | None = None) -> None:
     """Register every plugin in ``variant`` (default: the current one).
 
-    ``variant`` must be the active variant, since classes are created under it.
-    Safe to call repeatedly.
+    ``variant`` must be the active variant, since Mitsuba registers plugins
+    per variant. Safe to call repeatedly: a variant is registered once.
     """
     variant = variant or mi.variant()
     if variant is None or variant in _registered:
@@ -56,23 +92,21 @@ def register(variant: str | None = None) -> None:
     if variant != mi.variant():
         raise ValueError(f"mitsuba-shade: can only register in the active variant ({mi.variant()}), not {variant}")
     require_llvm(variant)
-    classes = {}
-    for name, class_name in PLUGINS.items():
-        module = _load_fresh(f"mitsuba_shade.plugins.{name}")
-        cls = getattr(module, class_name)
-        mi.register_bsdf(name, _make_factory(cls))
-        classes[name] = cls
-    _registered[variant] = classes
+    with _lock:
+        if variant in _registered:
+            return
+        for name in PLUGINS:
+            mi.register_bsdf(name, _make_factory(variant, name))
+        _registered[variant] = {}
 
 
 def plugin_class(name: str, variant: str | None = None) -> type:
     """The class registered for plugin ``name`` in ``variant`` (default: current)."""
     variant = variant or mi.variant()
+    if name not in PLUGINS:
+        raise KeyError(f"mitsuba-shade: no plugin named '{name}'; known: {sorted(PLUGINS)}")
     register(variant)
-    try:
-        return _registered[variant][name]
-    except KeyError:
-        raise KeyError(f"mitsuba-shade: no plugin named '{name}'; known: {sorted(PLUGINS)}") from None
+    return _class_in(variant, name)
 
 
 def _on_variant_change(old: str | None, new: str | None) -> None:
