@@ -70,12 +70,47 @@ def load_scene(path, defines=None):
         raise InputError(f"scene '{path}' is a directory; give the path of a Mitsuba XML scene file")
     if not path.is_file():
         raise InputError(f"scene file '{path}' does not exist")
+    check_film_xml(path, defines)
     try:
         scene = mi.load_file(str(path), **(defines or {}))
     except Exception as exc:  # Mitsuba raises RuntimeError/ValueError with parser details
         raise InputError(f"could not load scene '{path}': {mitsuba_error_message(exc)}") from exc
     check_film(scene, path, defines)
     return scene
+
+
+def check_film_xml(path, defines=None) -> None:
+    """Refuse a film ``width``/``height`` below 1 in the scene file, before Mitsuba loads it.
+
+    Mitsuba accepts a zero width and then fails deep inside (a perspective
+    sensor's field of view check, or a Dr.Jit size mismatch at render time),
+    naming neither the film nor the ``-D`` value that set it. Only the file's
+    own ``<film>`` elements are read (with ``$name`` filled from ``<default>``
+    and ``defines``); anything else is left to Mitsuba and :func:`check_film`.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return  # Mitsuba's loader reports it, with line and column
+    values = {d.get("name"): d.get("value") for d in root.iter("default")}
+    values.update(defines or {})
+    for film in root.iter("film"):
+        for child in film:
+            name, raw = child.get("name"), child.get("value", "")
+            if child.tag != "integer" or name not in ("width", "height"):
+                continue
+            used = re.findall(r"\$(\w+)", raw)
+            try:
+                value = int(re.sub(r"\$(\w+)", lambda m: str(values.get(m.group(1), m.group(0))), raw))
+            except ValueError:
+                continue
+            if value < 1:
+                origin = ", ".join(f"-D {v}={values[v]}" if v in (defines or {}) else f"${v} = {values.get(v)}"
+                                   for v in used)
+                raise InputError(f"scene '{path}': the film's '{name}' is {value}"
+                                 + (f" (set by {origin})" if origin else "") + "; it must be at least 1 pixel")
 
 
 def check_film(scene, path, defines=None) -> None:
