@@ -370,6 +370,10 @@ def render_passes(spp: int, per_pass: int):
 
 def pass_size(scene, spp=None, max_samples_per_pass: int = 1 << 22) -> tuple[int, int]:
     """``(spp, spp_per_pass)`` that :func:`render` uses for ``scene``; checks its memory first."""
+    if not scene.sensors():
+        raise InputError("the scene has no sensor to render from; add a <sensor> (e.g. type=\"perspective\")")
+    if scene.integrator() is None:
+        raise InputError("the scene has no integrator; add one, e.g. <integrator type=\"path\"/>")
     sensor = scene.sensors()[0]
     if spp is None:
         spp = sensor.sampler().sample_count()
