@@ -23,6 +23,7 @@ HAS_CUDA = dr.has_backend(dr.JitBackend.CUDA)
 TINY_SCENE = """<scene version="3.0.0">
     <default name="spp" value="2"/>
     <default name="res_x" value="16"/>
+    <integrator type="path"/>
     <sensor type="perspective">
         <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
         <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>
@@ -66,6 +67,12 @@ CASES = [
     (["raster", "{scene}", "-o", "{tmp}/x.exr", "--compare", "--spp", "0"], "--spp: must be from 1"),
     (["raster", "{scene}", "-o", "{tmp}/x.exr", "--shading", "wireframe"], "invalid choice: 'wireframe'"),
     (["raster", "{scene}", "-o", "{tmp}/x.exr", "--compare", "--resolution", "30000x30000"], "needs about"),
+    # Was: "TypeError: 'float' object is not subscriptable" from inside the rasterizer.
+    (["raster", "{scene}", "-o", "{tmp}/x.exr", "--variant", "scalar_rgb"], "needs a JIT variant"),
+    # Was: a traceback from Mitsuba's render ("No integrator specified!").
+    (["render", "{tmp}/nointegrator.xml", "-o", "{tmp}/x.exr"], "has no integrator; add one"),
+    # Was: "Could not promote type 'mitsuba.Color1f' to 'mitsuba.Color3f'" traceback.
+    (["raster", "{scene}", "-o", "{tmp}/x.exr", "--variant", "llvm_ad_mono"], "needs an RGB JIT variant"),
     # Was: rendered fully, then a traceback from the writer.
     (["render", "{scene}", "-o", "/sys/out.png"], "cannot write in '/sys'"),
     (["render", "{scene}", "-o", "{file}/out.png"], "is not a folder (it is a file)"),
@@ -104,6 +111,7 @@ def places(tmp_path):
     scene.write_text(TINY_SCENE)
     (tmp_path / "scenes").mkdir()
     (tmp_path / "scenes" / "tiny.xml").write_text(TINY_SCENE)
+    (tmp_path / "nointegrator.xml").write_text(TINY_SCENE.replace('<integrator type="path"/>', ""))
     regular = tmp_path / "regular.txt"
     regular.write_text("not a folder")
     (tmp_path / "folder.exr").mkdir()

@@ -96,12 +96,13 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     add_force_argument(parser)
 
 
-def check_variant(name: str, jit_only: bool = False) -> str:
+def check_variant(name: str, jit_only: bool | str = False) -> str:
     """Refuse, before any work, a variant this machine cannot run; returns ``name``.
 
     Catches a name Mitsuba was not built with, a ``cuda_*`` variant without a
     usable CUDA device (Dr.Jit would raise an ``ImportError`` from deep inside
-    ``set_variant``) and, with ``jit_only``, a scalar variant.
+    ``set_variant``), with ``jit_only`` a scalar variant, and with
+    ``jit_only="rgb"`` also a mono, spectral or polarized one.
     """
     import mitsuba as mi
 
@@ -112,6 +113,8 @@ def check_variant(name: str, jit_only: bool = False) -> str:
         raise InputError(f"--variant '{name}' is not a variant of this Mitsuba; choose one of: {', '.join(available)}")
     if jit_only and not name.startswith(("llvm_", "cuda_")):
         raise InputError(f"this command needs a JIT variant (llvm_* or cuda_*), not '{name}'")
+    if jit_only == "rgb" and not name.endswith("_ad_rgb"):
+        raise InputError(f"this command needs an RGB JIT variant (llvm_ad_rgb or cuda_ad_rgb), not '{name}'")
     if name.startswith("cuda_"):
         import drjit as dr
 
@@ -122,7 +125,7 @@ def check_variant(name: str, jit_only: bool = False) -> str:
     return name
 
 
-def use_variant(name: str, jit_only: bool = False) -> None:
+def use_variant(name: str, jit_only: bool | str = False) -> None:
     """:func:`check_variant`, then make it the active variant (with the LLVM check)."""
     import mitsuba_shade
     from mitsuba_shade.io import InputError
@@ -134,8 +137,10 @@ def use_variant(name: str, jit_only: bool = False) -> None:
         raise InputError(f"cannot use --variant '{name}': {one_line(exc)}") from None
 
 
-def prepare_scene(args, default_suffix=".exr"):
+def prepare_scene(args, default_suffix=".exr", jit_only: bool | str = False):
     """Check the output, the options and the variant, then load the scene: in that order.
+
+    ``jit_only``: the command needs an llvm_*/cuda_* variant (``"rgb"``: an RGB one), see :func:`check_variant`.
 
     Returns ``(scene, output_path)``; nothing is rendered before every check passed.
     """
@@ -150,7 +155,7 @@ def prepare_scene(args, default_suffix=".exr"):
         raise io.InputError(f"scene '{scene_path}' is a directory; give the path of a Mitsuba XML scene file")
     if not scene_path.is_file():
         raise io.InputError(f"scene file '{scene_path}' does not exist")
-    use_variant(args.variant)
+    use_variant(args.variant, jit_only)
     scene = io.load_scene(scene_path, defines)
     if resolution is not None:
         io.set_film_size(scene, resolution)

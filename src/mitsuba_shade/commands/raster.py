@@ -57,7 +57,7 @@ def run(args) -> int:
     for path in extra:  # refuse before any work, like the main output
         io.check_output(path, args.force)
     args.output = str(output)
-    scene, output = prepare_scene(args)
+    scene, output = prepare_scene(args, jit_only="rgb")  # the rasterizer shades Color3f Dr.Jit arrays
     width, height = (int(v) for v in scene.sensors()[0].film().crop_size())
     if width * args.ssaa * height * args.ssaa >= JIT_MAX_ENTRIES:
         raise io.InputError(f"--ssaa {args.ssaa} at {width}x{height} makes a {width * args.ssaa}x"
