@@ -182,8 +182,8 @@ class ProgressBar:
 
             self._bar = tqdm(total=total, desc=self.label, unit=self.unit, file=self.file or sys.stderr,
                              disable=self.disable, dynamic_ncols=True, unit_scale=total >= 10_000)
-        self._bar.update(done - self._bar.n)
-        self._bar.refresh()  # a pass takes long enough: show each one, not only after tqdm's mininterval
+        if not self._bar.update(done - self._bar.n):
+            self._bar.refresh()  # a pass takes long enough: show each one, not only after tqdm's mininterval
 
     def __enter__(self):
         return self
