@@ -44,6 +44,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=7, help="timed runs of each command (default: 7)")
     parser.add_argument("--scene", default=str(ROOT / "scenes" / "phong_vs_roughplastic.xml"))
+    parser.add_argument("--raster-args", default="",
+                        help="extra arguments of the raster command, e.g. '--model classic' (no albedo table)")
     args = parser.parse_args()
 
     exe = shutil.which("mitsuba-shade", path=str(Path(sys.executable).parent)) or shutil.which("mitsuba-shade")
@@ -52,11 +54,11 @@ def main() -> None:
     scene = str(Path(args.scene).resolve())
     with tempfile.TemporaryDirectory() as tmp:
         output = Path(tmp) / "startup.exr"
-        cli = [exe, "raster", scene, "-o", str(output), "--resolution", "256x256", "--force"]
+        cli = [exe, "raster", scene, "-o", str(output), "--resolution", "256x256", "--force"] + args.raster_args.split()
         bare = [sys.executable, "-c",
                 "import mitsuba_shade, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); "
                 f"mi.load_file({scene!r})"]
-        commands = {"cli raster 256x256": cli, "bare import+set_variant+load_file": bare}
+        commands = {f"cli raster 256x256 {args.raster_args}".rstrip(): cli, "bare import+set_variant+load_file": bare}
         times = {name: [] for name in commands}
         for cmd in commands.values():  # warm-up: fills Dr.Jit's kernel cache
             _timed(cmd, tmp)
