@@ -201,17 +201,17 @@ def test_the_estimate_is_above_the_measured_peak(tmp_path):
         from mitsuba_shade import io
         mi.set_variant("llvm_ad_rgb")
         scene = mi.load_file({str(ROOT / "scenes" / "phong_vs_roughplastic.xml")!r})
-        io.set_film_size(scene, (1024, 1024))
-        io.render(scene, spp=1)  # compile the kernels, allocate the caches
+        io.set_film_size(scene, (16, 16))
+        io.render(scene, spp=1)  # compile (or load) the kernels with a negligible film
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        io.set_film_size(scene, (2048, 2048))
+        io.set_film_size(scene, (1024, 1024))
         io.render(scene, spp=1)
         print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
     """)
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     grown = int(result.stdout.split()[-1])
-    estimate = io.render_memory(2048, 2048, 1)
+    estimate = io.render_memory(1024, 1024, 1)
     assert 0 < grown < estimate, (grown, estimate)
 
 

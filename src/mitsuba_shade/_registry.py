@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import importlib.util
 import threading
-from types import CodeType, ModuleType
+from types import ModuleType
 
 import mitsuba as mi
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mitsuba_shade.commands._common import (ProgressBar, add_force_argument, add_variant_argument, bounded_int,
-                                            use_variant)
+from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_variant_argument,
+                                            bounded_int, use_variant)
 
 HELP = "render every demo scene and write the pictures"
 DESCRIPTION = ("Path-trace each scene in SCENES (default: ./scenes) to OUT as EXR and PNG, rasterize it (flat, "
@@ -24,7 +24,7 @@ LOBE_FIGURE = "lobes_phong_vs_roughplastic.png"
 def add_arguments(parser) -> None:
     parser.add_argument("--scenes", default="scenes", help="folder of XML scenes (default: ./scenes)")
     parser.add_argument("-o", "--output", default="out/demo", help="output folder (default: out/demo)")
-    parser.add_argument("--spp", type=bounded_int(1, 1 << 20), default=64, help="samples per pixel (default: 64)")
+    parser.add_argument("--spp", type=bounded_int(1, MAX_UINT32), default=64, help="samples per pixel (default: 64)")
     add_variant_argument(parser)
     add_force_argument(parser, "existing pictures")
 

@@ -18,7 +18,8 @@ MAX_ANGLES = 8
 
 def add_arguments(parser) -> None:
     parser.add_argument("bsdfs", nargs="+", metavar="TYPE:name=value,...", help="BSDFs to plot")
-    parser.add_argument("-o", "--output", default="lobes.png", help="output figure (.png, .pdf, .svg; default lobes.png)")
+    parser.add_argument("-o", "--output", default="lobes.png",
+                        help="output figure (.png, .pdf, .svg; default lobes.png)")
     parser.add_argument("--theta", default="0,30,60,80",
                         help=f"incident angles in degrees, each in [0, 90), at most {MAX_ANGLES} (default 0,30,60,80)")
     add_variant_argument(parser)

@@ -1,4 +1,7 @@
-"""``mitsuba-shade verify``: the plugins' self-check against Mitsuba's built-ins (see :mod:`mitsuba_shade.compare.verify`)."""
+"""``mitsuba-shade verify``: the plugins' self-check against Mitsuba's built-ins.
+
+The battery itself (checks, limits, table) is :mod:`mitsuba_shade.compare.verify`.
+"""
 
 from __future__ import annotations
 
