@@ -192,27 +192,42 @@ def test_memory_budget_default_is_half_the_physical_memory(monkeypatch):
     assert io.memory_budget() == 2 << 30
 
 
-def test_the_estimate_is_above_the_measured_peak(tmp_path):
-    """The estimate must not be optimistic: a 1024x1024, 1 spp render's real peak memory
-    (resident set growth, in a fresh process) stays below it. An estimate that forgot the
-    film, or counted bits for bytes, fails."""
+def test_the_estimate_is_above_the_measured_peak():
+    """The estimate must not be optimistic: the resident memory that a 1024x1024, 1 spp
+    ``io.render`` adds (sampled every millisecond from /proc while it runs, in a fresh process
+    whose kernels were compiled on a 16x16 film first) stays below it. An estimate that counted
+    bits for bytes (a sixth of it, below the measured growth) fails."""
     script = textwrap.dedent(f"""
-        import resource, mitsuba_shade, mitsuba as mi
+        import os, threading, time, mitsuba_shade, mitsuba as mi
         from mitsuba_shade import io
         mi.set_variant("llvm_ad_rgb")
         scene = mi.load_file({str(ROOT / "scenes" / "phong_vs_roughplastic.xml")!r})
         io.set_film_size(scene, (16, 16))
-        io.render(scene, spp=1)  # compile (or load) the kernels with a negligible film
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        io.set_film_size(scene, (1024, 1024))
         io.render(scene, spp=1)
-        print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
+        page = os.sysconf("SC_PAGE_SIZE")
+        def resident():
+            with open("/proc/self/statm") as f:
+                return int(f.read().split()[1]) * page
+        samples, stop = [], threading.Event()
+        def sample():
+            while not stop.is_set():
+                samples.append(resident())
+                time.sleep(0.001)
+        io.set_film_size(scene, (1024, 1024))
+        before = resident()
+        sampler = threading.Thread(target=sample)
+        sampler.start()
+        io.render(scene, spp=1)
+        samples.append(resident())
+        stop.set()
+        sampler.join()
+        print(len(samples), max(samples) - before)
     """)
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
-    grown = int(result.stdout.split()[-1])
+    count, grown = (int(v) for v in result.stdout.split()[-2:])
     estimate = io.render_memory(1024, 1024, 1)
-    assert 0 < grown < estimate, (grown, estimate)
+    assert count > 10 and 0 < grown < estimate, (count, grown, estimate)
 
 
 # --- progress bar ---------------------------------------------------------------------------
