@@ -65,11 +65,7 @@ def load_scene(path, defines=None):
     Raises :class:`InputError` naming the file for a missing, unreadable or
     malformed scene (Mitsuba's own message is kept).
     """
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(f"scene '{path}' is a directory; give the path of a Mitsuba XML scene file")
-    if not path.is_file():
-        raise InputError(f"scene file '{path}' does not exist")
+    path = check_scene_path(path)
     check_film_xml(path, defines)
     try:
         scene = mi.load_file(str(path), **(defines or {}))
@@ -77,6 +73,18 @@ def load_scene(path, defines=None):
         raise InputError(f"could not load scene '{path}': {mitsuba_error_message(exc)}") from exc
     check_film(scene, path, defines)
     return scene
+
+
+def check_scene_path(path) -> Path:
+    """Refuse a scene path that is missing, a directory, or not a regular file (a device, a FIFO)."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"scene '{path}' is a directory; give the path of a Mitsuba XML scene file")
+    if not path.exists():
+        raise InputError(f"scene file '{path}' does not exist")
+    if not path.is_file():
+        raise InputError(f"scene '{path}' is not a regular file; give the path of a Mitsuba XML scene file")
+    return path
 
 
 def check_film_xml(path, defines=None) -> None:

@@ -146,15 +146,11 @@ def prepare_scene(args, default_suffix=".exr", jit_only: bool | str = False):
     """
     from mitsuba_shade import io
 
-    output = Path(args.output) if args.output else Path(args.scene).with_suffix(default_suffix)
+    output = Path(args.output) if args.output is not None else Path(args.scene).with_suffix(default_suffix)
     io.check_output(output, args.force)
     defines = io.parse_defines(args.defines)
-    resolution = io.parse_resolution(args.resolution) if args.resolution else None
-    scene_path = Path(args.scene)
-    if scene_path.is_dir():  # before the variant switch: the cheapest checks first
-        raise io.InputError(f"scene '{scene_path}' is a directory; give the path of a Mitsuba XML scene file")
-    if not scene_path.is_file():
-        raise io.InputError(f"scene file '{scene_path}' does not exist")
+    resolution = io.parse_resolution(args.resolution) if args.resolution is not None else None
+    scene_path = io.check_scene_path(args.scene)  # before the variant switch: the cheapest checks first
     use_variant(args.variant, jit_only)
     scene = io.load_scene(scene_path, defines)
     if resolution is not None:

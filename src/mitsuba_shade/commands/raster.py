@@ -60,9 +60,10 @@ def run(args) -> int:
     scene, output = prepare_scene(args, jit_only="rgb")  # the rasterizer shades Color3f Dr.Jit arrays
     width, height = (int(v) for v in scene.sensors()[0].film().crop_size())
     if width * args.ssaa * height * args.ssaa >= JIT_MAX_ENTRIES:
-        raise io.InputError(f"--ssaa {args.ssaa} at {width}x{height} makes a {width * args.ssaa}x"
-                            f"{height * args.ssaa} frame, beyond Dr.Jit's 2^32 entries per array; "
-                            "use a smaller --ssaa or --resolution")
+        frame = f"a {width * args.ssaa}x{height * args.ssaa} frame"
+        raise io.InputError((f"--ssaa {args.ssaa} at {width}x{height} makes {frame}" if args.ssaa > 1 else frame)
+                            + ", beyond Dr.Jit's 2^32 entries per array; use a smaller "
+                            + ("--ssaa or --resolution" if args.ssaa > 1 else "--resolution"))
     if args.compare:
         io.pass_size(scene, args.spp)  # the path tracer's memory estimate, before the raster runs
     start = time.perf_counter()
