@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
-mi.set_variant("llvm_ad_rgb")
 
-from mitsuba_shade import io, raster  # noqa: E402
-from mitsuba_shade.raster.scene import Mesh, to_mitsuba_mesh  # noqa: E402
+from mitsuba_shade import io, raster
+from mitsuba_shade.raster.scene import Mesh, to_mitsuba_mesh
 
 #: Small image: the sphere spans ~30 pixels across, enough interior pixels.
 RESOLUTION = 48

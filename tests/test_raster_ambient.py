@@ -42,7 +42,6 @@ TOLERANCE = 0.01
     {"type": "toon"},
 ], ids=lambda b: b["type"])
 def test_ambient_is_the_albedo_under_the_environment(bsdf):
-    mi.set_variant("llvm_ad_rgb")
     scene = lit_by_environment(bsdf)
     ours = raster.render(scene, shading="phong", model="bsdf")
     reference = np.array(mi.render(scene, spp=REFERENCE_SPP, seed=1))

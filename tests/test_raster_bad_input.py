@@ -5,12 +5,11 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-mi.set_variant("llvm_ad_rgb")
 
-from mitsuba_shade import raster  # noqa: E402
-from mitsuba_shade.io import InputError  # noqa: E402
-from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene, SceneError  # noqa: E402
-from mitsuba_shade.raster.scene import to_mitsuba_mesh  # noqa: E402
+from mitsuba_shade import raster
+from mitsuba_shade.io import InputError
+from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene, SceneError
+from mitsuba_shade.raster.scene import to_mitsuba_mesh
 
 WIDTH, HEIGHT = 40, 30
 CAMERA = Camera.look_at([0, 0, 0], [0, 0, -1], [0, 1, 0], 60.0, WIDTH, HEIGHT)

@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
-mi.set_variant("llvm_ad_rgb")
 
-from mitsuba_shade import raster  # noqa: E402
-from mitsuba_shade.raster import Camera, Light, Material, RasterScene  # noqa: E402
+from mitsuba_shade import raster
+from mitsuba_shade.raster import Camera, Light, Material, RasterScene
 
 #: Highlight exponent: sharp enough that a coarse mesh's vertices miss the peak.
 SHININESS = 60.0

@@ -32,7 +32,6 @@ def scene_dict(emitter):
     {"type": "directional", "direction": [0, 0, -1], "irradiance": {"type": "rgb", "value": 3.0}},
 ])
 def test_classic_diffuse_matches_the_physical_lambertian(emitter):
-    mi.set_variant("llvm_ad_rgb")
     scene = mi.load_dict(scene_dict(emitter))
     raster_scene = from_mitsuba(scene)
     light = raster_scene.lights[0]

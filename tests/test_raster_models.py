@@ -5,11 +5,10 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-mi.set_variant("llvm_ad_rgb")
 
-from mitsuba_shade import raster  # noqa: E402
-from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene  # noqa: E402
-from mitsuba_shade.raster.scene import material_from_bsdf  # noqa: E402
+from mitsuba_shade import raster
+from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene
+from mitsuba_shade.raster.scene import material_from_bsdf
 
 
 def test_phong_bsdf_maps_to_the_classic_coefficients():

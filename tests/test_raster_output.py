@@ -5,10 +5,9 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-mi.set_variant("llvm_ad_rgb")
 
-from mitsuba_shade import raster  # noqa: E402
-from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene, pipeline  # noqa: E402
+from mitsuba_shade import raster
+from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene, pipeline
 
 WIDTH, HEIGHT = 40, 30
 BACKGROUND = np.array([0.1, 0.2, 0.3])

@@ -39,15 +39,18 @@ class Renderer:
     scene : RasterScene
     normals : 'auto' | 'file' | 'uniform' | 'area' | 'angle', see :func:`scene.mesh_normals`
     crease_angle : float degrees or None
+    options : pipeline.RasterOptions, how samples are enumerated (speed and
+        memory knobs; the image does not depend on them)
     """
 
-    def __init__(self, scene: RasterScene, normals: str = "auto", crease_angle=None):
+    def __init__(self, scene: RasterScene, normals: str = "auto", crease_angle=None,
+                 options: pipeline.RasterOptions | None = None):
         scene.check_lit()
         self.scene = scene
+        self.options = options or pipeline.RasterOptions()
         self.device: DeviceScene = prepare(scene, normals, crease_angle)
 
-    def visibility(self, ssaa: int = 1, cull_backfaces: bool = False,
-                   batch_fragments: int = pipeline.DEFAULT_BATCH_FRAGMENTS):
+    def visibility(self, ssaa: int = 1, cull_backfaces: bool = False):
         """Transform, clip and rasterize at ``ssaa`` times the resolution.
 
         Returns
@@ -64,7 +67,7 @@ class Renderer:
         x, y, inv_z = pipeline.project(geometry.positions, camera.focal_pixels, camera.width, camera.height)
         dr.eval(x, y, inv_z, geometry.faces)  # one kernel (the rasterizer's gathers would evaluate each apart)
         visibility = pipeline.rasterize(x, y, inv_z, geometry.faces, camera.width, camera.height,
-                                        camera.near, camera.far, cull_backfaces, batch_fragments)
+                                        camera.near, camera.far, cull_backfaces, self.options)
         return geometry, visibility
 
     def shade_samples(self, geometry, visibility, shading: str, model: str):
@@ -88,8 +91,8 @@ class Renderer:
             pipeline.per_face(device.face_shape, geometry, visibility))
         return shade(fragments, *args)
 
-    def render(self, shading: str = "phong", model: str = "bsdf", ssaa: int = 1, cull_backfaces: bool = False,
-               batch_fragments: int = pipeline.DEFAULT_BATCH_FRAGMENTS) -> np.ndarray:
+    def render(self, shading: str = "phong", model: str = "bsdf", ssaa: int = 1,
+               cull_backfaces: bool = False) -> np.ndarray:
         """One frame.
 
         Parameters
@@ -98,14 +101,13 @@ class Renderer:
         model : 'classic' | 'toon' | 'bsdf' (what is evaluated)
         ssaa : int in 1..16, N x N supersamples per pixel, box-filtered
         cull_backfaces : bool
-        batch_fragments : int, bound on fragments tested at once (peak memory)
 
         Returns
         -------
         (h, w, 3) float32 numpy array, linear radiance.
         """
         _check_options(shading, model, ssaa)
-        geometry, visibility = self.visibility(ssaa, cull_backfaces, batch_fragments)
+        geometry, visibility = self.visibility(ssaa, cull_backfaces)
         camera = self.scene.camera
         if visibility is None or dr.width(visibility.covered) == 0:  # nothing visible: the background alone
             image = np.empty((camera.height, camera.width, 3), np.float32)

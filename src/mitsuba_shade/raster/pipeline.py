@@ -34,7 +34,7 @@ every sample on a shared edge goes to exactly one of them, in any precision.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import drjit as dr
 import mitsuba as mi
@@ -47,10 +47,6 @@ NO_TRIANGLE = 0xFFFFFFFF
 #: bounds peak memory (about 8 bytes per fragment) whatever the mesh size.
 DEFAULT_BATCH_FRAGMENTS = 1 << 24
 
-#: Default bound on the bounding-box area (samples) of the triangles that the
-#: per-triangle loop rasterizes (see :func:`rasterize`); larger boxes go through
-#: the fragment batches, which spread one triangle over many lanes.
-DEFAULT_SMALL_BOX = 1024
 
 
 def _types():
@@ -144,75 +140,110 @@ def clip(positions_camera, faces, near, far, focal, width, height):
     points are computed from the inside vertex towards the outside one, so two
     triangles sharing a clipped edge get bit-identical new vertices.
     """
+    keep, partial = _classify_faces(positions_camera, faces, near, far, focal, width, height)
+    kept = dr.compress(keep)
+    out_faces = [[dr.gather(mi.UInt32, f, kept) for f in faces]]
+    sources = [kept]
+    crossing = dr.compress(partial)
+    new_vertices = None
+    if dr.width(crossing) > 0:
+        cut = _cut_at_near_plane(positions_camera, faces, crossing, near)
+        out_faces += cut.faces
+        sources += cut.sources
+        new_vertices = cut.vertices
+    return _assemble(positions_camera, new_vertices, out_faces, sources)
+
+
+def _classify_faces(positions_camera, faces, near, far, focal, width, height):
+    """Masks (width m) of the triangles kept whole and of those crossing the near plane (the rest is culled)."""
     Float, UInt32, _, _ = _types()
-    n = dr.width(positions_camera)
     outside_bits = _frustum_outside(positions_camera, focal, width, height, far)
     corner_bits = [dr.gather(UInt32, outside_bits, f) for f in faces]
     culled = (corner_bits[0] & corner_bits[1] & corner_bits[2]) != 0
-    z = [dr.gather(Float, positions_camera.z, f) for f in faces]
-    inside = [zk >= near for zk in z]
-    inside_count = (dr.select(inside[0], 1, 0) + dr.select(inside[1], 1, 0) + dr.select(inside[2], 1, 0))
+    inside_count = _count_true([dr.gather(Float, positions_camera.z, f) >= near for f in faces])
     keep = (inside_count == 3) & ~culled
     partial = (inside_count > 0) & (inside_count < 3) & ~culled
+    return keep, partial
 
-    kept = dr.compress(keep)
-    kept_faces = [dr.gather(UInt32, f, kept) for f in faces]
-    sources = [kept]
-    out_faces = [kept_faces]
 
-    crossing = dr.compress(partial)
+def _count_true(masks):
+    return dr.select(masks[0], 1, 0) + dr.select(masks[1], 1, 0) + dr.select(masks[2], 1, 0)
+
+
+@dataclass
+class _NearCut:
+    """The output of :func:`_cut_at_near_plane` for c crossing triangles.
+
+    vertices : (positions, edge_start, edge_end, edge_t) of the 2 c new vertices
+        (vertex 2 i and 2 i + 1 belong to crossing triangle i; indices from n on)
+    faces : two lists of 3 mi.UInt32: one triangle per crossing triangle, then the
+        second triangle of each quad (two vertices in front)
+    sources : the input triangle of each of those triangles, in the same two groups
+    """
+
+    vertices: tuple
+    faces: list
+    sources: list
+
+
+def _cut_at_near_plane(positions_camera, faces, crossing, near) -> _NearCut:
+    """Cut the triangles ``crossing`` (indices into ``faces``) at z = near, keeping the part in front."""
+    Float, UInt32, _, _ = _types()
+    n = dr.width(positions_camera)
     c = dr.width(crossing)
-    new_positions = None
-    if c > 0:
-        v = [dr.gather(UInt32, f, crossing) for f in faces]
-        zc = [dr.gather(Float, zk, crossing) for zk in z]
-        ins = [zk >= near for zk in zc]
-        one_inside = (dr.select(ins[0], 1, 0) + dr.select(ins[1], 1, 0) + dr.select(ins[2], 1, 0)) == 1
-        # The odd vertex: the lone inside one (1 inside) or the lone outside one (2 inside).
-        odd = [ins[k] == one_inside for k in range(3)]
-        o = dr.select(odd[0], v[0], dr.select(odd[1], v[1], v[2]))
-        p = dr.select(odd[0], v[1], dr.select(odd[1], v[2], v[0]))
-        q = dr.select(odd[0], v[2], dr.select(odd[1], v[0], v[1]))
-        zo, zp, zq = (dr.gather(Float, positions_camera.z, idx) for idx in (o, p, q))
+    v = [dr.gather(UInt32, f, crossing) for f in faces]
+    ins = [dr.gather(Float, positions_camera.z, vk) >= near for vk in v]
+    one_inside = _count_true(ins) == 1
+    # The odd vertex: the lone inside one (1 inside) or the lone outside one (2 inside);
+    # p and q follow it in the triangle's order, which keeps the winding.
+    odd = [ins[k] == one_inside for k in range(3)]
+    o = dr.select(odd[0], v[0], dr.select(odd[1], v[1], v[2]))
+    p = dr.select(odd[0], v[1], dr.select(odd[1], v[2], v[0]))
+    q = dr.select(odd[0], v[2], dr.select(odd[1], v[0], v[1]))
 
-        def cut(a, za, b, zb):
-            # Always parametrise from the inside vertex to the outside one.
-            a_in = za >= near
-            start = dr.select(a_in, a, b)
-            end = dr.select(a_in, b, a)
-            z_start = dr.select(a_in, za, zb)
-            z_end = dr.select(a_in, zb, za)
-            t = (z_start - near) / (z_start - z_end)
-            p_start = dr.gather(mi.Point3f, positions_camera, start)
-            p_end = dr.gather(mi.Point3f, positions_camera, end)
-            point = p_start + t * (p_end - p_start)
-            point.z = Float(near) + dr.zeros(Float, dr.width(t))  # exactly on the plane
-            return point, start, end, t
+    def cut(a, b):
+        # Always parametrise from the inside vertex to the outside one.
+        za, zb = dr.gather(Float, positions_camera.z, a), dr.gather(Float, positions_camera.z, b)
+        a_in = za >= near
+        start, end = dr.select(a_in, a, b), dr.select(a_in, b, a)
+        z_start, z_end = dr.select(a_in, za, zb), dr.select(a_in, zb, za)
+        t = (z_start - near) / (z_start - z_end)
+        p_start = dr.gather(mi.Point3f, positions_camera, start)
+        p_end = dr.gather(mi.Point3f, positions_camera, end)
+        point = p_start + t * (p_end - p_start)
+        point.z = Float(near) + dr.zeros(Float, dr.width(t))  # exactly on the plane
+        return point, start, end, t
 
-        e1, s1, d1, t1 = cut(o, zo, p, zp)
-        e2, s2, d2, t2 = cut(o, zo, q, zq)
-        ids = dr.arange(UInt32, c)
-        i1 = n + 2 * ids
-        i2 = n + 2 * ids + 1
-        # One inside: (o, e1, e2). Two inside: quad (e1, p, q, e2) -> (e1, p, q), (e1, q, e2).
-        first = [dr.select(one_inside, o, i1), dr.select(one_inside, i1, p), dr.select(one_inside, i2, q)]
-        second_ids = dr.compress(~one_inside)
-        second = [dr.gather(UInt32, i1, second_ids), dr.gather(UInt32, q, second_ids),
-                  dr.gather(UInt32, i2, second_ids)]
-        out_faces += [first, second]
-        sources += [crossing, dr.gather(UInt32, crossing, second_ids)]
-        interleave = dr.arange(UInt32, 2 * c)
-        half = interleave >> 1
-        is_second = (interleave & 1) == 1
-        new_positions = dr.select(is_second, dr.gather(mi.Point3f, e2, half), dr.gather(mi.Point3f, e1, half))
-        new_start = dr.select(is_second, dr.gather(UInt32, s2, half), dr.gather(UInt32, s1, half))
-        new_end = dr.select(is_second, dr.gather(UInt32, d2, half), dr.gather(UInt32, d1, half))
-        new_t = dr.select(is_second, dr.gather(Float, t2, half), dr.gather(Float, t1, half))
+    e1, s1, d1, t1 = cut(o, p)
+    e2, s2, d2, t2 = cut(o, q)
+    ids = dr.arange(UInt32, c)
+    i1 = n + 2 * ids
+    i2 = n + 2 * ids + 1
+    # One inside: (o, e1, e2). Two inside: quad (e1, p, q, e2) -> (e1, p, q), (e1, q, e2).
+    first = [dr.select(one_inside, o, i1), dr.select(one_inside, i1, p), dr.select(one_inside, i2, q)]
+    second_ids = dr.compress(~one_inside)
+    second = [dr.gather(UInt32, i1, second_ids), dr.gather(UInt32, q, second_ids), dr.gather(UInt32, i2, second_ids)]
+    # The new vertices interleaved: e1 of triangle i at n + 2 i, e2 at n + 2 i + 1.
+    interleave = dr.arange(UInt32, 2 * c)
+    half = interleave >> 1
+    is_second = (interleave & 1) == 1
 
+    def pick(kind, a, b):
+        return dr.select(is_second, dr.gather(kind, b, half), dr.gather(kind, a, half))
+
+    vertices = (pick(mi.Point3f, e1, e2), pick(UInt32, s1, s2), pick(UInt32, d1, d2), pick(Float, t1, t2))
+    return _NearCut(vertices, [first, second], [crossing, dr.gather(UInt32, crossing, second_ids)])
+
+
+def _assemble(positions_camera, new_vertices, out_faces, sources) -> ClippedGeometry:
+    """The input vertices followed by the clip's new ones, and the triangle groups concatenated."""
+    Float, UInt32, _, _ = _types()
+    n = dr.width(positions_camera)
     identity = dr.arange(UInt32, n)
-    if new_positions is None:
+    if new_vertices is None:
         positions, start, end, t = positions_camera, identity, identity, dr.zeros(Float, n)
     else:
+        new_positions, new_start, new_end, new_t = new_vertices
         positions = mi.Point3f(*(dr.concat([positions_camera[k], new_positions[k]]) for k in range(3)))
         start = dr.concat([identity, new_start])
         end = dr.concat([identity, new_end])
@@ -274,6 +305,105 @@ class VisibilityBuffer:
         return dr.gather(mi.UInt32, self.triangle, self.covered)
 
 
+def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cull_backfaces=False,
+              options: RasterOptions | None = None):
+    """The visibility buffer of a triangle list.
+
+    Parameters
+    ----------
+    x, y : mi.Float of width n, raster positions of the vertices
+    inv_z : mi.Float of width n, 1 / camera-space z (> 0: clip first)
+    faces : list of 3 mi.UInt32 of width m
+    width, height : int, raster size
+    near, far : float, samples whose depth falls outside [near, far] are dropped
+    cull_backfaces : bool, drop triangles seen from behind (clockwise on
+        screen for a counter-clockwise mesh, i.e. whose outward normal faces away)
+    options : RasterOptions (default: ``RasterOptions()``), how the samples are
+        enumerated; the result does not depend on it
+
+    Returns
+    -------
+    VisibilityBuffer
+
+    Method: each triangle's bounding box (clamped to the raster) is enumerated;
+    samples that pass the edge test scatter a 64-bit key (depth bits << 32 |
+    triangle id) with an atomic minimum into the z-buffer. Two enumerations,
+    which test a sample with the same arithmetic (:func:`_test_and_store`: same
+    bits, same fill rule):
+
+    * small boxes (the bulk of a dense mesh): one lane per triangle runs a
+      symbolic loop over its box, with the triangle's setup in registers. One
+      kernel for all of them, no per-fragment memory, no host round trip. When
+      the mesh has few triangles (too few lanes to keep every core busy), each
+      triangle gets several lanes, which share its rows.
+    * large boxes: the boxes are flattened into fragments (prefix sum of the box
+      areas), each lane one fragment, processed in batches of
+      ``options.batch_fragments`` so that one huge triangle is spread over every core.
+    """
+    options = options or RasterOptions()
+    _, _, UInt64, _ = _types()
+    target = DepthTarget(dr.full(UInt64, 0xFFFFFFFFFFFFFFFF, width * height), width, near, far)
+    if dr.width(faces[0]) > 0:
+        triangles = ScreenTriangles.gather(x, y, inv_z, faces, width, height, cull_backfaces)
+        if options.small_box > 0:
+            large = _rasterize_small_boxes(target, triangles, cull_backfaces, options)
+        else:
+            large = triangles.count > 0
+        nonempty = dr.compress(large)
+        if dr.width(nonempty) > 0:
+            _rasterize_fragments(target, triangles, nonempty, options.batch_fragments)
+    return _visibility_from_zbuffer(target.zbuffer, x, y, inv_z, faces, width, height)
+
+
+@dataclass(frozen=True)
+class RasterOptions:
+    """How :func:`rasterize` enumerates samples: speed and memory knobs, not the image.
+
+    Every choice gives the same visibility buffer bit for bit (the tests compare
+    the enumerations); only the time and the peak memory change.
+
+    Attributes
+    ----------
+    batch_fragments : int >= 1, bound on the bounding-box samples tested at once
+        by the fragment enumeration; bounds its peak memory (about 8 bytes per
+        fragment) whatever the mesh size
+    small_box : int >= 0, triangles whose bounding box gives each of its loop
+        lanes at most this many samples go through the per-triangle loop, the
+        others through the fragment batches (which spread one triangle over many
+        lanes); 0 sends every triangle through the fragment batches
+    loop_lanes : int >= 1, lanes the per-triangle loop aims at: a mesh with fewer
+        triangles gives each triangle several lanes (up to
+        ``max_lanes_per_triangle``), so that the kernel still spreads over every
+        core (the LLVM backend splits kernels into blocks of 16384 lanes, one core each)
+    max_lanes_per_triangle : int >= 1
+    """
+
+    batch_fragments: int = DEFAULT_BATCH_FRAGMENTS
+    small_box: int = 1024
+    loop_lanes: int = 1 << 16
+    max_lanes_per_triangle: int = 64
+
+    def __post_init__(self):
+        for name, low in (("batch_fragments", 1), ("small_box", 0), ("loop_lanes", 1), ("max_lanes_per_triangle", 1)):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
+                raise ValueError(f"RasterOptions.{name} must be an integer >= {low}, got {value!r}")
+
+    def lanes_per_triangle(self, m: int) -> int:
+        """Lanes per triangle of the per-triangle loop for m triangles."""
+        return max(1, min(self.max_lanes_per_triangle, -(-self.loop_lanes // max(m, 1))))
+
+
+@dataclass
+class DepthTarget:
+    """The z-buffer a pass writes (UInt64 keys, row-major, ``width`` samples a row) and its depth range."""
+
+    zbuffer: object
+    width: int
+    near: float
+    far: float
+
+
 def _edge(ax, ay, bx, by, px, py):
     """Edge function (b - a) x (p - a): positive with p to the left of a -> b (y down: clockwise)."""
     return (bx - ax) * (py - ay) - (by - ay) * (px - ax)
@@ -287,46 +417,43 @@ def _canonical_edge(ax, ay, bx, by):
             dr.select(a_first, 1.0, -1.0))
 
 
-def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cull_backfaces=False,
-              batch_fragments=DEFAULT_BATCH_FRAGMENTS, small_box=DEFAULT_SMALL_BOX):
-    """The visibility buffer of a triangle list.
+def _gather_all(values, index):
+    """``values`` (a Dr.Jit array, or a list/tuple of them, nested) gathered at ``index``."""
+    if isinstance(values, (list, tuple)):
+        return type(values)(_gather_all(v, index) for v in values)
+    return dr.gather(type(values), values, index)
 
-    Parameters
+
+@dataclass
+class ScreenTriangles:
+    """The triangles in raster space, one lane each, with their clamped bounding boxes.
+
+    Attributes
     ----------
-    x, y : mi.Float of width n, raster positions of the vertices
-    inv_z : mi.Float of width n, 1 / camera-space z (> 0: clip first)
-    faces : list of 3 mi.UInt32 of width m
-    width, height : int, raster size
-    near, far : float, samples whose depth falls outside [near, far] are dropped
-    cull_backfaces : bool, drop triangles seen from behind (clockwise on
-        screen for a counter-clockwise mesh, i.e. whose outward normal faces away)
-    batch_fragments : int, bound on the bounding-box samples processed at once
-    small_box : int, triangles whose bounding box gives each of its loop lanes
-        at most this many samples are rasterized by the per-triangle loop; 0
-        sends every triangle through the fragment batches
-
-    Returns
-    -------
-    VisibilityBuffer
-
-    Method: each triangle's bounding box (clamped to the raster) is enumerated;
-    samples that pass the edge test scatter a 64-bit key (depth bits << 32 |
-    triangle id) with an atomic minimum into the z-buffer. Two enumerations,
-    which test a sample with the same arithmetic (same bits, same fill rule):
-
-    * small boxes (the bulk of a dense mesh): one lane per triangle runs a
-      symbolic loop over its box, with the triangle's setup in registers. One
-      kernel for all of them, no per-fragment memory, no host round trip. When
-      the mesh has few triangles (too few lanes to keep every core busy), each
-      triangle gets several lanes, which share its rows.
-    * large boxes: the boxes are flattened into fragments (prefix sum of the box
-      areas), each lane one fragment, processed in batches of ``batch_fragments``
-      so that one huge triangle is spread over every core.
+    vx, vy, vw : lists of 3 mi.Float, raster x, y and 1/z of the corners
+    orientation : mi.Float, +1 for counter-clockwise on screen (y down), -1 otherwise
+    front : mi.Bool, seen from the front (counter-clockwise in world, negative area here)
+    x_lo, x_hi, y_lo, y_hi : mi.Float, first and last sample column/row of the box
+    box_w, box_h : Int32, box size in samples (0 for triangles that draw nothing)
+    count : mi.UInt32, box_w * box_h
     """
-    Float, UInt32, UInt64, Int32 = _types()
-    m = dr.width(faces[0])
-    zbuffer = dr.full(UInt64, 0xFFFFFFFFFFFFFFFF, width * height)
-    if m > 0:
+
+    vx: list
+    vy: list
+    vw: list
+    orientation: object
+    front: object
+    x_lo: object
+    x_hi: object
+    y_lo: object
+    y_hi: object
+    box_w: object
+    box_h: object
+    count: object
+
+    @classmethod
+    def gather(cls, x, y, inv_z, faces, width, height, cull_backfaces) -> "ScreenTriangles":
+        Float, UInt32, _, Int32 = _types()
         vx = [dr.gather(Float, x, f) for f in faces]
         vy = [dr.gather(Float, y, f) for f in faces]
         vw = [dr.gather(Float, inv_z, f) for f in faces]
@@ -345,30 +472,173 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
         valid &= (x_hi >= x_lo) & (y_hi >= y_lo)
         box_w = dr.select(valid, Int32(x_hi - x_lo) + 1, 0)
         box_h = dr.select(valid, Int32(y_hi - y_lo) + 1, 0)
-        count = UInt32(box_w * box_h)
-        if small_box > 0:
-            lanes = _loop_lanes(m)
-            per_lane = ((box_h + (lanes - 1)) // lanes) * box_w  # samples of the busiest lane
-            small = (count > 0) & (per_lane <= small_box)
-            if cull_backfaces:
-                _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near,
-                                 far, lanes)
-            else:
-                # Front faces first, then back faces, which mostly lie behind them (all of them, on a
-                # closed mesh): their samples read the z-buffer first and skip the costly atomic
-                # when it already holds a nearer key.
-                _rasterize_small(zbuffer, small & front, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width,
-                                 near, far, lanes)
-                _rasterize_small(zbuffer, small & ~front, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width,
-                                 near, far, lanes, read_first=True)
-            large = (count > 0) & ~small
-        else:
-            large = count > 0
-        nonempty = dr.compress(large)
-        k = dr.width(nonempty)
-        if k > 0:
-            _rasterize_nonempty(zbuffer, nonempty, count, x_lo, y_lo, box_w, vx, vy, vw, orientation,
-                                width, near, far, batch_fragments)
+        return cls(vx, vy, vw, orientation, front, x_lo, x_hi, y_lo, y_hi, box_w, box_h, UInt32(box_w * box_h))
+
+    def take(self, index) -> "ScreenTriangles":
+        """The triangles at ``index`` (mi.UInt32; repeats allowed: one triangle on several lanes)."""
+        return ScreenTriangles(*(_gather_all(getattr(self, f.name), index) for f in fields(self)))
+
+
+@dataclass
+class TriangleSetup:
+    """What the edge and depth test of one sample needs from its triangle (one lane per triangle,
+    per loop lane or per fragment).
+
+    Attributes
+    ----------
+    edges : list of 3 tuples (ax, ay, ex, ey, sign, top_left): each edge from its
+        canonical first endpoint (ax, ay) along (ex, ey); ``sign`` makes the
+        inside positive, ``top_left`` says whether a sample exactly on it is inside
+    plane : (plane_x, plane_y, plane_0), 1/z = plane_0 + plane_x sx + plane_y sy
+    triangle_id : UInt64, written into the low bits of the z-buffer key
+    """
+
+    edges: list
+    plane: tuple
+    triangle_id: object
+
+    @classmethod
+    def of(cls, triangles: ScreenTriangles, triangle_id) -> "TriangleSetup":
+        """Edge functions (canonical order, top-left flags) and the 1/z plane of ``triangles``."""
+        tx, ty, tw, sign = triangles.vx, triangles.vy, triangles.vw, triangles.orientation
+        edges = []
+        for a, b in ((1, 2), (2, 0), (0, 1)):
+            ax, ay, bx, by, s = _canonical_edge(tx[a], ty[a], tx[b], ty[b])
+            # Top-left rule on the edge direction as the inside-positive orientation sees it.
+            dx, dy = s * sign * (bx - ax), s * sign * (by - ay)
+            top_left = (dy < 0) | ((dy == 0) & (dx > 0))
+            edges.append((ax, ay, bx - ax, by - ay, s * sign, top_left))
+        area = _edge(tx[0], ty[0], tx[1], ty[1], tx[2], ty[2])
+        # 1/z is affine in raster space: inv_z(p) = (l0 w0 + l1 w1 + l2 w2) / area.
+        inv_area = dr.rcp(area)
+        plane_x = ((ty[1] - ty[2]) * tw[0] + (ty[2] - ty[0]) * tw[1] + (ty[0] - ty[1]) * tw[2]) * inv_area
+        plane_y = ((tx[2] - tx[1]) * tw[0] + (tx[0] - tx[2]) * tw[1] + (tx[1] - tx[0]) * tw[2]) * inv_area
+        plane_0 = tw[0] - plane_x * tx[0] - plane_y * ty[0]
+        return cls(edges, (plane_x, plane_y, plane_0), triangle_id)
+
+    def arrays(self) -> list:
+        """Every array of the setup (to evaluate them together)."""
+        return [a for e in self.edges for a in e] + list(self.plane) + [self.triangle_id]
+
+    def take(self, index) -> "TriangleSetup":
+        return TriangleSetup(_gather_all(self.edges, index), _gather_all(self.plane, index),
+                             dr.gather(type(self.triangle_id), self.triangle_id, index))
+
+
+def _test_and_store(target: DepthTarget, setup: TriangleSetup, px, py, active, read_first=False):
+    """Edge and depth test of the sample at pixel (px, py) (mi.Float, integral), atomic-min into the z-buffer.
+
+    The one place where a sample is tested: both enumerations call it, so they
+    agree bit for bit. ``read_first``: read the z-buffer with a plain (vector)
+    load and issue the atomic only where the key may win.
+    """
+    _, UInt32, UInt64, _ = _types()
+    sx, sy = px + 0.5, py + 0.5
+    inside = active
+    for ax, ay, ex, ey, s, top_left in setup.edges:
+        value = s * (ex * (sy - ay) - ey * (sx - ax))
+        inside &= (value > 0) | ((value == 0) & top_left)
+    plane_x, plane_y, plane_0 = setup.plane
+    inv_depth = plane_0 + plane_x * sx + plane_y * sy
+    depth = dr.rcp(inv_depth)
+    inside &= (depth >= target.near * (1 - 1e-6)) & (depth <= target.far) & (inv_depth > 0)
+    key = (UInt64(dr.reinterpret_array(UInt32, depth)) << 32) | setup.triangle_id
+    pixel = UInt32(py) * target.width + UInt32(px)
+    # Direct: plain atomics. (Auto would pick Expand on LLVM up to 1024^2 samples: a copy of
+    # the z-buffer per core, merged afterwards, which measures no faster and costs memory.)
+    if read_first:
+        inside &= key < dr.gather(UInt64, target.zbuffer, pixel, active=inside)
+    dr.scatter_reduce(dr.ReduceOp.Min, target.zbuffer, key, pixel, active=inside, mode=dr.ReduceMode.Direct)
+
+
+def _rasterize_small_boxes(target: DepthTarget, triangles: ScreenTriangles, cull_backfaces, options: RasterOptions):
+    """The per-triangle loop over every triangle whose box is small; returns the mask of the others (to batch)."""
+    lanes = options.lanes_per_triangle(dr.width(triangles.count))
+    per_lane = ((triangles.box_h + (lanes - 1)) // lanes) * triangles.box_w  # samples of the busiest lane
+    small = (triangles.count > 0) & (per_lane <= options.small_box)
+    if cull_backfaces:
+        _loop_over_boxes(target, triangles, small, lanes)
+    else:
+        # Front faces first, then back faces, which mostly lie behind them (all of them, on a
+        # closed mesh): their samples read the z-buffer first and skip the costly atomic
+        # when it already holds a nearer key.
+        _loop_over_boxes(target, triangles, small & triangles.front, lanes)
+        _loop_over_boxes(target, triangles, small & ~triangles.front, lanes, read_first=True)
+    return (triangles.count > 0) & ~small
+
+
+def _loop_over_boxes(target: DepthTarget, triangles: ScreenTriangles, selected, lanes=1, read_first=False):
+    """Every triangle flagged ``selected``: ``lanes`` lanes each, a symbolic loop over its bounding box.
+
+    The setup is computed once per lane and stays in registers; lane j of a
+    triangle walks rows j, j + lanes, ... of its box. Lanes of triangles not
+    selected run no iteration.
+    """
+    Float, UInt32, UInt64, _ = _types()
+    m = dr.width(selected)
+    if lanes > 1:
+        index = dr.arange(UInt32, m * lanes)
+        tri = index // lanes
+        triangles, selected = triangles.take(tri), dr.gather(type(selected), selected, tri)
+        first_row = triangles.y_lo + Float(index % lanes)
+    else:
+        tri = dr.arange(UInt32, m)
+        first_row = triangles.y_lo
+    setup = TriangleSetup.of(triangles, UInt64(tri))
+    x_lo, x_hi, y_hi = triangles.x_lo, triangles.x_hi, triangles.y_hi
+    n = dr.width(tri)
+    px = Float(x_lo)
+    py = dr.select(selected, first_row, y_hi + 1.0)  # not selected: the loop condition fails at once
+
+    def body(px, py):
+        _test_and_store(target, setup, px, py, dr.full(mi.Bool, True, n), read_first)
+        wrap = px >= x_hi
+        return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + float(lanes), py)
+
+    # Symbolic whatever the JitFlag: one kernel (an evaluated loop would launch one per iteration).
+    dr.while_loop(state=(px, py), cond=lambda px, py: py <= y_hi, body=body, label="rasterize_small",
+                  mode="symbolic")
+    dr.eval(target.zbuffer)
+
+
+def _rasterize_fragments(target: DepthTarget, triangles: ScreenTriangles, nonempty, batch_fragments):
+    """Edge and depth tests of every bounding-box fragment of the triangles ``nonempty``, in batches."""
+    Float, UInt32, UInt64, Int32 = _types()
+    counts = dr.gather(UInt32, triangles.count, nonempty)
+    offsets = dr.prefix_sum(counts)  # exclusive: first fragment of each triangle
+    total = int(dr.sum(UInt64(counts))[0])
+    if total >= 1 << 32:
+        raise ValueError(f"{total} fragments exceed the 32-bit fragment index; lower the resolution or SSAA")
+    # Per-triangle setup, computed once and gathered once per fragment below.
+    chosen = triangles.take(nonempty)
+    setup = TriangleSetup.of(chosen, UInt64(nonempty))
+    box_x, box_y, box_width = chosen.x_lo, chosen.y_lo, chosen.box_w
+    dr.eval(*setup.arrays(), box_x, box_y, box_width, offsets)
+
+    offsets_host = offsets.numpy() if total > batch_fragments else None
+    start = 0
+    while start < total:
+        length = min(batch_fragments, total - start)
+        first = 0 if start == 0 else int(np.searchsorted(offsets_host, start, side="right")) - 1
+        # The triangle of each fragment: 1 where a triangle's fragments start, summed up.
+        marker = dr.zeros(UInt32, length)
+        starts_here = (offsets > start) & (offsets < start + length)
+        dr.scatter_reduce(dr.ReduceOp.Add, marker, UInt32(1), offsets - start, active=starts_here)
+        rank = dr.cumsum(marker) + first
+        fragment = dr.arange(UInt32, length) + start
+        local = Int32(fragment - dr.gather(UInt32, offsets, rank))
+        bw = dr.maximum(dr.gather(Int32, box_width, rank), 1)  # padding lanes of a packet gather 0: never divide
+        row = local // bw
+        px = dr.gather(Float, box_x, rank) + Float(local - row * bw)
+        py = dr.gather(Float, box_y, rank) + Float(row)
+        _test_and_store(target, setup.take(rank), px, py, dr.full(mi.Bool, True, length))
+        dr.eval(target.zbuffer)
+        start += length
+
+
+def _visibility_from_zbuffer(zbuffer, x, y, inv_z, faces, width, height) -> VisibilityBuffer:
+    """The visibility buffer of a filled z-buffer: covered samples, their perspective-correct barycentrics, depth."""
+    Float, UInt32, _, _ = _types()
     triangle = UInt32(zbuffer & 0xFFFFFFFF)
     hit = triangle != NO_TRIANGLE
     dr.eval(triangle, hit)  # one pass over the z-buffer (the shading gathers from triangle)
@@ -378,9 +648,10 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
     tri = dr.gather(UInt32, triangle, covered)
     px = Float(covered % width) + 0.5
     py = Float(covered // width) + 0.5
-    cx = [dr.gather(Float, x, dr.gather(UInt32, f, tri)) for f in faces]
-    cy = [dr.gather(Float, y, dr.gather(UInt32, f, tri)) for f in faces]
-    cw = [dr.gather(Float, inv_z, dr.gather(UInt32, f, tri)) for f in faces]
+    corners = [dr.gather(UInt32, f, tri) for f in faces]
+    cx = [dr.gather(Float, x, c) for c in corners]
+    cy = [dr.gather(Float, y, c) for c in corners]
+    cw = [dr.gather(Float, inv_z, c) for c in corners]
     # Screen-space barycentrics, then perspective correction by 1/z.
     lam0 = _edge(cx[1], cy[1], cx[2], cy[2], px, py)
     lam1 = _edge(cx[2], cy[2], cx[0], cy[0], px, py)
@@ -392,147 +663,6 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
     barycentric = mi.Vector3f(w0 * inv_total, w1 * inv_total, w2 * inv_total)
     depth = lam_total * inv_total
     return VisibilityBuffer(width, height, triangle, covered, barycentric, depth)
-
-
-def _rasterize_nonempty(zbuffer, nonempty, count, x_lo, y_lo, box_w, vx, vy, vw, orientation,
-                        width, near, far, batch_fragments):
-    """Edge tests and depth test of every bounding-box fragment, in batches."""
-    Float, UInt32, UInt64, Int32 = _types()
-    counts = dr.gather(UInt32, count, nonempty)
-    offsets = dr.prefix_sum(counts)  # exclusive: first fragment of each triangle
-    total = int(dr.sum(UInt64(counts))[0])
-    if total >= 1 << 32:
-        raise ValueError(f"{total} fragments exceed the 32-bit fragment index; lower the resolution or SSAA")
-    # Per-triangle setup, gathered once per fragment below.
-    g = lambda a: dr.gather(Float, a, nonempty)  # noqa: E731
-    tx, ty, tw = [g(a) for a in vx], [g(a) for a in vy], [g(a) for a in vw]
-    edges, (plane_x, plane_y, plane_0) = _triangle_setup(tx, ty, tw, g(orientation))
-    box_x, box_y, box_width = g(x_lo), g(y_lo), dr.gather(Int32, box_w, nonempty)
-    triangle_id = UInt64(nonempty)
-    setup = [plane_x, plane_y, plane_0, box_x, box_y, box_width, triangle_id, offsets]
-    for e in edges:
-        setup += list(e)
-    dr.eval(*setup)
-
-    offsets_host = offsets.numpy() if total > batch_fragments else None
-    start = 0
-    while start < total:
-        length = min(batch_fragments, total - start)
-        if start == 0:
-            first = 0
-        else:
-            first = int(np.searchsorted(offsets_host, start, side="right")) - 1
-        marker = dr.zeros(UInt32, length)
-        rel = offsets - start
-        starts_here = (offsets > start) & (offsets < start + length)
-        dr.scatter_reduce(dr.ReduceOp.Add, marker, UInt32(1), rel, active=starts_here)
-        rank = dr.cumsum(marker) + first
-        fragment = dr.arange(UInt32, length) + start
-        gi = lambda a: dr.gather(type(a), a, rank)  # noqa: E731
-        local = Int32(fragment - gi(offsets))
-        bw = dr.maximum(gi(box_width), 1)  # padding lanes of a packet gather 0: never divide by it
-        row = local // bw
-        px = gi(box_x) + Float(local - row * bw)
-        py = gi(box_y) + Float(row)
-        _test_and_store(zbuffer, px, py, [tuple(gi(a) for a in e) for e in edges],
-                        [gi(a) for a in (plane_x, plane_y, plane_0)], gi(triangle_id), width, near, far,
-                        dr.full(mi.Bool, True, length))
-        dr.eval(zbuffer)
-        start += length
-
-
-def _triangle_setup(tx, ty, tw, sign):
-    """Edge functions (canonical order, top-left flags) and the 1/z plane of triangles."""
-    edges = []
-    for a, b in ((1, 2), (2, 0), (0, 1)):
-        ax, ay, bx, by, s = _canonical_edge(tx[a], ty[a], tx[b], ty[b])
-        # Top-left rule on the edge direction as the inside-positive orientation sees it.
-        dx, dy = s * sign * (bx - ax), s * sign * (by - ay)
-        top_left = (dy < 0) | ((dy == 0) & (dx > 0))
-        edges.append((ax, ay, bx - ax, by - ay, s * sign, top_left))
-    area = _edge(tx[0], ty[0], tx[1], ty[1], tx[2], ty[2])
-    # 1/z is affine in raster space: inv_z(p) = (l0 w0 + l1 w1 + l2 w2) / area.
-    inv_area = dr.rcp(area)
-    plane_x = ((ty[1] - ty[2]) * tw[0] + (ty[2] - ty[0]) * tw[1] + (ty[0] - ty[1]) * tw[2]) * inv_area
-    plane_y = ((tx[2] - tx[1]) * tw[0] + (tx[0] - tx[2]) * tw[1] + (tx[1] - tx[0]) * tw[2]) * inv_area
-    plane_0 = tw[0] - plane_x * tx[0] - plane_y * ty[0]
-    return edges, (plane_x, plane_y, plane_0)
-
-
-def _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, active, read_first=False):
-    """Edge and depth test of the sample at pixel (px, py) (mi.Float, integral), atomic-min into the z-buffer.
-
-    The one place where a sample is tested: both enumerations call it, so they
-    agree bit for bit.
-    """
-    _, UInt32, UInt64, _ = _types()
-    sx, sy = px + 0.5, py + 0.5
-    inside = active
-    for ax, ay, ex, ey, s, top_left in edges:
-        value = s * (ex * (sy - ay) - ey * (sx - ax))
-        inside &= (value > 0) | ((value == 0) & top_left)
-    plane_x, plane_y, plane_0 = plane
-    inv_depth = plane_0 + plane_x * sx + plane_y * sy
-    depth = dr.rcp(inv_depth)
-    inside &= (depth >= near * (1 - 1e-6)) & (depth <= far) & (inv_depth > 0)
-    key = (UInt64(dr.reinterpret_array(UInt32, depth)) << 32) | triangle_id
-    pixel = UInt32(py) * width + UInt32(px)
-    # Direct: plain atomics. (Auto would pick Expand on LLVM up to 1024^2 samples: a copy of
-    # the z-buffer per core, merged afterwards, which measures no faster and costs memory.)
-    if read_first:  # a plain (vector) read: the atomic only where the key may win
-        inside &= key < dr.gather(UInt64, zbuffer, pixel, active=inside)
-    dr.scatter_reduce(dr.ReduceOp.Min, zbuffer, key, pixel, active=inside, mode=dr.ReduceMode.Direct)
-
-
-#: Lanes the per-triangle loop aims at: a mesh with fewer triangles gives each
-#: triangle several lanes (up to :data:`MAX_LANES_PER_TRIANGLE`), so that the
-#: kernel still spreads over every core (the LLVM backend splits kernels into
-#: blocks of 16384 lanes, one core each).
-LOOP_LANES = 1 << 16
-MAX_LANES_PER_TRIANGLE = 64
-
-
-def _loop_lanes(m):
-    """Lanes per triangle of the per-triangle loop for m triangles."""
-    return max(1, min(MAX_LANES_PER_TRIANGLE, -(-LOOP_LANES // max(m, 1))))
-
-
-def _rasterize_small(zbuffer, small, x_lo, x_hi, y_lo, y_hi, vx, vy, vw, orientation, width, near, far, lanes=1,
-                     read_first=False):
-    """Every triangle flagged ``small``: ``lanes`` lanes each, a symbolic loop over its bounding box.
-
-    The setup is computed once per lane and stays in registers; lane j of a
-    triangle walks rows j, j + lanes, ... of its box. Lanes of triangles not
-    flagged run no iteration.
-    """
-    Float, UInt32, UInt64, _ = _types()
-    m = dr.width(small)
-    if lanes > 1:
-        index = dr.arange(UInt32, m * lanes)
-        tri = index // lanes
-        g = lambda a: dr.gather(type(a), a, tri)  # noqa: E731
-        vx, vy, vw = [g(a) for a in vx], [g(a) for a in vy], [g(a) for a in vw]
-        orientation, small, x_lo, x_hi, y_lo, y_hi = (g(a) for a in (orientation, small, x_lo, x_hi, y_lo, y_hi))
-        first_row = y_lo + Float(index % lanes)
-    else:
-        tri = dr.arange(UInt32, m)
-        first_row = y_lo
-    edges, plane = _triangle_setup(vx, vy, vw, orientation)
-    triangle_id = UInt64(tri)
-    n = dr.width(tri)
-    px = Float(x_lo)
-    py = dr.select(small, first_row, y_hi + 1.0)  # not small: the loop condition fails at once
-
-    def body(px, py):
-        _test_and_store(zbuffer, px, py, edges, plane, triangle_id, width, near, far, dr.full(mi.Bool, True, n),
-                        read_first)
-        wrap = px >= x_hi
-        return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + float(lanes), py)
-
-    # Symbolic whatever the JitFlag: one kernel (an evaluated loop would launch one per iteration).
-    dr.while_loop(state=(px, py), cond=lambda px, py: py <= y_hi, body=body, label="rasterize_small",
-                  mode="symbolic")
-    dr.eval(zbuffer)
 
 
 # --- 5. interpolate -----------------------------------------------------------
