@@ -51,3 +51,31 @@ def test_ambient_is_the_albedo_under_the_environment(bsdf):
     ratio = ours[inside].mean(axis=0) / reference[inside].mean(axis=0)
     assert reference[inside].mean() > 0.05
     np.testing.assert_allclose(ratio, 1.0, atol=TOLERANCE)
+
+
+def test_albedo_lookup_interpolates_the_table_linearly_in_cos_theta():
+    """Catches an off-by-one in the lookup's index (``size`` for ``size - 1``: up to 1.6% high).
+
+    A synthetic table equal to its argument (row j holds j / (size - 1), times a
+    different factor per channel) must give back cos(theta) itself, and 0 below
+    the horizon.
+    """
+    from mitsuba_shade.raster.shade import ALBEDO_TABLE_SIZE, _lookup_albedo
+
+    mu = np.linspace(0.0, 1.0, ALBEDO_TABLE_SIZE)
+    scale = np.array([1.0, 0.5, 0.25])
+    table = (mu[:, None] * scale).astype(np.float32)
+    cos_theta = np.concatenate([np.linspace(-1.0, -1e-3, 7), np.linspace(0.0, 1.0, 1001)])
+    got = np.asarray(_lookup_albedo(table, mi.Float(cos_theta))).T  # (k, 3)
+    expected = np.clip(cos_theta, 0.0, None)[:, None] * scale
+    np.testing.assert_allclose(got, expected, atol=2e-6)
+
+
+def test_albedo_table_of_a_lambertian_is_its_reflectance_at_every_angle():
+    """The table's rows and channels (a Lambertian's sampled weight is exactly its reflectance)."""
+    from mitsuba_shade.raster.shade import albedo_table
+
+    table = albedo_table(mi.load_dict({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.2]}}),
+                         size=16, samples=64)
+    assert table.shape == (16, 3)
+    np.testing.assert_allclose(table, np.broadcast_to([0.6, 0.4, 0.2], table.shape), rtol=1e-6)

@@ -133,3 +133,39 @@ def test_bad_options_are_input_errors(options, message):
     scene = RasterScene([Mesh([[-1, -1, -3], [1, -1, -3], [0, 1, -3]], [[0, 1, 2]])], [Material()], [LIGHT], CAMERA)
     with pytest.raises(InputError, match=message):
         raster.render(scene, **options)
+
+
+def test_backface_culling_keeps_every_front_face_of_a_floor_cut_at_the_near_plane():
+    """Catches a wrong winding of the clip's new triangles (the second triangle of a cut quad).
+
+    The floor faces the camera (counter-clockwise seen from above); near-plane
+    clipping cuts one of its triangles into a quad (two triangles) and the
+    other into one. With culling on, every one of them is a front face, so the
+    covered pixels must be the same as with culling off.
+    """
+    extent = 50.0
+    positions = [[-extent, -1, -extent], [extent, -1, -extent], [extent, -1, extent], [-extent, -1, extent]]
+    scene = RasterScene([Mesh(positions, [[0, 2, 1], [0, 3, 2]])], [Material()], [LIGHT], CAMERA)
+    renderer = raster.Renderer(scene)
+    geometry, _ = renderer.visibility()
+    assert geometry.face_count == 3  # the quad's two triangles and the single one: both clip cases present
+    culled = renderer.render("flat", "classic", cull_backfaces=True).sum(-1) > 0
+    unculled = renderer.render("flat", "classic").sum(-1) > 0
+    assert unculled.sum() > 100
+    np.testing.assert_array_equal(culled, unculled)
+    # Negative control: the floor seen from below (winding reversed) is culled entirely.
+    flipped = RasterScene([Mesh(positions, [[0, 1, 2], [0, 2, 3]])], [Material()], [LIGHT], CAMERA)
+    assert not raster.Renderer(flipped).render("flat", "classic", cull_backfaces=True).any()
+
+
+def test_backface_culling_of_a_closed_mesh_changes_no_pixel():
+    """Catches culling the wrong side (front faces dropped): a closed sphere hides its back faces anyway."""
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    camera = Camera.look_at([0, 0, 4], [0, 0, 0], [0, 1, 0], 40.0, WIDTH, HEIGHT)
+    scene = RasterScene([raster.mesh_from_trimesh(ico)], [Material()], [Light("point", [2, 3, 4], 10.0)], camera)
+    renderer = raster.Renderer(scene)
+    unculled = renderer.render("phong", "classic")
+    assert (unculled.sum(-1) > 0).sum() > 200
+    np.testing.assert_array_equal(renderer.render("phong", "classic", cull_backfaces=True), unculled)

@@ -64,3 +64,42 @@ def test_flat_face_colour_is_the_formula_at_the_centroid(model):
         np.testing.assert_allclose(image[pixel], expected, rtol=1e-4)
     if model == "classic":  # the two faces differ: the check sees each face's own centroid
         assert not np.allclose(image[24, 20], image[8, 12])
+
+
+def lit_quad(lights, shininess=1.0, ambient=0.1):
+    """A unit quad in z = 0 facing the camera at z = 3, kd/ks coloured so that a channel mix-up shows."""
+    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    material = Material(kd=np.array([0.5, 0.3, 0.2]), ks=np.array([0.4, 0.5, 0.6]), shininess=shininess)
+    camera = Camera.look_at([0, 0, 3], [0, 0, 0], [0, 1, 0], 50.0, 32, 32)
+    scene = RasterScene([Mesh(positions, [[0, 1, 2], [0, 2, 3]])], [material], lights, camera,
+                        ambient=np.full(3, ambient))
+    return scene, (material.kd.astype(np.float32) * np.float32(ambient))
+
+
+@pytest.mark.parametrize("model", ["classic", "toon"])
+def test_a_light_just_behind_the_surface_leaves_exactly_the_ambient_term(model):
+    """Catches a specular (or toon highlight) term kept where l.n <= 0.
+
+    The light sits just behind the quad, off to the side: l.n < 0 at every
+    fragment while n.h is well above 0 (the half vector leans towards the eye),
+    so with shininess 1 a kept specular term would add up to ks.
+    """
+    scene, ka_ia = lit_quad([Light("point", [1.5, 0.3, -0.05], 2.0)])
+    image = raster.Renderer(scene).render("phong", model)
+    covered = image.sum(-1) > 0
+    assert covered.sum() > 300
+    np.testing.assert_array_equal(image[covered], np.broadcast_to(ka_ia, image[covered].shape))
+    # Negative control: the same light mirrored in front of the quad lights it well above the ambient term.
+    front, _ = lit_quad([Light("point", [1.5, 0.3, 0.05], 2.0)])
+    lit = raster.Renderer(front).render("phong", model)
+    assert (lit[covered] > ka_ia + 0.05).any()
+
+
+@pytest.mark.parametrize("model", ["classic", "toon"])
+def test_the_ambient_term_is_added_once_whatever_the_number_of_lights(model):
+    """Catches the ambient term added once per light: two lights of zero intensity give exactly ka Ia."""
+    scene, ka_ia = lit_quad([Light("point", [1, 1, 2], 0.0), Light("directional", [0, 0, -1], 0.0)])
+    image = raster.Renderer(scene).render("phong", model)
+    covered = image.sum(-1) > 0
+    assert covered.sum() > 300
+    np.testing.assert_array_equal(image[covered], np.broadcast_to(ka_ia, image[covered].shape))

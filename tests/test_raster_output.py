@@ -4,6 +4,7 @@ import mitsuba_shade  # noqa: F401
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+import pytest
 
 
 from mitsuba_shade import raster
@@ -63,3 +64,20 @@ def test_moving_camera_frames_match_fresh_renderers():
         moved = renderer.render("phong", "classic")
         fresh = raster.Renderer(scene(camera)).render("phong", "classic")
         np.testing.assert_array_equal(moved, fresh)
+
+
+@pytest.mark.parametrize("ssaa", [2, 3])
+def test_supersampled_pixels_are_the_means_of_their_sample_blocks(ssaa):
+    """Catches a resolve that reads the wrong samples (e.g. ``+dx`` for ``+dy``).
+
+    The expectation does not go through :func:`pipeline.resolve`: the same view
+    rendered at ssaa times the resolution, averaged over ssaa x ssaa blocks with NumPy.
+    """
+    coarse = scene()
+    fine = raster.Renderer(scene(coarse.camera.scaled(ssaa))).render("phong", "classic")
+    expected = fine.reshape(HEIGHT, ssaa, WIDTH, ssaa, 3).mean(axis=(1, 3))
+    got = raster.Renderer(coarse).render("phong", "classic", ssaa=ssaa)
+    np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-7)
+    # The blocks are not uniform (the triangle's edges and the highlight): picking any one
+    # sample of each block, or the wrong ones, would differ.
+    assert np.abs(fine[::ssaa, ::ssaa] - expected).max() > 0.05
