@@ -15,6 +15,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade.meshcheck import check_scene_meshes
+
 #: Output formats by extension: EXR keeps linear float data, PNG is sRGB 8-bit.
 IMAGE_EXTENSIONS = (".exr", ".png")
 
@@ -51,6 +53,7 @@ def load_scene(path, defines=None):
     Raises :class:`InputError` naming the file for a missing, unreadable or
     malformed scene (Mitsuba's own message is kept).
     """
+    check_scene_meshes(path, defines)  # before Mitsuba: its PLY/OBJ loaders crash on bad indices
     path = Path(path)
     if not path.is_file():
         raise InputError(f"scene file '{path}' does not exist")
