@@ -169,3 +169,70 @@ def test_backface_culling_of_a_closed_mesh_changes_no_pixel():
     unculled = renderer.render("phong", "classic")
     assert (unculled.sum(-1) > 0).sum() > 200
     np.testing.assert_array_equal(renderer.render("phong", "classic", cull_backfaces=True), unculled)
+
+
+TRIANGLE = [[-1, -1, -3], [1, -1, -3], [0, 1, -3]]
+
+
+@pytest.mark.parametrize("faces,message", [
+    (np.array([[0.5, 1.7, 2.2]]), "non-integer face index 0.5"),  # used to be truncated to (0, 1, 2)
+    (np.array([[0, 1, np.nan]]), "NaN or Inf face indices"),
+    ([[0, 1, -1]], "face index -1 outside its 3 vertices"),
+    ([[0, 1, 3]], "face index 3 outside its 3 vertices"),
+    (np.array([[True, False, True]]), "must be integer vertex indices"),
+    ([0, 1], r"must be \(m, 3\)"),
+])
+def test_bad_face_arrays_are_refused_naming_the_mesh(faces, message):
+    """Catches face arrays cast to uint32 silently (fractions truncated, NaN or -1 wrapped to huge indices)."""
+    with pytest.raises(SceneError, match=rf"mesh 'tri'.*{message}"):
+        Mesh(TRIANGLE, faces, name="tri")
+
+
+def test_integral_float_faces_are_the_same_mesh():
+    """Positive control: faces read as floats (np.loadtxt) but integral are accepted and draw the same."""
+    as_float = render(TRIANGLE, np.array([[0.0, 1.0, 2.0]]))
+    assert (as_float.sum(-1) > 0).sum() > 20
+    np.testing.assert_array_equal(as_float, render(TRIANGLE, [[0, 1, 2]]))
+
+
+@pytest.mark.parametrize("make,message", [
+    (lambda: Material(kd=[np.nan, 0.2, 0.2]), "kd"),
+    (lambda: Material(kd=-0.1), "kd"),
+    (lambda: Material(ks=[0.1, -0.2, 0.1]), "ks"),
+    (lambda: Material(shininess=0.0), "shininess"),
+    (lambda: Material(bands=2.5), "bands"),
+    (lambda: Light("point", [0, 5, 0], -1.0), "intensity"),
+    (lambda: Light("point", [0, 5, 0], [1.0, np.nan, 1.0]), "intensity"),
+    (lambda: Light("directional", [0, -1, 0], 1.0, classic_intensity=-2.0), "classic_intensity"),
+])
+def test_nan_or_negative_coefficients_are_refused_at_construction(make, message):
+    """Catches NaN or negative kd, ks or light intensity reaching the shader (NaN or negative pixels)."""
+    with pytest.raises(SceneError, match=message):
+        make()
+
+
+def test_coefficients_changed_after_construction_are_checked_by_the_renderer():
+    scene = RasterScene([Mesh(TRIANGLE, [[0, 1, 2]])], [Material()], [LIGHT], CAMERA)
+    scene.materials[0].kd = np.array([0.5, np.nan, 0.5])
+    with pytest.raises(SceneError, match="material of mesh 'mesh'.*kd"):
+        raster.Renderer(scene)
+    scene.materials[0].kd = np.full(3, 0.5)
+    scene.lights[0].intensity = np.full(3, -1.0)
+    with pytest.raises(SceneError, match="intensity"):
+        raster.Renderer(scene)
+
+
+def test_nan_or_negative_values_read_from_a_mitsuba_scene_are_refused_naming_the_object():
+    """Mitsuba's own checks do not cover values set afterwards (mi.traverse) or light intensities."""
+    base = {"type": "scene", "sensor": {"type": "perspective"},
+            "ball": {"type": "sphere", "center": [0, 0, 3], "bsdf": {"type": "diffuse"}},
+            "lamp": {"type": "point", "position": [0, 0, 5], "intensity": {"type": "rgb", "value": [-1.0, 1.0, 1.0]}}}
+    with pytest.raises(SceneError, match=r"emitter 'lamp'.*intensity \[-1.0, 1.0, 1.0\]"):
+        raster.from_mitsuba(mi.load_dict(base))
+    scene = mi.load_dict(base | {"lamp": {"type": "point", "position": [0, 0, 5]}})
+    params = mi.traverse(scene)
+    key = next(k for k in params.keys() if k.endswith("reflectance.value"))
+    params[key] = mi.Float(float("nan"))
+    params.update()
+    with pytest.raises(SceneError, match="BSDF of shape .ball.: parameter .reflectance.value. is \\[nan\\]"):
+        raster.from_mitsuba(scene)

@@ -45,6 +45,7 @@ class Renderer:
 
     def __init__(self, scene: RasterScene, normals: str = "auto", crease_angle=None,
                  options: pipeline.RasterOptions | None = None):
+        scene.check()
         scene.check_lit()
         self.scene = scene
         self.options = options or pipeline.RasterOptions()

@@ -83,13 +83,38 @@ class Light:
         if self.classic_intensity is None:
             self.classic_intensity = self.intensity.copy()
         self.classic_intensity = np.broadcast_to(np.asarray(self.classic_intensity, dtype=np.float64), (3,)).copy()
-        if not (np.all(np.isfinite(self.vector)) and np.all(np.isfinite(self.intensity))):
-            raise SceneError(f"{self.kind} light has NaN or Inf position/direction or intensity")
+        self.check()
         if self.kind == "directional":
             norm = np.linalg.norm(self.vector)
             if norm == 0:
                 raise SceneError("directional light has a zero direction")
             self.vector = self.vector / norm
+
+    def check(self, name: str | None = None) -> None:
+        """Raise :class:`SceneError` for a NaN/Inf position or direction, or a NaN, Inf or negative intensity.
+
+        A negative intensity would give negative pixels and NaN ones NaN pixels;
+        zero is allowed (a light switched off).
+        """
+        what = f"{self.kind} light" + (f" '{name}'" if name else "")
+        if not np.all(np.isfinite(self.vector)):
+            raise SceneError(f"{what} has NaN or Inf position/direction {self.vector.tolist()}")
+        for label, value in (("intensity", self.intensity), ("classic_intensity", self.classic_intensity)):
+            value = np.asarray(value, dtype=np.float64)
+            if not (np.all(np.isfinite(value)) and np.all(value >= 0)):
+                raise SceneError(f"{what} has {label} {value.tolist()}; allowed: finite values >= 0")
+
+
+def _finite_colour(value, label, what, upper=None):
+    """``value`` as a (3,) float64 colour, or a SceneError naming ``what`` when it is NaN, Inf or negative."""
+    try:
+        colour = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)).copy()
+    except (TypeError, ValueError):
+        raise SceneError(f"{what}: {label} must be one value or three, got {value!r}") from None
+    if not (np.all(np.isfinite(colour)) and np.all(colour >= 0)):
+        raise SceneError(f"{what}: {label} {colour.tolist()} must be finite and >= 0 (NaN or negative "
+                         "values give NaN or negative pixels)")
+    return colour
 
 
 @dataclass
@@ -118,6 +143,27 @@ class Material:
     bsdf: object = None
     albedo: np.ndarray | None = None
 
+    def __post_init__(self):
+        self.check()
+
+    def check(self, name: str = "material") -> None:
+        """Raise :class:`SceneError` naming ``name`` for NaN, Inf or negative coefficients.
+
+        kd and ks must be finite and >= 0 (else the classic and toon models give
+        NaN or negative pixels), shininess finite and > 0, bands an integer >= 1,
+        smooth finite and >= 0, highlight_cos None or finite.
+        """
+        self.kd = _finite_colour(self.kd, "kd", name)
+        self.ks = _finite_colour(self.ks, "ks", name)
+        if not (np.isfinite(self.shininess) and self.shininess > 0):
+            raise SceneError(f"{name}: shininess {self.shininess} must be finite and > 0")
+        if isinstance(self.bands, bool) or not float(self.bands).is_integer() or self.bands < 1:
+            raise SceneError(f"{name}: bands {self.bands} must be an integer >= 1")
+        if not (np.isfinite(self.smooth) and self.smooth >= 0):
+            raise SceneError(f"{name}: smooth {self.smooth} must be finite and >= 0")
+        if self.highlight_cos is not None and not np.isfinite(self.highlight_cos):
+            raise SceneError(f"{name}: highlight_cos {self.highlight_cos} must be finite")
+
 
 @dataclass
 class Mesh:
@@ -139,20 +185,53 @@ class Mesh:
     name: str = "mesh"
 
     def __post_init__(self):
-        self.positions = np.asarray(self.positions, dtype=np.float32).reshape(-1, 3)
-        self.faces = np.asarray(self.faces).reshape(-1, 3)
-        if not np.all(np.isfinite(self.positions)):
-            bad = int((~np.isfinite(self.positions)).any(axis=1).sum())
+        positions = np.asarray(self.positions, dtype=np.float64)
+        if positions.size % 3:
+            raise SceneError(f"mesh '{self.name}' positions must be (n, 3), got shape {positions.shape}")
+        positions = positions.reshape(-1, 3)
+        if not np.all(np.isfinite(positions)):
+            bad = int((~np.isfinite(positions)).any(axis=1).sum())
             raise SceneError(f"mesh '{self.name}' has {bad} vertices with NaN or Inf coordinates; fix or remove them")
-        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= len(self.positions)):
-            raise SceneError(f"mesh '{self.name}' has face indices outside its {len(self.positions)} vertices")
-        self.faces = self.faces.astype(np.uint32)
+        if np.abs(positions).max(initial=0.0) > np.finfo(np.float32).max:
+            raise SceneError(f"mesh '{self.name}' has coordinates beyond the float32 range (3.4e38)")
+        self.positions = positions.astype(np.float32)
+        self.faces = _face_indices(self.faces, len(self.positions), self.name)
         if self.normals is not None:
             self.normals = np.asarray(self.normals, dtype=np.float32).reshape(-1, 3)
             if self.normals.shape != self.positions.shape or not np.all(np.isfinite(self.normals)):
                 raise SceneError(f"mesh '{self.name}' has vertex normals of the wrong shape or with NaN/Inf")
         if self.uvs is not None:
             self.uvs = np.asarray(self.uvs, dtype=np.float32).reshape(-1, 2)
+            if len(self.uvs) != len(self.positions) or not np.all(np.isfinite(self.uvs)):
+                raise SceneError(f"mesh '{self.name}' has uvs of the wrong shape or with NaN/Inf")
+
+
+def _face_indices(faces, vertex_count: int, name: str) -> np.ndarray:
+    """``faces`` as (m, 3) uint32, or a SceneError naming the mesh.
+
+    Allowed: integer arrays, or float arrays whose values are all integral
+    (e.g. read with ``np.loadtxt``), each index in [0, vertex_count). Refused
+    (never truncated): fractional, NaN or Inf values, negative or too large
+    indices, a size that is not a multiple of 3.
+    """
+    array = np.asarray(faces)
+    if array.dtype == bool or not (np.issubdtype(array.dtype, np.integer) or np.issubdtype(array.dtype, np.floating)):
+        raise SceneError(f"mesh '{name}' faces must be integer vertex indices, got dtype {array.dtype}")
+    if array.size % 3:
+        raise SceneError(f"mesh '{name}' faces must be (m, 3) vertex indices, got shape {array.shape}")
+    array = array.reshape(-1, 3)
+    if np.issubdtype(array.dtype, np.floating):
+        if not np.all(np.isfinite(array)):
+            raise SceneError(f"mesh '{name}' has NaN or Inf face indices")
+        if not np.all(array == np.round(array)):
+            bad = array[array != np.round(array)].ravel()[0]
+            raise SceneError(f"mesh '{name}' has a non-integer face index {bad}; faces must be integer vertex "
+                             "indices (refused rather than truncated)")
+    if len(array) and (array.min() < 0 or array.max() >= vertex_count):
+        bad = array.min() if array.min() < 0 else array.max()
+        raise SceneError(f"mesh '{name}' has face index {bad:g} outside its {vertex_count} vertices "
+                         f"(allowed: 0 to {vertex_count - 1})")
+    return array.astype(np.uint32)
 
 
 @dataclass
@@ -174,6 +253,21 @@ class RasterScene:
     camera: Camera
     ambient: np.ndarray = field(default_factory=lambda: np.zeros(3))
     background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def check(self) -> None:
+        """Raise :class:`SceneError` for a light, material or ambient term that would give NaN or negative pixels.
+
+        Run again by :class:`~mitsuba_shade.raster.Renderer` (attributes may have been changed after construction).
+        """
+        if len(self.materials) != len(self.meshes):
+            raise SceneError(f"the scene has {len(self.meshes)} meshes but {len(self.materials)} materials; "
+                             "give one material per mesh")
+        for mesh, material in zip(self.meshes, self.materials):
+            material.check(f"the material of mesh '{mesh.name}'")
+        for light in self.lights:
+            light.check()
+        self.ambient = _finite_colour(self.ambient, "ambient", "the scene")
+        self.background = _finite_colour(self.background, "background", "the scene")
 
     def check_lit(self) -> None:
         """Raise :class:`SceneError` if no light and no ambient term would light anything."""
@@ -311,23 +405,55 @@ def from_mitsuba(scene) -> RasterScene:
             raise SceneError(f"shape '{shape.id() or index}' is an area light, which the rasterizer does not support; "
                              "use point or directional emitters")
         meshes.append(mesh_from_shape(shape, index))
-        materials.append(material_from_bsdf(shape.bsdf()))
+        _check_bsdf_values(shape.bsdf(), f"the BSDF of shape '{meshes[-1].name}'")
+        material = material_from_bsdf(shape.bsdf())
+        material.check(f"the BSDF of shape '{meshes[-1].name}'")
+        materials.append(material)
     lights, ambient = [], np.zeros(3)
     for emitter in scene.emitters():
         kind = emitter.class_name()
         params = mi.traverse(emitter)
-        if kind == "PointLight":
-            lights.append(Light("point", _vector(params["position"]), _color(params["intensity.value"])))
-        elif kind == "DirectionalEmitter":
-            direction = _matrix(emitter.world_transform())[:3, :3] @ np.array([0.0, 0.0, 1.0])
-            lights.append(Light("directional", direction, _color(params["irradiance.value"])))
-        elif kind == "ConstantBackgroundEmitter":
+        try:
+            if kind == "PointLight":
+                lights.append(Light("point", _vector(params["position"]), _color(params["intensity.value"])))
+            elif kind == "DirectionalEmitter":
+                direction = _matrix(emitter.world_transform())[:3, :3] @ np.array([0.0, 0.0, 1.0])
+                lights.append(Light("directional", direction, _color(params["irradiance.value"])))
+        except SceneError as exc:
+            raise SceneError(f"emitter '{emitter.id() or kind}': {exc}") from None
+        if kind in ("PointLight", "DirectionalEmitter"):
+            continue
+        if kind == "ConstantBackgroundEmitter":
             ambient = ambient + _color(params["radiance.value"])
         else:
             raise SceneError(f"emitter {kind} is not supported by the rasterizer; "
                              "use point, directional or constant emitters")
+    _finite_colour(ambient, "radiance", "the constant emitter")
     _set_classic_intensities(lights, meshes)
     return RasterScene(meshes, materials, lights, camera, ambient, ambient.copy())
+
+
+def _check_bsdf_values(bsdf, what) -> None:
+    """Refuse a BSDF whose constant parameters are NaN or Inf, or whose reflectances are negative.
+
+    Mitsuba checks reflectances at load, but not values changed afterwards
+    (``mi.traverse``); the ``bsdf`` model evaluates the BSDF itself, which would
+    then give NaN or negative pixels.
+    """
+    if bsdf is None:
+        return
+    params = mi.traverse(bsdf)
+    for key in params.keys():
+        value = params[key]
+        if not (isinstance(value, (float, int)) or (dr.is_array_v(value) and dr.is_float_v(value))):
+            continue
+        if dr.is_array_v(value) and dr.width(value) > 16:  # a bitmap texture's data: not a constant
+            continue
+        array = np.asarray(value, dtype=np.float64).ravel()
+        if not np.all(np.isfinite(array)):
+            raise SceneError(f"{what}: parameter '{key}' is {array.tolist()}; NaN or Inf would give NaN pixels")
+        if key.endswith("reflectance.value") and np.any(array < 0):
+            raise SceneError(f"{what}: parameter '{key}' is {array.tolist()}; reflectances must be >= 0")
 
 
 def _set_classic_intensities(lights, meshes) -> None:
