@@ -8,7 +8,7 @@ import pytest
 
 from mitsuba_shade import raster
 from mitsuba_shade.io import InputError
-from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene, SceneError
+from mitsuba_shade.raster import Camera, Light, Material, Mesh, RasterScene, SceneError, pipeline
 from mitsuba_shade.raster.scene import to_mitsuba_mesh
 
 WIDTH, HEIGHT = 40, 30
@@ -212,7 +212,7 @@ def test_nan_or_negative_coefficients_are_refused_at_construction(make, message)
 
 
 def test_coefficients_changed_after_construction_are_checked_by_the_renderer():
-    scene = RasterScene([Mesh(TRIANGLE, [[0, 1, 2]])], [Material()], [LIGHT], CAMERA)
+    scene = RasterScene([Mesh(TRIANGLE, [[0, 1, 2]])], [Material()], [Light("point", [0, 5, 0], 10.0)], CAMERA)
     scene.materials[0].kd = np.array([0.5, np.nan, 0.5])
     with pytest.raises(SceneError, match="material of mesh 'mesh'.*kd"):
         raster.Renderer(scene)
@@ -236,3 +236,48 @@ def test_nan_or_negative_values_read_from_a_mitsuba_scene_are_refused_naming_the
     params.update()
     with pytest.raises(SceneError, match="BSDF of shape .ball.: parameter .reflectance.value. is \\[nan\\]"):
         raster.from_mitsuba(scene)
+
+
+def big_frame(width, height):
+    camera = Camera.look_at([0, 0, 0], [0, 0, -1], [0, 1, 0], 60.0, width, height)
+    return RasterScene([Mesh(TRIANGLE, [[0, 1, 2]])], [Material()], [LIGHT], camera)
+
+
+def assert_refused_without_allocating(renderer, match, **options):
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(InputError, match=match) as caught:
+        renderer.render("phong", "classic", **options)
+    # The refusal comes before the z-buffer (8 bytes per sample, gigabytes here) is allocated.
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200 * 1024  # KiB
+    assert "\n" not in str(caught.value)
+    return str(caught.value)
+
+
+def test_ssaa_16_at_4096_squared_is_refused_beyond_the_32_bit_sample_index():
+    """Used to be a traceback: 4096^2 x 16^2 = 2^32 samples overflow the sample index."""
+    message = assert_refused_without_allocating(raster.Renderer(big_frame(4096, 4096)), "32-bit sample index",
+                                                ssaa=16)
+    assert "4,294,967,296 samples" in message and "use --ssaa" in message
+
+
+def test_a_frame_over_the_default_budget_is_refused_with_the_estimate_and_the_fix():
+    """Used to run away in memory (ssaa 8 at 4096^2): the estimate is checked against half the physical memory."""
+    from mitsuba_shade.raster import api
+
+    budget = api.MEMORY_FRACTION * api.physical_memory()
+    side = int(np.sqrt(budget / api.BYTES_PER_SAMPLE / 4)) + 1  # at ssaa 2 the estimate exceeds the budget
+    renderer = raster.Renderer(big_frame(side, side))
+    message = assert_refused_without_allocating(renderer, r"GiB, more than the budget of .* GiB", ssaa=2)
+    assert "use --ssaa 1" in message
+    assert api.frame_memory_estimate(side, side, 2) > budget >= api.frame_memory_estimate(side // 2, side // 2, 2)
+
+
+def test_the_memory_budget_is_an_option():
+    """A stated budget replaces the default; the check counts every sample (negative control: a frame that fits)."""
+    options = pipeline.RasterOptions(memory_budget=64 << 20)
+    renderer = raster.Renderer(big_frame(1024, 1024), options=options)
+    assert_refused_without_allocating(renderer, r"need about 128 MiB, more than the budget of 64 MiB \(RasterOptions.memory_budget\); use a smaller resolution", ssaa=1)
+    small = raster.Renderer(big_frame(64, 48), options=options)
+    assert small.render("phong", "classic", ssaa=4).shape == (48, 64, 3)

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import os
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -21,6 +23,19 @@ from mitsuba_shade.raster.shade import MODELS, ShadingPoints, shade
 FREQUENCIES = ("flat", "gouraud", "phong")
 MAX_SSAA = 16
 
+#: Estimated peak bytes per sample of a frame: the z-buffer (8 B), the
+#: visibility buffer (triangle id, covered index, barycentrics, depth: 24 B),
+#: the shading inputs and colours of the covered samples and the sample image
+#: before the resolve. Measured: 40 to 75 B per sample (every frequency and
+#: model, 1024^2 at ssaa 4); the estimate keeps a margin.
+BYTES_PER_SAMPLE = 96
+#: Peak bytes per fragment of one fragment batch (marker, rank, indices).
+BYTES_PER_FRAGMENT = 32
+#: Default memory budget of a frame: this fraction of the physical memory.
+MEMORY_FRACTION = 0.5
+#: Samples are indexed with 32-bit integers.
+MAX_SAMPLES = (1 << 32) - 1
+
 
 def _check_options(shading, model, ssaa):
     if shading not in FREQUENCIES:
@@ -29,6 +44,50 @@ def _check_options(shading, model, ssaa):
         raise InputError(f"unknown shading model '{model}'; allowed: {', '.join(MODELS)}")
     if not isinstance(ssaa, (int, np.integer)) or not 1 <= ssaa <= MAX_SSAA:
         raise InputError(f"ssaa must be an integer from 1 to {MAX_SSAA}, got {ssaa}")
+
+
+def physical_memory() -> int:
+    """Bytes of physical memory of this machine (``os.sysconf``)."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def frame_memory_estimate(width: int, height: int, ssaa: int,
+                          options: pipeline.RasterOptions | None = None) -> int:
+    """Estimated peak bytes of one frame of ``width x height`` pixels at ``ssaa`` (N x N samples per pixel)."""
+    options = options or pipeline.RasterOptions()
+    samples = width * ssaa * height * ssaa
+    return samples * BYTES_PER_SAMPLE + min(options.batch_fragments, samples) * BYTES_PER_FRAGMENT
+
+
+def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.RasterOptions | None = None) -> None:
+    """Refuse (:class:`InputError`, with the estimate and the fix) a frame too large to rasterize here.
+
+    Runs before anything is allocated. Limits: fewer than 2^32 samples (the
+    sample index is 32-bit), and :func:`frame_memory_estimate` within
+    ``options.memory_budget`` (default: :data:`MEMORY_FRACTION` of the physical memory).
+    """
+    options = options or pipeline.RasterOptions()
+    samples = width * ssaa * height * ssaa
+    if options.memory_budget is None:
+        budget = int(MEMORY_FRACTION * physical_memory())
+        where = f"{MEMORY_FRACTION:.0%} of this machine's {_size(physical_memory())}"
+    else:
+        budget, where = options.memory_budget, "RasterOptions.memory_budget"
+    estimate = frame_memory_estimate(width, height, ssaa, options)
+    if samples <= MAX_SAMPLES and estimate <= budget:
+        return
+    fits = [n for n in range(1, ssaa) if width * n * height * n <= MAX_SAMPLES
+            and frame_memory_estimate(width, height, n, options) <= budget]
+    fix = f"use --ssaa {fits[-1]} or a smaller resolution" if fits else "use a smaller resolution"
+    if samples > MAX_SAMPLES:
+        raise InputError(f"{width}x{height} pixels at ssaa {ssaa} are {samples:,} samples; the rasterizer's "
+                         f"32-bit sample index allows at most {MAX_SAMPLES:,}; {fix}")
+    raise InputError(f"{width}x{height} pixels at ssaa {ssaa} ({samples:,} samples) need about "
+                     f"{_size(estimate)}, more than the budget of {_size(budget)} ({where}); {fix}")
+
+
+def _size(count: int) -> str:
+    return f"{count / 2**30:,.1f} GiB" if count >= 2**30 else f"{count / 2**20:,.0f} MiB"
 
 
 class Renderer:
@@ -58,6 +117,7 @@ class Renderer:
         -------
         (ClippedGeometry, VisibilityBuffer), or (None, None) when the scene has no triangle
         """
+        check_frame_memory(self.scene.camera.width, self.scene.camera.height, ssaa, self.options)
         camera = self.scene.camera.scaled(ssaa)
         device = self.device
         if dr.width(device.faces[0]) == 0:  # empty meshes: nothing to rasterize

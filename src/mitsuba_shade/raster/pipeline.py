@@ -376,18 +376,26 @@ class RasterOptions:
         ``max_lanes_per_triangle``), so that the kernel still spreads over every
         core (the LLVM backend splits kernels into blocks of 16384 lanes, one core each)
     max_lanes_per_triangle : int >= 1
+    memory_budget : int bytes or None, the most a frame may be estimated to
+        need (see :func:`mitsuba_shade.raster.api.frame_memory_estimate`); None:
+        :data:`mitsuba_shade.raster.api.MEMORY_FRACTION` of the physical memory
     """
 
     batch_fragments: int = DEFAULT_BATCH_FRAGMENTS
     small_box: int = 1024
     loop_lanes: int = 1 << 16
     max_lanes_per_triangle: int = 64
+    memory_budget: int | None = None
 
     def __post_init__(self):
         for name, low in (("batch_fragments", 1), ("small_box", 0), ("loop_lanes", 1), ("max_lanes_per_triangle", 1)):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
                 raise ValueError(f"RasterOptions.{name} must be an integer >= {low}, got {value!r}")
+        if self.memory_budget is not None and not (isinstance(self.memory_budget, (int, np.integer))
+                                                   and self.memory_budget > 0):
+            raise ValueError(f"RasterOptions.memory_budget must be a positive integer (bytes) or None, "
+                             f"got {self.memory_budget!r}")
 
     def lanes_per_triangle(self, m: int) -> int:
         """Lanes per triangle of the per-triangle loop for m triangles."""
