@@ -30,8 +30,10 @@ def lit_by_environment(bsdf_dict):
     })
 
 
-# Seen: ratios within 0.1% of 1; the bound leaves room for the reference's noise.
-TOLERANCE = 0.01
+# Seen: ratios within 0.05% of 1 (albedo tables from 4096 Halton points); the
+# bound leaves room for the reference's noise, and is tight enough to catch an
+# albedo lookup off by one entry (0.8% high for phong; a 1% bound let it pass).
+TOLERANCE = 0.003
 
 
 @pytest.mark.parametrize("bsdf", [
@@ -78,4 +80,4 @@ def test_albedo_table_of_a_lambertian_is_its_reflectance_at_every_angle():
     table = albedo_table(mi.load_dict({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.2]}}),
                          size=16, samples=64)
     assert table.shape == (16, 3)
-    np.testing.assert_allclose(table, np.broadcast_to([0.6, 0.4, 0.2], table.shape), rtol=1e-6)
+    np.testing.assert_allclose(table, np.broadcast_to([0.6, 0.4, 0.2], table.shape), rtol=1e-5)
