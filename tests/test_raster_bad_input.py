@@ -147,8 +147,11 @@ def test_backface_culling_keeps_every_front_face_of_a_floor_cut_at_the_near_plan
     positions = [[-extent, -1, -extent], [extent, -1, -extent], [extent, -1, extent], [-extent, -1, extent]]
     scene = RasterScene([Mesh(positions, [[0, 2, 1], [0, 3, 2]])], [Material()], [LIGHT], CAMERA)
     renderer = raster.Renderer(scene)
-    geometry, _ = renderer.visibility()
-    assert geometry.face_count == 3  # the quad's two triangles and the single one: both clip cases present
+    p_camera = pipeline.to_camera(renderer.device.positions, CAMERA.world_to_camera)
+    near_cut = pipeline.clip(p_camera, renderer.device.faces, CAMERA.near, CAMERA.far, CAMERA.focal_pixels, WIDTH,
+                             HEIGHT, guard_band=None)
+    assert near_cut.face_count == 3  # the quad's two triangles and the single one: both clip cases present
+    # (The frame then also clips them to the guard band: the clipped floor reaches far beyond the raster.)
     culled = renderer.render("flat", "classic", cull_backfaces=True).sum(-1) > 0
     unculled = renderer.render("flat", "classic").sum(-1) > 0
     assert unculled.sum() > 100
@@ -281,3 +284,76 @@ def test_the_memory_budget_is_an_option():
     assert_refused_without_allocating(renderer, r"need about 128 MiB, more than the budget of 64 MiB \(RasterOptions.memory_budget\); use a smaller resolution", ssaa=1)
     small = raster.Renderer(big_frame(64, 48), options=options)
     assert small.render("phong", "classic", ssaa=4).shape == (48, 64, 3)
+
+
+def ray_cover(corners):
+    """Reference coverage in float64: pixel-centre rays (from the eye at the origin) that hit the triangle."""
+    d = pixel_rays()
+    corners = np.asarray(corners, np.float64)
+    planes = [np.cross(corners[(k + 1) % 3], corners[(k + 2) % 3]) for k in range(3)]  # edge planes through the eye
+    volume = corners[0] @ planes[0]
+    inside = np.ones(d.shape[:2], bool)
+    for plane in planes:
+        inside &= np.sign(volume) * (d @ plane) > 0
+    return inside
+
+
+@pytest.mark.parametrize("exponent", [16, 18, 19, 20, 24, 30])
+@pytest.mark.parametrize("shape", ["around the view", "half plane", "far apex"])
+def test_huge_coordinates_draw_what_they_cover(exponent, shape):
+    """Catches the float32 overflow of the raster-space setup (at 1e19 a triangle around the view drew nothing).
+
+    Triangles reaching far beyond the raster are clipped to the guard band in
+    camera space first; the covered pixels must be those whose rays hit the
+    triangle (float64 reference), and the image finite.
+    """
+    big = 10.0 ** exponent
+    corners = {"around the view": [[-big, -big, -10], [big, -big, -10], [0, big, -10]],
+               "half plane": [[0, -big, -10], [big, -big, -10], [0, big, -10]],
+               "far apex": [[-1, -1, -10], [1, -1, -10], [0, big, -10]]}[shape]
+    scene = RasterScene([Mesh(corners, [[0, 1, 2]])], [Material()], [LIGHT], CAMERA, ambient=np.full(3, 0.2))
+    renderer = raster.Renderer(scene)
+    _, visibility = renderer.visibility()
+    covered = (np.asarray(visibility.triangle) != pipeline.NO_TRIANGLE).reshape(HEIGHT, WIDTH)
+    expected = ray_cover(np.asarray(corners, np.float32))
+    assert expected.sum() > 50
+    np.testing.assert_array_equal(covered, expected)
+    for shading in raster.FREQUENCIES:
+        image = renderer.render(shading, "classic")
+        assert np.isfinite(image).all() and (image >= 0).all()
+        assert (image[covered] > 0).all()
+
+
+def test_guard_band_clipping_changes_neither_coverage_nor_interpolation():
+    """The guard-band path against the plain path on a triangle both can draw (1e4: beyond the band, no overflow).
+
+    Catches wrong winding, lost pieces or wrong barycentric weights of the
+    guard-band fan: same covered samples, same source triangle, interpolated
+    world positions on each pixel's ray.
+    """
+    corners = np.array([[-1e4, -3e3, -10], [1e4, -2e3, -12], [500, 1e4, -9]])
+    positions = mi.Point3f(*(mi.Float(corners[:, c]) for c in range(3)))
+    p_camera = pipeline.to_camera(positions, CAMERA.world_to_camera)
+    faces = [mi.UInt32([0]), mi.UInt32([1]), mi.UInt32([2])]
+    results = []
+    for guard_band in (pipeline.GUARD_BAND, None):
+        geometry = pipeline.clip(p_camera, faces, CAMERA.near, CAMERA.far, CAMERA.focal_pixels, WIDTH, HEIGHT,
+                                 guard_band=guard_band)
+        x, y, inv_z = pipeline.project(geometry.positions, CAMERA.focal_pixels, WIDTH, HEIGHT)
+        visibility = pipeline.rasterize(x, y, inv_z, geometry.faces, WIDTH, HEIGHT, CAMERA.near, CAMERA.far)
+        world = pipeline.interpolate(positions, geometry, visibility)
+        results.append((geometry.face_count, np.asarray(visibility.covered), np.asarray(world), visibility))
+    (guarded_faces, guarded, guarded_world, vb), (plain_faces, plain, plain_world, _) = results
+    assert guarded_faces > plain_faces == 1  # the guard path did cut the triangle
+    np.testing.assert_array_equal(guarded, plain)
+    assert len(plain) > 100
+    # On the pixel's ray (through the eye at the origin): as close as the plain path gets (float32
+    # interpolation of coordinates of 1e4 places a point to about 2e-3 pixels here).
+    def ray_error(world):
+        px, py, _ = pipeline.project(pipeline.to_camera(mi.Point3f(*world), CAMERA.world_to_camera),
+                                     CAMERA.focal_pixels, WIDTH, HEIGHT)
+        return max(np.abs(np.asarray(px) - (plain % WIDTH + 0.5)).max(),
+                   np.abs(np.asarray(py) - (plain // WIDTH + 0.5)).max())
+
+    assert ray_error(guarded_world) < max(2 * ray_error(plain_world), 1e-3) < 1e-2
+    np.testing.assert_allclose(guarded_world, plain_world, rtol=1e-4, atol=1e-2)

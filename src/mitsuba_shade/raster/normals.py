@@ -82,6 +82,8 @@ def vertex_normals(positions: np.ndarray, faces: np.ndarray, weighting: str = DE
     Returns
     -------
     (n, 3) float64; vertices on no face (or whose faces cancel) get a zero normal.
+    A vertex whose area or angle weights all vanish (a sliver's apex) gets the
+    plain average of its faces' unit normals instead.
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"unknown normal weighting '{weighting}'; allowed: {', '.join(WEIGHTINGS)}")
@@ -94,10 +96,22 @@ def vertex_normals(positions: np.ndarray, faces: np.ndarray, weighting: str = DE
         per_corner = np.repeat(newell[:, None, :], 3, axis=1)
     else:
         per_corner = unit[:, None, :] * corner_angles(positions, faces)[..., None]
-    accumulated = np.zeros((len(positions), 3))
-    for axis in range(3):  # three bincounts, one per coordinate: no per-face loop
-        accumulated[:, axis] = np.bincount(faces.ravel(), per_corner[..., axis].ravel(), minlength=len(positions))
+    accumulated = _accumulate(faces, per_corner, len(positions))
+    if weighting != "uniform":
+        # A vertex whose weights all vanish (the apex of a sliver: its angle is ~0 in
+        # float64) would get a zero normal and shade NaN: give it the plain average.
+        lost = ~np.any(accumulated != 0, axis=1)
+        if lost.any():
+            uniform = _accumulate(faces, np.repeat(unit[:, None, :], 3, axis=1), len(positions))
+            accumulated[lost] = uniform[lost]
     return _normalize(accumulated)
+
+
+def _accumulate(faces, per_corner, count):
+    accumulated = np.zeros((count, 3))
+    for axis in range(3):  # three bincounts, one per coordinate: no per-face loop
+        accumulated[:, axis] = np.bincount(faces.ravel(), per_corner[..., axis].ravel(), minlength=count)
+    return accumulated
 
 
 def split_creases(positions: np.ndarray, faces: np.ndarray, crease_angle_deg: float):

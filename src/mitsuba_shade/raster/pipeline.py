@@ -85,15 +85,21 @@ class ClippedGeometry:
     Vertex ``k`` of the clipped geometry lies on the input edge
     ``(edge_start[k], edge_end[k])`` at parameter ``edge_t[k]``: its attributes
     are ``lerp(attr[edge_start], attr[edge_end], edge_t)``. The first n vertices
-    are the input vertices themselves (start = end = k, t = 0).
+    are the input vertices themselves (start = end = k, t = 0). Vertices made
+    by the guard-band clip lie inside an input triangle: their attributes are
+    ``lerp(lerp(attr[edge_start], attr[edge_end], edge_t), attr[edge_third], edge_u)``
+    (``edge_third`` and ``edge_u`` are None when no triangle needed it, the
+    common case, so interpolation then costs two gathers per corner, not three).
 
     Attributes
     ----------
-    positions : mi.Point3f of width n + 2 c, camera space
-    edge_start, edge_end : mi.UInt32 of width n + 2 c, input vertex indices
-    edge_t : mi.Float of width n + 2 c, in [0, 1]
+    positions : mi.Point3f of width n', camera space
+    edge_start, edge_end : mi.UInt32 of width n', input vertex indices
+    edge_t : mi.Float of width n', in [0, 1]
     faces : list of 3 mi.UInt32 of width m', clipped-vertex indices
     source_face : mi.UInt32 of width m', the input triangle of each output triangle
+    edge_third : mi.UInt32 of width n' or None, input vertex index
+    edge_u : mi.Float of width n' or None, in [0, 1]
     """
 
     positions: object
@@ -102,6 +108,8 @@ class ClippedGeometry:
     edge_t: object
     faces: list
     source_face: object
+    edge_third: object = None
+    edge_u: object = None
 
     @property
     def face_count(self) -> int:
@@ -122,8 +130,17 @@ def _frustum_outside(p, focal, width, height, far):
     return bits
 
 
-def clip(positions_camera, faces, near, far, focal, width, height):
-    """Cull triangles outside the view frustum and clip those crossing the near plane.
+#: Guard band of the clip, in pixels beyond each side of the raster: triangles
+#: reaching further out are clipped to it (:func:`_clip_to_guard_band`), so that
+#: the raster-space setup never sees coordinates beyond about 2^14 + the raster
+#: size. Without it, a triangle with vertices at 1e19 in front of the camera
+#: overflowed float32 in its edge functions and drew nothing. Within the band,
+#: float32 places edges to about 1/500 pixel.
+GUARD_BAND = 1 << 14
+
+
+def clip(positions_camera, faces, near, far, focal, width, height, guard_band=GUARD_BAND):
+    """Cull triangles outside the view frustum, clip those crossing the near plane, then those beyond the guard band.
 
     Parameters
     ----------
@@ -132,13 +149,16 @@ def clip(positions_camera, faces, near, far, focal, width, height):
     near, far : float, clip distances (z in camera space)
     focal : float, pixels per unit x/z (:attr:`Camera.focal_pixels`)
     width, height : int, raster size
+    guard_band : float pixels or None (no guard-band clip), see :data:`GUARD_BAND`
 
     Returns
     -------
     ClippedGeometry. A triangle with one vertex in front of the near plane
     becomes one triangle; with two, a quad split into two triangles. Intersection
     points are computed from the inside vertex towards the outside one, so two
-    triangles sharing a clipped edge get bit-identical new vertices.
+    triangles sharing a clipped edge get bit-identical new vertices. Triangles
+    reaching beyond the guard band are cut to it and fanned into triangles
+    (keeping their winding).
     """
     keep, partial = _classify_faces(positions_camera, faces, near, far, focal, width, height)
     kept = dr.compress(keep)
@@ -151,7 +171,10 @@ def clip(positions_camera, faces, near, far, focal, width, height):
         out_faces += cut.faces
         sources += cut.sources
         new_vertices = cut.vertices
-    return _assemble(positions_camera, new_vertices, out_faces, sources)
+    geometry = _assemble(positions_camera, new_vertices, out_faces, sources)
+    if guard_band is not None:
+        geometry = _clip_to_guard_band(geometry, faces, focal, width, height, guard_band)
+    return geometry
 
 
 def _classify_faces(positions_camera, faces, near, far, focal, width, height):
@@ -255,8 +278,151 @@ def _assemble(positions_camera, new_vertices, out_faces, sources) -> ClippedGeom
     return ClippedGeometry(positions, start, end, t, faces_out, source)
 
 
+def _guard_planes(focal, width, height, guard):
+    """The guard band's four side planes through the eye, (4, 3) normals with inside where normal . d >= 0.
+
+    px = W/2 - f x / z stays within [-guard, W + guard] iff f |x| <= (W/2 + guard) z
+    (for z > 0), and likewise for y; listed in order around the band, so that
+    consecutive planes meet in the band's corner rays.
+    """
+    half_w, half_h = 0.5 * width + guard, 0.5 * height + guard
+    return np.array([[-focal, 0.0, half_w], [0.0, -focal, half_h], [focal, 0.0, half_w], [0.0, focal, half_h]])
+
+
+def _clip_to_guard_band(geometry: ClippedGeometry, input_faces, focal, width, height, guard) -> ClippedGeometry:
+    """Cut the triangles of ``geometry`` that reach beyond the guard band to it.
+
+    Flagging runs on the device (one kernel over the triangles). The flagged
+    triangles, few in any real scene, are clipped on the host by
+    :func:`_clip_triangles_to_band`, and fanned into triangles whose vertices
+    carry their barycentric weights on the input triangle.
+    """
+    Float, UInt32, _, _ = _types()
+    planes = _guard_planes(focal, width, height, guard)
+    p = geometry.positions
+    outside = None
+    for normal in planes:
+        side = (float(normal[0]) * p.x + float(normal[1]) * p.y + float(normal[2]) * p.z) < 0
+        outside = side if outside is None else outside | side
+    corners_out = [dr.gather(mi.Bool, outside, f) for f in geometry.faces]
+    flagged = corners_out[0] | corners_out[1] | corners_out[2]
+    chosen = dr.compress(flagged)
+    if dr.width(chosen) == 0:
+        return geometry
+    kept = dr.compress(~flagged)
+    # The flagged triangles' corners on the host: positions and barycentric weights on the source triangle.
+    corner_ids = mi.UInt32(np.stack([dr.gather(UInt32, f, chosen).numpy() for f in geometry.faces], 1).ravel())
+    source = dr.gather(UInt32, geometry.source_face, chosen).numpy()
+    source_corners = np.stack([dr.gather(UInt32, f, mi.UInt32(source)).numpy() for f in input_faces], axis=1)
+    corners = np.stack([dr.gather(Float, p[c], corner_ids).numpy() for c in range(3)], -1).astype(np.float64)
+    start = dr.gather(UInt32, geometry.edge_start, corner_ids).numpy().reshape(-1, 3)
+    end = dr.gather(UInt32, geometry.edge_end, corner_ids).numpy().reshape(-1, 3)
+    t = dr.gather(Float, geometry.edge_t, corner_ids).numpy().astype(np.float64).reshape(-1, 3)
+    corner_weights = _corner_weights(start, end, t, source_corners)  # (T, 3 corners, 3 source corners)
+    positions, weights, owner, fan = _clip_triangles_to_band(corners.reshape(-1, 3, 3), planes)
+    weights = np.einsum("vk,vks->vs", weights, corner_weights[owner])  # on the source triangle's corners
+    n = dr.width(geometry.positions)
+    columns = source_corners[owner].astype(np.uint32)
+    w01 = weights[:, 0] + weights[:, 1]
+    new_t = np.where(w01 > 0, weights[:, 1] / np.where(w01 > 0, w01, 1.0), 0.0)
+
+    def cat(device, host, kind):
+        return _concat([device, kind(host)])
+
+    fan_faces = [UInt32((fan[:, k] + n).astype(np.uint32)) for k in range(3)]
+    return ClippedGeometry(
+        positions=mi.Point3f(*(cat(p[c], positions[:, c].astype(np.float32), Float) for c in range(3))),
+        edge_start=cat(geometry.edge_start, columns[:, 0], UInt32),
+        edge_end=cat(geometry.edge_end, columns[:, 1], UInt32),
+        edge_t=cat(geometry.edge_t, new_t.astype(np.float32), Float),
+        faces=[_concat([dr.gather(UInt32, f, kept), fan_faces[k]]) for k, f in enumerate(geometry.faces)],
+        source_face=_concat([dr.gather(UInt32, geometry.source_face, kept),
+                             UInt32(source[owner[fan[:, 0]]].astype(np.uint32))]),
+        edge_third=cat(geometry.edge_start, columns[:, 2], UInt32),
+        edge_u=cat(dr.zeros(Float, n), weights[:, 2].astype(np.float32), Float))
+
+
+def _corner_weights(start, end, t, source_corners):
+    """Barycentric weights (T, 3, 3) on the source triangle's corners of vertices lerp(start, end, t) (each (T, 3))."""
+    weights = np.zeros(start.shape + (3,))
+    rows = np.arange(len(start))
+    for k in range(3):
+        for index, weight in ((start[:, k], 1.0 - t[:, k]), (end[:, k], t[:, k])):
+            # The first corner holding this vertex index (a repeated index counts once).
+            match = source_corners == index[:, None]
+            weights[rows, k, np.argmax(match, axis=1)] += np.where(match.any(axis=1), weight, 0.0)
+    return weights
+
+
+def _clip_triangles_to_band(corners, planes):
+    """Triangles (T, 3, 3) (camera space, z > 0) intersected with the guard band's pyramid, as triangle fans.
+
+    Works on rays from the eye (the guard planes pass through it), so that no
+    point is ever a difference of huge coordinates: the triangle's edges are the
+    planes through the eye ``P_j x P_k`` (exact products of float32 inputs in
+    float64); every vertex of the clipped polygon is a triangle corner inside the
+    band, an edge plane crossed with a band plane, or a band corner ray inside
+    the triangle. Its barycentric weights are the ray's dot products with the
+    three edge planes (normalised), its depth the weighted corner depths (all
+    positive: no cancellation).
+
+    Returns
+    -------
+    positions (V, 3) camera space, weights (V, 3) on the triangle's corners,
+    owner (V,) the triangle of each vertex, fan (F, 3) vertex indices (same winding).
+    """
+    count = len(corners)
+    p0, p1, p2 = corners[:, 0], corners[:, 1], corners[:, 2]
+    edges = np.stack([np.cross(p1, p2), np.cross(p2, p0), np.cross(p0, p1)], axis=1)  # (T, 3, 3), opposite corner k
+    volume = np.einsum("ti,ti->t", p0, edges[:, 0])
+    orientation = np.where(volume < 0, -1.0, 1.0)
+    edges *= orientation[:, None, None]  # inside the triangle: d . edge >= 0
+    corner_rays = np.cross(planes, np.roll(planes, -1, axis=0))  # (4, 3): band plane k with k + 1
+    corner_rays *= np.sign(corner_rays[:, 2:3])
+    candidates = [corners]  # (T, 3, 3)
+    for k in range(3):
+        crossing = np.cross(edges[:, k][:, None, :], planes[None, :, :])  # (T, 4, 3)
+        candidates.append(np.where(crossing[..., 2:3] < 0, -crossing, crossing))
+    candidates.append(np.broadcast_to(corner_rays, (count, 4, 3)))
+    rays = np.concatenate(candidates, axis=1)  # (T, 19, 3)
+    scale = np.linalg.norm(rays, axis=-1)
+
+    def inside(normals):  # (T or 1, P, 3) -> (T, 19) all planes hold, with a relative tolerance
+        dots = np.einsum("tci,tpi->tcp", rays, np.broadcast_to(normals, (count,) + normals.shape[-2:]))
+        tolerance = 1e-9 * scale[..., None] * np.linalg.norm(normals, axis=-1)[:, None, :]
+        return np.all(dots >= -tolerance, axis=-1)
+
+    valid = inside(planes[None]) & inside(edges) & (rays[..., 2] > 0)
+    # Screen direction of each ray (bounded: inside the band), to order the polygon.
+    u, v = rays[..., 0] / np.where(valid, rays[..., 2], 1.0), rays[..., 1] / np.where(valid, rays[..., 2], 1.0)
+    kept = np.maximum(valid.sum(axis=1), 1)
+    cu = np.where(valid, u, 0).sum(axis=1) / kept
+    cv = np.where(valid, v, 0).sum(axis=1) / kept
+    angle = np.where(valid, np.arctan2(v - cv[:, None], u - cu[:, None]), np.inf)
+    # (u, v) = (x/z, y/z) has the orientation of the triple product: order the polygon to match it.
+    angle = np.where(valid & (orientation[:, None] < 0), -angle, angle)
+    order = np.argsort(angle, axis=1, kind="stable")
+    rays = np.take_along_axis(rays, order[..., None], axis=1)
+    sizes = valid.sum(axis=1)
+    used = np.arange(rays.shape[1])[None, :] < sizes[:, None]
+    owner = np.repeat(np.arange(count), sizes)
+    chosen = rays[used]  # (V, 3)
+    weights = np.einsum("vi,vki->vk", chosen, edges[owner])
+    weights = np.maximum(weights, 0.0)
+    weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1e-300)
+    depth = np.einsum("vk,vk->v", weights, corners[owner][..., 2])
+    positions = chosen * (depth / chosen[:, 2])[:, None]
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    fans = [np.stack([first[sizes > i + 1], first[sizes > i + 1] + i, first[sizes > i + 1] + i + 1], axis=1)
+            for i in range(1, int(sizes.max(initial=0)) - 1)]
+    fan = np.concatenate(fans) if fans else np.zeros((0, 3), np.int64)
+    return positions, weights, owner, fan
+
+
 def _concat(arrays):
-    return arrays[0] if len(arrays) == 1 else dr.concat(arrays)
+    """``dr.concat`` of the non-empty arrays (it cannot take empty pieces); an empty array if all are empty."""
+    pieces = [a for a in arrays if dr.width(a) > 0] or arrays[:1]
+    return pieces[0] if len(pieces) == 1 else dr.concat(pieces)
 
 
 # --- 3. project ---------------------------------------------------------------
@@ -698,7 +864,11 @@ def interpolate(attribute, geometry: ClippedGeometry, visibility: VisibilityBuff
         end = dr.gather(mi.UInt32, geometry.edge_end, vertex)
         t = dr.gather(mi.Float, geometry.edge_t, vertex)
         a, b = dr.gather(kind, attribute, start), dr.gather(kind, attribute, end)
-        value = dr.lerp(a, b, t) * visibility.barycentric[corner]
+        value = dr.lerp(a, b, t)
+        if geometry.edge_u is not None:  # guard-band vertices: inside an input triangle
+            third = dr.gather(mi.UInt32, geometry.edge_third, vertex)
+            value = dr.lerp(value, dr.gather(kind, attribute, third), dr.gather(mi.Float, geometry.edge_u, vertex))
+        value = value * visibility.barycentric[corner]
         result = value if result is None else result + value
     return result
 
