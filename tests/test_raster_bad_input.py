@@ -31,6 +31,9 @@ def pixel_rays():
 def test_mesh_entirely_behind_the_camera_draws_nothing():
     image = render([[-1, -1, 3], [1, -1, 3], [0, 1, 3]], [[0, 1, 2]])
     assert np.all(image == 0)
+    # Negative control: the same triangle mirrored in front of the camera is drawn (a renderer
+    # that drew nothing at all would pass the check above).
+    assert (render([[-1, -1, -3], [1, -1, -3], [0, 1, -3]], [[0, 1, 2]]).sum(-1) > 0).sum() > 20
 
 
 def test_triangles_crossing_the_near_plane_are_clipped_not_wrapped():
