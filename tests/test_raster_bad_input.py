@@ -284,7 +284,9 @@ def test_the_memory_budget_is_an_option():
     """A stated budget replaces the default; the check counts every sample (negative control: a frame that fits)."""
     options = pipeline.RasterOptions(memory_budget=64 << 20)
     renderer = raster.Renderer(big_frame(1024, 1024), options=options)
-    assert_refused_without_allocating(renderer, r"need about 128 MiB, more than the budget of 64 MiB \(RasterOptions.memory_budget\); use a smaller resolution", ssaa=1)
+    assert_refused_without_allocating(
+        renderer, r"need about 128 MiB, more than the budget of 64 MiB \(RasterOptions.memory_budget\); "
+                  "use a smaller resolution", ssaa=1)
     small = raster.Renderer(big_frame(64, 48), options=options)
     assert small.render("phong", "classic", ssaa=4).shape == (48, 64, 3)
 

@@ -1,9 +1,7 @@
 """The known behaviours of the shading frequencies, measured."""
 
 import mitsuba_shade  # noqa: F401
-import mitsuba as mi
 import numpy as np
-import pytest
 import trimesh
 
 

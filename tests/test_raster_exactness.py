@@ -1,7 +1,6 @@
 """Rasterizer exactness on small cases: coverage, fill rule, depth order, barycentrics, projection."""
 
 import mitsuba_shade  # noqa: F401  (sets up LLVM before mitsuba/drjit)
-import drjit as dr
 import mitsuba as mi
 import numpy as np
 import pytest

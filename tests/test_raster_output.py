@@ -2,7 +2,6 @@
 
 import mitsuba_shade  # noqa: F401
 import drjit as dr
-import mitsuba as mi
 import numpy as np
 import pytest
 
