@@ -81,3 +81,30 @@ def test_albedo_table_of_a_lambertian_is_its_reflectance_at_every_angle():
                          size=16, samples=64)
     assert table.shape == (16, 3)
     np.testing.assert_allclose(table, np.broadcast_to([0.6, 0.4, 0.2], table.shape), rtol=1e-5)
+
+
+def test_albedo_tables_are_computed_only_where_the_frame_needs_them():
+    """Catches start-up work for nothing: no table without a constant emitter, none for a mesh out of view.
+
+    (The table of each material costs a BSDF-sampling kernel; the demo scene's
+    three took 1 s before they were made cheaper and conditional.)
+    """
+    from mitsuba_shade.raster import Camera, Light, Material, RasterScene
+
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    camera = Camera.look_at([0, 0, 5], [0, 0, 0], [0, 1, 0], 30.0, 24, 24)
+
+    def materials():
+        return [Material(bsdf=mi.load_dict({"type": "roughplastic"})) for _ in range(2)]
+
+    seen = Mesh(ico.vertices, ico.faces, name="seen")
+    hidden = Mesh(ico.vertices + [0.0, 0.0, 20.0], ico.faces, name="behind the camera")
+    unlit_by_sky = materials()
+    raster.Renderer(RasterScene([seen, hidden], unlit_by_sky, [Light("point", [0, 3, 5], 10.0)], camera)).render(
+        "phong", "bsdf")
+    assert unlit_by_sky[0].albedo is None and unlit_by_sky[1].albedo is None
+    under_sky = materials()
+    image = raster.Renderer(RasterScene([seen, hidden], under_sky, [], camera, ambient=np.full(3, AMBIENT))).render(
+        "phong", "bsdf")
+    assert image.max() > 0
+    assert under_sky[0].albedo is not None and under_sky[1].albedo is None
