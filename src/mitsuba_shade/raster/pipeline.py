@@ -160,7 +160,9 @@ def clip(positions_camera, faces, near, far, focal, width, height, guard_band=GU
     reaching beyond the guard band are cut to it and fanned into triangles
     (keeping their winding).
     """
-    keep, partial = _classify_faces(positions_camera, faces, near, far, focal, width, height)
+    keep, partial, beyond = _classify_faces(positions_camera, faces, near, far, focal, width, height,
+                                            guard_band)
+    dr.eval(keep, partial, beyond)  # one kernel for the three masks
     kept = dr.compress(keep)
     out_faces = [[dr.gather(mi.UInt32, f, kept) for f in faces]]
     sources = [kept]
@@ -173,20 +175,30 @@ def clip(positions_camera, faces, near, far, focal, width, height, guard_band=GU
         new_vertices = cut.vertices
     geometry = _assemble(positions_camera, new_vertices, out_faces, sources)
     if guard_band is not None:
-        geometry = _clip_to_guard_band(geometry, faces, focal, width, height, guard_band)
+        # Without near-plane cuts the output triangles are the kept input ones, whose guard
+        # flags came with the masks; new vertices need their own test.
+        flagged = dr.gather(mi.Bool, beyond, kept) if new_vertices is None else None
+        geometry = _clip_to_guard_band(geometry, faces, focal, width, height, guard_band, flagged)
     return geometry
 
 
-def _classify_faces(positions_camera, faces, near, far, focal, width, height):
-    """Masks (width m) of the triangles kept whole and of those crossing the near plane (the rest is culled)."""
+def _classify_faces(positions_camera, faces, near, far, focal, width, height, guard_band=None):
+    """Masks (width m) of the triangles kept whole, of those crossing the near plane (the rest is culled),
+    and of those with a corner beyond the guard band (all False without one)."""
     Float, UInt32, _, _ = _types()
     outside_bits = _frustum_outside(positions_camera, focal, width, height, far)
     corner_bits = [dr.gather(UInt32, outside_bits, f) for f in faces]
     culled = (corner_bits[0] & corner_bits[1] & corner_bits[2]) != 0
+    if guard_band is None:
+        beyond = dr.full(mi.Bool, False, dr.width(faces[0]))
+    else:
+        outside = _outside_guard_band(positions_camera, focal, width, height, guard_band)
+        beyond = dr.gather(mi.Bool, outside, faces[0]) | dr.gather(mi.Bool, outside, faces[1]) | dr.gather(
+            mi.Bool, outside, faces[2])
     inside_count = _count_true([dr.gather(Float, positions_camera.z, f) >= near for f in faces])
     keep = (inside_count == 3) & ~culled
     partial = (inside_count > 0) & (inside_count < 3) & ~culled
-    return keep, partial
+    return keep, partial, beyond
 
 
 def _count_true(masks):
@@ -289,10 +301,21 @@ def _guard_planes(focal, width, height, guard):
     return np.array([[-focal, 0.0, half_w], [0.0, -focal, half_h], [focal, 0.0, half_w], [0.0, focal, half_h]])
 
 
-def _clip_to_guard_band(geometry: ClippedGeometry, input_faces, focal, width, height, guard) -> ClippedGeometry:
+def _outside_guard_band(p, focal, width, height, guard):
+    """Per vertex (mi.Point3f, camera space): True where it projects beyond the guard band (or lies behind the eye)."""
+    outside = None
+    for normal in _guard_planes(focal, width, height, guard):
+        side = (float(normal[0]) * p.x + float(normal[1]) * p.y + float(normal[2]) * p.z) < 0
+        outside = side if outside is None else outside | side
+    return outside
+
+
+def _clip_to_guard_band(geometry: ClippedGeometry, input_faces, focal, width, height, guard,
+                        flagged=None) -> ClippedGeometry:
     """Cut the triangles of ``geometry`` that reach beyond the guard band to it.
 
-    Flagging runs on the device (one kernel over the triangles). The flagged
+    ``flagged`` (mi.Bool per triangle of ``geometry``, optional) says which
+    reach beyond; otherwise it is computed on the device. The flagged
     triangles, few in any real scene, are clipped on the host by
     :func:`_clip_triangles_to_band`, and fanned into triangles whose vertices
     carry their barycentric weights on the input triangle.
@@ -300,12 +323,10 @@ def _clip_to_guard_band(geometry: ClippedGeometry, input_faces, focal, width, he
     Float, UInt32, _, _ = _types()
     planes = _guard_planes(focal, width, height, guard)
     p = geometry.positions
-    outside = None
-    for normal in planes:
-        side = (float(normal[0]) * p.x + float(normal[1]) * p.y + float(normal[2]) * p.z) < 0
-        outside = side if outside is None else outside | side
-    corners_out = [dr.gather(mi.Bool, outside, f) for f in geometry.faces]
-    flagged = corners_out[0] | corners_out[1] | corners_out[2]
+    if flagged is None:
+        outside = _outside_guard_band(p, focal, width, height, guard)
+        corners_out = [dr.gather(mi.Bool, outside, f) for f in geometry.faces]
+        flagged = corners_out[0] | corners_out[1] | corners_out[2]
     chosen = dr.compress(flagged)
     if dr.width(chosen) == 0:
         return geometry
