@@ -162,10 +162,15 @@ def clip(positions_camera, faces, near, far, focal, width, height, guard_band=GU
     """
     keep, partial, beyond = _classify_faces(positions_camera, faces, near, far, focal, width, height,
                                             guard_band)
-    dr.eval(keep, partial, beyond)  # one kernel for the three masks
+    # The common case (every triangle whole and inside the guard band) costs one kernel for the
+    # masks and two compressions, as a clip without a guard band would.
+    special = partial | (keep & beyond)
+    dr.eval(keep, special)
     kept = dr.compress(keep)
     out_faces = [[dr.gather(mi.UInt32, f, kept) for f in faces]]
     sources = [kept]
+    if dr.width(dr.compress(special)) == 0:
+        return _assemble(positions_camera, None, out_faces, sources)
     crossing = dr.compress(partial)
     new_vertices = None
     if dr.width(crossing) > 0:
