@@ -29,6 +29,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade.meshcheck import check_scene_meshes
+
 #: Output formats by extension: EXR keeps linear float data, PNG is sRGB 8-bit.
 IMAGE_EXTENSIONS = (".exr", ".png")
 
@@ -66,6 +68,7 @@ def load_scene(path, defines=None):
     malformed scene (Mitsuba's own message is kept).
     """
     path = check_scene_path(path)
+    check_scene_meshes(path, defines)  # before Mitsuba: its PLY/OBJ loaders crash on bad indices
     check_film_xml(path, defines)
     try:
         scene = mi.load_file(str(path), **(defines or {}))

@@ -9,8 +9,9 @@
 
 from __future__ import annotations
 
+import os
+
 import drjit as dr
-import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade.io import InputError
@@ -20,6 +21,19 @@ from mitsuba_shade.raster.shade import MODELS, ShadingPoints, shade
 
 FREQUENCIES = ("flat", "gouraud", "phong")
 MAX_SSAA = 16
+
+#: Estimated peak bytes per sample of a frame: the z-buffer (8 B), the
+#: visibility buffer (triangle id, covered index, barycentrics, depth: 24 B),
+#: the shading inputs and colours of the covered samples and the sample image
+#: before the resolve. Measured: 40 to 75 B per sample (every frequency and
+#: model, 1024^2 at ssaa 4); the estimate keeps a margin.
+BYTES_PER_SAMPLE = 96
+#: Peak bytes per fragment of one fragment batch (marker, rank, indices).
+BYTES_PER_FRAGMENT = 32
+#: Default memory budget of a frame: this fraction of the physical memory.
+MEMORY_FRACTION = 0.5
+#: Samples are indexed with 32-bit integers.
+MAX_SAMPLES = (1 << 32) - 1
 
 
 def _check_options(shading, model, ssaa):
@@ -31,6 +45,50 @@ def _check_options(shading, model, ssaa):
         raise InputError(f"ssaa must be an integer from 1 to {MAX_SSAA}, got {ssaa}")
 
 
+def physical_memory() -> int:
+    """Bytes of physical memory of this machine (``os.sysconf``)."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def frame_memory_estimate(width: int, height: int, ssaa: int,
+                          options: pipeline.RasterOptions | None = None) -> int:
+    """Estimated peak bytes of one frame of ``width x height`` pixels at ``ssaa`` (N x N samples per pixel)."""
+    options = options or pipeline.RasterOptions()
+    samples = width * ssaa * height * ssaa
+    return samples * BYTES_PER_SAMPLE + min(options.batch_fragments, samples) * BYTES_PER_FRAGMENT
+
+
+def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.RasterOptions | None = None) -> None:
+    """Refuse (:class:`InputError`, with the estimate and the fix) a frame too large to rasterize here.
+
+    Runs before anything is allocated. Limits: fewer than 2^32 samples (the
+    sample index is 32-bit), and :func:`frame_memory_estimate` within
+    ``options.memory_budget`` (default: :data:`MEMORY_FRACTION` of the physical memory).
+    """
+    options = options or pipeline.RasterOptions()
+    samples = width * ssaa * height * ssaa
+    if options.memory_budget is None:
+        budget = int(MEMORY_FRACTION * physical_memory())
+        where = f"{MEMORY_FRACTION:.0%} of this machine's {_size(physical_memory())}"
+    else:
+        budget, where = options.memory_budget, "RasterOptions.memory_budget"
+    estimate = frame_memory_estimate(width, height, ssaa, options)
+    if samples <= MAX_SAMPLES and estimate <= budget:
+        return
+    fits = [n for n in range(1, ssaa) if width * n * height * n <= MAX_SAMPLES
+            and frame_memory_estimate(width, height, n, options) <= budget]
+    fix = f"use --ssaa {fits[-1]} or a smaller resolution" if fits else "use a smaller resolution"
+    if samples > MAX_SAMPLES:
+        raise InputError(f"{width}x{height} pixels at ssaa {ssaa} are {samples:,} samples; the rasterizer's "
+                         f"32-bit sample index allows at most {MAX_SAMPLES:,}; {fix}")
+    raise InputError(f"{width}x{height} pixels at ssaa {ssaa} ({samples:,} samples) need about "
+                     f"{_size(estimate)}, more than the budget of {_size(budget)} ({where}); {fix}")
+
+
+def _size(count: int) -> str:
+    return f"{count / 2**30:,.1f} GiB" if count >= 2**30 else f"{count / 2**20:,.0f} MiB"
+
+
 class Renderer:
     """A scene uploaded once and rendered as many frames as wanted.
 
@@ -39,21 +97,26 @@ class Renderer:
     scene : RasterScene
     normals : 'auto' | 'file' | 'uniform' | 'area' | 'angle', see :func:`scene.mesh_normals`
     crease_angle : float degrees or None
+    options : pipeline.RasterOptions, how samples are enumerated (speed and
+        memory knobs; the image does not depend on them)
     """
 
-    def __init__(self, scene: RasterScene, normals: str = "auto", crease_angle=None):
+    def __init__(self, scene: RasterScene, normals: str = "auto", crease_angle=None,
+                 options: pipeline.RasterOptions | None = None):
+        scene.check()
         scene.check_lit()
         self.scene = scene
+        self.options = options or pipeline.RasterOptions()
         self.device: DeviceScene = prepare(scene, normals, crease_angle)
 
-    def visibility(self, ssaa: int = 1, cull_backfaces: bool = False,
-                   batch_fragments: int = pipeline.DEFAULT_BATCH_FRAGMENTS):
+    def visibility(self, ssaa: int = 1, cull_backfaces: bool = False):
         """Transform, clip and rasterize at ``ssaa`` times the resolution.
 
         Returns
         -------
         (ClippedGeometry, VisibilityBuffer), or (None, None) when the scene has no triangle
         """
+        check_frame_memory(self.scene.camera.width, self.scene.camera.height, ssaa, self.options)
         camera = self.scene.camera.scaled(ssaa)
         device = self.device
         if dr.width(device.faces[0]) == 0:  # empty meshes: nothing to rasterize
@@ -64,7 +127,7 @@ class Renderer:
         x, y, inv_z = pipeline.project(geometry.positions, camera.focal_pixels, camera.width, camera.height)
         dr.eval(x, y, inv_z, geometry.faces)  # one kernel (the rasterizer's gathers would evaluate each apart)
         visibility = pipeline.rasterize(x, y, inv_z, geometry.faces, camera.width, camera.height,
-                                        camera.near, camera.far, cull_backfaces, batch_fragments)
+                                        camera.near, camera.far, cull_backfaces, self.options)
         return geometry, visibility
 
     def shade_samples(self, geometry, visibility, shading: str, model: str):
@@ -88,8 +151,8 @@ class Renderer:
             pipeline.per_face(device.face_shape, geometry, visibility))
         return shade(fragments, *args)
 
-    def render(self, shading: str = "phong", model: str = "bsdf", ssaa: int = 1, cull_backfaces: bool = False,
-               batch_fragments: int = pipeline.DEFAULT_BATCH_FRAGMENTS) -> np.ndarray:
+    def render(self, shading: str = "phong", model: str = "bsdf", ssaa: int = 1,
+               cull_backfaces: bool = False) -> np.ndarray:
         """One frame.
 
         Parameters
@@ -98,14 +161,13 @@ class Renderer:
         model : 'classic' | 'toon' | 'bsdf' (what is evaluated)
         ssaa : int in 1..16, N x N supersamples per pixel, box-filtered
         cull_backfaces : bool
-        batch_fragments : int, bound on fragments tested at once (peak memory)
 
         Returns
         -------
         (h, w, 3) float32 numpy array, linear radiance.
         """
         _check_options(shading, model, ssaa)
-        geometry, visibility = self.visibility(ssaa, cull_backfaces, batch_fragments)
+        geometry, visibility = self.visibility(ssaa, cull_backfaces)
         camera = self.scene.camera
         if visibility is None or dr.width(visibility.covered) == 0:  # nothing visible: the background alone
             image = np.empty((camera.height, camera.width, 3), np.float32)
