@@ -21,7 +21,6 @@ clear Python error *before* any kernel is compiled.
 
 from __future__ import annotations
 
-import importlib.metadata
 import os
 import sys
 import tempfile
@@ -55,6 +54,8 @@ def bundled_libllvm() -> str | None:
     Returns ``None`` when the wheel is not installed (non-Linux platforms, or a
     user who brings their own LLVM).
     """
+    import importlib.metadata  # 60 ms to import: only where the start-up hook did not already choose
+
     try:
         files = importlib.metadata.files("karellen-llvm-core") or []
     except importlib.metadata.PackageNotFoundError:
