@@ -14,9 +14,13 @@ from __future__ import annotations
 import os
 import tempfile
 
+from dataclasses import dataclass, field
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+
+from mitsuba_shade.compare import references as ref
 
 # ---------------------------------------------------------------------------
 # directions and interactions
@@ -244,8 +248,8 @@ class TangentSphericalDomain:
         return mi.Vector2f(dr.atan2(v.z, v.x), -v.y)
 
 
-def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = 1_000_000, res: int = 101, ires: int = 12,
-                  pdf_func=None, seed: int = 0, significance_level: float = 0.01):
+def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = ref.CHI2_SAMPLES, res: int = ref.CHI2_RES, ires: int = 12,
+                  pdf_func=None, seed: int = 0, significance_level: float = ref.CHI2_SIGNIFICANCE):
     """Pearson chi-square test of ``bsdf.sample`` against ``bsdf.pdf`` (``mitsuba.chi2``).
 
     Parameters
@@ -325,6 +329,123 @@ def sampling_consistency(bsdf, wi, n: int = 100_000, seed: int = 0, ctx=None):
     weight_error = max_relative_error(s["weight"][valid], expected_weight, floor=1e-4)
     pdf_error = max_relative_error(s["pdf"][valid], e["pdf"], floor=1e-3)
     return weight_error, pdf_error, int(valid.sum())
+
+
+def eval_pdf_consistency(bsdf, wi, wo, ctx=None) -> dict:
+    """Whether ``eval_pdf`` returns exactly ``(eval, pdf)`` on the pairs ``(wi, wo)``.
+
+    Returns ``value_equal`` and ``pdf_equal`` (bit for bit, bools) and
+    ``nonzero_pdf_fraction``: the share of pairs with a positive pdf, which
+    the caller bounds from below so that the equality is not that of two
+    all-zero arrays.
+    """
+    e = evaluate(bsdf, wi, wo, ctx)
+    return {
+        "value_equal": bool(np.array_equal(e["eval"], e["eval_pdf_value"])),
+        "pdf_equal": bool(np.array_equal(e["pdf"], e["eval_pdf_pdf"])),
+        "nonzero_pdf_fraction": float((e["pdf"] > 0).mean()),
+    }
+
+
+@dataclass
+class AngleResult:
+    """The sampling checks at one incident angle (see :func:`sampling_battery`)."""
+    theta_deg: float
+    weight_error: float
+    pdf_error: float
+    n_valid: int
+    chi2_passed: bool
+    chi2_p: float
+    chi2_messages: str = ""
+
+
+@dataclass
+class BatteryResult:
+    """What :func:`sampling_battery` measured; :meth:`failures` judges it."""
+    n_pairs: int
+    value_equal: bool
+    pdf_equal: bool
+    nonzero_pdf_fraction: float
+    angles: list = field(default_factory=list)
+
+    def failures(self, min_nonzero_pdf_fraction: float = 0.05, min_valid_fraction: float = 0.25,
+                 tol: float = ref.CONSISTENCY_TOL) -> list[str]:
+        """One line per broken promise; empty when the BSDF passes.
+
+        Parameters
+        ----------
+        min_nonzero_pdf_fraction : the share of the random pairs that must have
+            a positive pdf (the eval_pdf equality must not hold vacuously)
+        min_valid_fraction : the share of the samples at each angle that must
+            count in the weight == eval/pdf check (non-zero weight, pdf > 1e-3)
+        tol : largest relative error of weight vs eval/pdf and bs.pdf vs pdf
+        """
+        problems = []
+        if not self.value_equal:
+            problems.append("eval_pdf value != eval")
+        if not self.pdf_equal:
+            problems.append("eval_pdf pdf != pdf")
+        if not self.nonzero_pdf_fraction > min_nonzero_pdf_fraction:
+            problems.append(f"only {self.nonzero_pdf_fraction:.3f} of the pairs have pdf > 0 "
+                            f"(need > {min_nonzero_pdf_fraction})")
+        for a in self.angles:
+            at = f"theta_i={a.theta_deg:g}:"
+            if not a.n_valid > min_valid_fraction * self.n_pairs:
+                problems.append(f"{at} only {a.n_valid} of {self.n_pairs} samples valid")
+            if not a.weight_error < tol:
+                problems.append(f"{at} weight != eval/pdf (relative error {a.weight_error:.2e})")
+            if not a.pdf_error < tol:
+                problems.append(f"{at} sampled pdf != pdf (relative error {a.pdf_error:.2e})")
+            if not a.chi2_passed:
+                problems.append(f"{at} chi-square rejects sample vs pdf (p = {a.chi2_p:.3g})\n"
+                                f"{a.chi2_messages[-400:]}")
+        return problems
+
+    @property
+    def min_chi2_p(self) -> float:
+        """The smallest chi-square p-value over the angles (nan without angles)."""
+        return min((a.chi2_p for a in self.angles), default=float("nan"))
+
+
+def sampling_battery(bsdf, angles_deg, ctx=None, n_pairs: int = ref.N_PAIRS, chi2_res: int = ref.CHI2_RES,
+                     chi2_samples: int = ref.CHI2_SAMPLES,
+                     significance_level: float = ref.CHI2_SIGNIFICANCE) -> BatteryResult:
+    """The consistency and sampling checks every BSDF must pass, in one call.
+
+    * ``eval_pdf == (eval, pdf)`` bit for bit on ``n_pairs``
+      :func:`random_direction_pairs` (seed 1), hard cases included;
+    * at each incident polar angle in ``angles_deg`` (degrees, in the xz plane):
+      the sampled weight equals eval/pdf and the sampled pdf equals pdf at the
+      sampled directions (:func:`sampling_consistency`, ``n_pairs`` samples,
+      seed 2), and the chi-square test of ``sample`` against ``pdf``
+      (:func:`chi2_sampling`, ``chi2_samples`` samples, ``chi2_res`` rows).
+
+    Catches: an ``eval_pdf`` that drifts from ``eval``/``pdf`` (e.g. a mask
+    applied in one only), a weight that is not f cos / pdf (a missing cosine or
+    mixture weight in ``sample``), and a sampler whose density is not ``pdf``
+    (a missing Jacobian, a wrong lobe probability). Returns a
+    :class:`BatteryResult`; ``result.failures()`` lists what broke.
+    """
+    wi, wo = random_direction_pairs(n_pairs, seed=1)
+    e = eval_pdf_consistency(bsdf, wi, wo, ctx)
+    result = BatteryResult(n_pairs, e["value_equal"], e["pdf_equal"], e["nonzero_pdf_fraction"])
+    for theta_deg in angles_deg:
+        wi1 = spherical_to_vector(np.radians(theta_deg)).astype(np.float32)
+        weight_error, pdf_error, n_valid = sampling_consistency(bsdf, wi1, n=n_pairs, seed=2, ctx=ctx)
+        passed, p_value, messages = chi2_sampling(bsdf, wi1, ctx=ctx, sample_count=chi2_samples, res=chi2_res,
+                                                  significance_level=significance_level)
+        result.angles.append(AngleResult(float(theta_deg), weight_error, pdf_error, n_valid, passed, p_value,
+                                         messages))
+    return result
+
+
+def non_differentiable(params, key: str) -> bool:
+    """Whether ``mi.traverse`` marked ``key`` non-differentiable.
+
+    ``mi.ParamFlags.Differentiable`` is 0, so ``flags & Differentiable`` is 0
+    for every parameter; only the ``NonDifferentiable`` bit tells.
+    """
+    return bool(int(params.flags(key)) & int(mi.ParamFlags.NonDifferentiable))
 
 
 # ---------------------------------------------------------------------------

@@ -5,9 +5,12 @@ reference through :mod:`mitsuba_shade.compare.bsdf_checks` and records
 
 * the largest relative error of ``eval``, ``pdf`` and ``sample`` (sampled
   direction, pdf and weight, with identical sample inputs) against the reference,
-* the chi-square p-value of ``sample`` against ``pdf`` (at 45 degrees),
+* the chi-square p-value of ``sample`` against ``pdf`` (at 45 degrees), after
+  the rest of the sampling battery (``eval_pdf == (eval, pdf)``, weight ==
+  eval/pdf; :func:`~mitsuba_shade.compare.bsdf_checks.sampling_battery`),
 * the largest directional albedo over incident angles (the furnace), and
-* pass/fail against the limits below.
+* pass/fail against the limits of :mod:`mitsuba_shade.compare.references`,
+  the same limits and configurations the test suite uses.
 
 The command prints one table, optionally writes the same rows as JSON, and
 exits with status 1 when any row fails. It runs in well under two minutes on
@@ -24,20 +27,25 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
-#: A plugin equals its reference when every relative error is at most this.
-MATCH_TOL = 1e-4
-#: Values below this are float noise (errors there are absolute).
-NOISE_FLOOR = 1e-4
-#: Direction pairs / samples per comparison (the issue asks for >= 1e5).
-N_PAIRS = 100_000
+from mitsuba_shade.compare import references as ref
+from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: verify's limits)
+    CHI2_SIGNIFICANCE as SIGNIFICANCE,
+    MATCH_TOL,
+    N_PAIRS,
+    NOISE_FLOOR,
+    ROUGHCONDUCTOR_CONFIGS,
+    ROUGHPLASTIC_ALBEDO_BOUND,
+    RGB,
+)
+
 #: Samples per furnace estimate (standard error ~2e-4).
 N_FURNACE = 200_000
 FURNACE_ANGLES_DEG = (0.0, 45.0, 80.0)
 CHI2_ANGLE_DEG = 45.0
-#: Chi-square significance level (as Mitsuba's own tests).
-SIGNIFICANCE = 0.01
-#: Largest allowed albedo difference of cooktorrance(dielectric + base) against roughplastic.
-ROUGHPLASTIC_ALBEDO_BOUND = 0.15
+#: A comparison must see at least this many pairs where the reference is
+#: non-zero (and samples with a non-zero reference weight): a match on an empty
+#: selection proves nothing.
+MIN_COMPARED = N_PAIRS // 100
 
 
 @dataclass
@@ -93,6 +101,17 @@ def _describe(params) -> str:
     return ", ".join(f"{k}={value(v)}" for k, v in params.items()) or "defaults"
 
 
+def _grey_or_rgb(value, default):
+    """A reflectance parameter (float or ``RGB(...)`` dict) as three floats."""
+    import numpy as np
+
+    if value is None:
+        value = default
+    if isinstance(value, dict):
+        return np.asarray(value["value"], np.float64)
+    return np.full(3, float(value))
+
+
 def _fill_reference(row, bsdf, reference, ctx=None, ctx_reference=None, pairs=None):
     from mitsuba_shade.compare import bsdf_checks as bc
 
@@ -101,77 +120,96 @@ def _fill_reference(row, bsdf, reference, ctx=None, ctx_reference=None, pairs=No
     row.eval_error = max(r["eval"], r["eval_pdf"])
     row.pdf_error = r["pdf"]
     row.sample_error = max(r["sample_wo"], r["sample_pdf"], r["sample_weight"])
-    return max(row.eval_error, row.pdf_error, row.sample_error) <= MATCH_TOL
+    compared = r["n_nonzero"] >= MIN_COMPARED and r["n_valid_samples"] >= MIN_COMPARED
+    if not compared:
+        row.note += f" only {r['n_nonzero']} non-zero pairs / {r['n_valid_samples']} valid samples compared;"
+    return compared and max(row.eval_error, row.pdf_error, row.sample_error) <= MATCH_TOL
 
 
-def _fill_chi2(row, bsdf, ctx=None, res=101):
+def _fill_chi2(row, bsdf, ctx=None, res=ref.CHI2_RES, reference=None):
+    """The sampling battery at CHI2_ANGLE_DEG; the row shows its chi-square p-value.
+
+    With a ``reference`` BSDF, weight == eval/pdf may be off by as much as it
+    is for the reference itself (a float32 limit of the formula both share:
+    e.g. GGX at alpha 0.02 sampled from D cos, 9e-4 in roughconductor too).
+    """
     import numpy as np
 
     from mitsuba_shade.compare import bsdf_checks as bc
 
-    wi = bc.spherical_to_vector(math.radians(CHI2_ANGLE_DEG))
-    passed, p_value, _ = bc.chi2_sampling(bsdf, wi, ctx=ctx, res=res, significance_level=SIGNIFICANCE)
-    row.chi2_p = p_value
-    weight_error, pdf_error, _ = bc.sampling_consistency(bsdf, wi.astype(np.float32), n=N_PAIRS, seed=3, ctx=ctx)
-    if max(weight_error, pdf_error) > MATCH_TOL:
-        row.note += f" weight!=eval/pdf ({max(weight_error, pdf_error):.1e});"
-        return False
-    return passed
+    battery = bc.sampling_battery(bsdf, [CHI2_ANGLE_DEG], ctx=ctx, n_pairs=N_PAIRS, chi2_res=res)
+    row.chi2_p = battery.min_chi2_p
+    tol = ref.CONSISTENCY_TOL
+    if reference is not None:
+        wi = bc.spherical_to_vector(math.radians(CHI2_ANGLE_DEG)).astype(np.float32)
+        own = max(bc.sampling_consistency(reference, wi, n=N_PAIRS, seed=2, ctx=ctx)[:2])
+        if own >= tol:
+            tol = own * (1 + 1e-3)
+            row.note += f" weight/pdf consistency bound {tol:.1e}, the reference's own;"
+    problems = battery.failures(tol=tol)
+    for problem in problems:
+        row.note += f" {problem.splitlines()[0]};"
+    return not problems
 
 
 def _fill_furnace(row, bsdf, limit=1.0):
+    """Directional albedo at FURNACE_ANGLES_DEG; ``limit`` a float or one value per channel."""
+    import numpy as np
+
     from mitsuba_shade.compare import bsdf_checks as bc
 
     worst, ok = 0.0, True
     for theta in FURNACE_ANGLES_DEG:
         albedo, se = bc.directional_albedo(bsdf, math.radians(theta), n=N_FURNACE, seed=5)
         worst = max(worst, float(albedo.max()))
-        ok &= bool((albedo <= limit + 4 * se + 1e-4).all())
+        ok &= bool((albedo <= np.asarray(limit) + ref.FURNACE_SIGMAS * se + ref.FURNACE_SLACK).all())
     row.albedo = worst
     return ok
-
-
-def _smith_g1_numpy(v, kind, alpha):
-    """Isotropic Smith G1 in float64, written independently of brdf.microfacet (upper hemisphere)."""
-    import numpy as np
-
-    v = np.asarray(v, np.float64)
-    t = alpha ** 2 * (v[:, 0] ** 2 + v[:, 1] ** 2) / v[:, 2] ** 2
-    if kind == "ggx":
-        return 2 / (1 + np.sqrt(1 + t))
-    a = 1 / np.sqrt(np.maximum(t, 1e-300))
-    return np.where(a >= 1.6, 1.0, (3.535 * a + 2.181 * a * a) / (1 + 2.276 * a + 2.577 * a * a))
 
 
 # ---------------------------------------------------------------------------
 # the battery
 
 
+#: phong's lobe in the rows' sampling, furnace and float64-formula checks.
+PHONG_FULL = {"diffuse_reflectance": 0.5, "specular_reflectance": 0.4, "exponent": 30.0}
+
+
 def _phong_checks():
     checks = []
-    for lobe in ("blinn", "mirror"):
+    for lobe in ref.PHONG_LOBES:
         def run(row, lobe=lobe):
+            import numpy as np
+
+            from mitsuba_shade.compare import bsdf_checks as bc
+
             base = {"diffuse_reflectance": 0.5}
             ok = _fill_reference(row, _load("phong", {**base, "specular_reflectance": 0.0, "lobe": lobe}),
                                  _load("diffuse", {"reflectance": 0.5}))
-            full = _load("phong", {**base, "specular_reflectance": 0.4, "exponent": 30.0, "lobe": lobe})
+            full = _load("phong", {**PHONG_FULL, "lobe": lobe})
+            # The specular lobe against its float64 formula (normalisation, cosine, mixture pdf).
+            wi, wo = bc.random_direction_pairs(N_PAIRS, seed=9)
+            e = bc.evaluate(full, wi, wo)
+            value, pdf = ref.phong_eval_pdf(wi, wo, PHONG_FULL["diffuse_reflectance"],
+                                            PHONG_FULL["specular_reflectance"], PHONG_FULL["exponent"], lobe)
+            formula_error = max(bc.max_relative_error(e["eval"], np.repeat(value[:, None], 3, 1), NOISE_FLOOR),
+                                bc.max_relative_error(e["pdf"], pdf, NOISE_FLOOR))
+            row.eval_error = max(row.eval_error, formula_error)
+            ok &= formula_error <= MATCH_TOL
             ok &= _fill_chi2(row, full)
             ok &= _fill_furnace(row, full)
-            row.note += " errors: specular 0 vs diffuse; chi2/furnace: both lobes (ks 0.4, n 30);"
+            row.note += (" errors: specular 0 vs diffuse, and ks 0.4, n 30 vs the float64 formula;"
+                         " chi2/furnace: ks 0.4, n 30;")
             row.passed = ok
         checks.append(Check("phong", f"lobe={lobe}", "diffuse", run))
     return checks
 
 
-RGB = lambda *v: {"type": "rgb", "value": list(v)}  # noqa: E731
-
-ROUGHCONDUCTOR_CONFIGS = [
-    {},
-    {"distribution": "ggx", "alpha_u": 0.1, "alpha_v": 0.4, "material": "Cu"},
-    {"sample_visible": False, "alpha": 0.3, "material": "Au", "specular_reflectance": RGB(0.9, 0.6, 0.3)},
-    {"distribution": "ggx", "sample_visible": False, "alpha_u": 0.5, "alpha_v": 0.2, "material": "Al"},
-    {"alpha": 0.05, "eta": RGB(0.2, 1.5, 3.0), "k": RGB(3.0, 2.1, 0.5)},
-]
+def _chi2_res(params):
+    """Histogram rows for a microfacet lobe: 201 below alpha 0.03, where 101 rows
+    integrate the sharp peak too coarsely and reject a correct sampler."""
+    alphas = [v for k, v in params.items() if k in ("alpha", "alpha_u", "alpha_v")] or [0.1]
+    return ref.CHI2_RES_HARD_EDGES if min(alphas) < 0.03 else ref.CHI2_RES
 
 
 def _cooktorrance_checks():
@@ -179,8 +217,9 @@ def _cooktorrance_checks():
     for params in ROUGHCONDUCTOR_CONFIGS:
         def run(row, params=params):
             bsdf = _load("cooktorrance", params)
-            ok = _fill_reference(row, bsdf, _load("roughconductor", params))
-            ok &= _fill_chi2(row, bsdf)
+            reference = _load("roughconductor", params)
+            ok = _fill_reference(row, bsdf, reference)
+            ok &= _fill_chi2(row, bsdf, res=_chi2_res(params), reference=reference)
             white = {k: v for k, v in params.items() if k not in ("material", "eta", "k", "specular_reflectance")}
             ok &= _fill_furnace(row, _load("cooktorrance", white))
             row.note += " furnace with F=1;"
@@ -202,41 +241,25 @@ def _cooktorrance_checks():
         row.passed = row.eval_error <= MATCH_TOL and images[1].max() > 0
     checks.append(Check("cooktorrance", "render 32x32 8spp, ggx 0.25 Cu", "roughconductor", run_render))
 
-    for params in ({"shadowing": "vcavity", "alpha": 0.3},
-                   {"shadowing": "vcavity", "distribution": "ggx", "sample_visible": False, "alpha": 0.5}):
+    for params in ref.VCAVITY_CONFIGS:
         def run_vcavity(row, params=params):
-            import numpy as np
-
             from mitsuba_shade.compare import bsdf_checks as bc
 
             bsdf = _load("cooktorrance", params)
             smith = _load("cooktorrance", {k: v for k, v in params.items() if k != "shadowing"})
-            wi, wo = bc.upper_hemisphere_pairs(N_PAIRS, seed=8)
-            keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
-            wi, wo = wi[keep], wo[keep]
-            v, s = bc.evaluate(bsdf, wi, wo)["eval"][:, 0], bc.evaluate(smith, wi, wo)["eval"][:, 0]
-            h = (wi + wo).astype(np.float64)
-            h /= np.linalg.norm(h, axis=1, keepdims=True)
-            g_v = np.minimum(1, np.minimum(2 * h[:, 2] * wo[:, 2] / np.sum(wo * h, 1),
-                                           2 * h[:, 2] * wi[:, 2] / np.sum(wi * h, 1)))
-            alpha, kind = params["alpha"], params.get("distribution", "beckmann")
-            g_smith = _smith_g1_numpy(wi, kind, alpha) * _smith_g1_numpy(wo, kind, alpha)
-            lit = (s > NOISE_FLOOR) & (g_smith > 0)
-            ratio_err = bc.max_relative_error(v[lit] / s[lit], g_v[lit] / g_smith[lit])
+            ratio_err, n_lit = vcavity_ratio_error(bsdf, smith, params, N_PAIRS, seed=8)
             row.eval_error = ratio_err
-            ok = ratio_err <= MATCH_TOL
+            ok = ratio_err <= MATCH_TOL and n_lit >= MIN_COMPARED
             ok &= _fill_chi2(row, bsdf)
             ok &= _fill_furnace(row, bsdf)
-            row.note += " eval error: ratio to smith vs G_vcav/(G1 G1);"
+            row.note += f" eval error: ratio to smith vs G_vcav/(G1 G1) on {n_lit} lit pairs;"
             row.passed = ok
         checks.append(Check("cooktorrance", _describe(params), "smith (analytic)", run_vcavity))
 
     def run_glossy(row):
-        import mitsuba as mi  # noqa: F401
-
         from mitsuba_shade.compare import bsdf_checks as bc
 
-        params = {"alpha": 0.2, "int_ior": 1.5, "specular_reflectance": 0.8}
+        params = ref.ROUGHPLASTIC_GLOSSY
         bsdf = _load("cooktorrance", {"fresnel": "dielectric", **params})
         ok = _fill_reference(row, bsdf, _load("roughplastic", params), ctx=_context(0),
                              pairs=bc.upper_hemisphere_pairs(N_PAIRS, seed=5))
@@ -246,21 +269,11 @@ def _cooktorrance_checks():
     checks.append(Check("cooktorrance", "fresnel=dielectric, alpha=0.2, int_ior=1.5", "roughplastic glossy", run_glossy))
 
     def run_plastic(row):
-        import mitsuba as mi
-        import numpy as np
-
-        from mitsuba_shade.compare import bsdf_checks as bc
-
         eta = 1.5
         bsdf = _load("cooktorrance", {"fresnel": "dielectric", "int_ior": eta, "alpha": 0.2, "diffuse_reflectance": 0.5})
         plastic = _load("plastic", {"int_ior": eta, "diffuse_reflectance": 0.5})
-        wi, wo = bc.upper_hemisphere_pairs(N_PAIRS, seed=6)
-        e, r = bc.evaluate(bsdf, wi, wo, _context(1)), bc.evaluate(plastic, wi, wo, _context(1))
-        fdr = float(np.atleast_1d(np.array(mi.fresnel_diffuse_reflectance(mi.Float(1 / eta))))[0])
-        factor = eta ** 2 * (1 - fdr)
-        lit = r["eval"][:, 0] > NOISE_FLOOR
-        row.eval_error = bc.max_relative_error(e["eval"][lit], r["eval"][lit] * factor)
-        ok = row.eval_error <= MATCH_TOL
+        row.eval_error, factor, n_lit = plastic_base_error(bsdf, plastic, eta, N_PAIRS, seed=6)
+        ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
         ok &= _fill_chi2(row, bsdf)
         ok &= _fill_furnace(row, _load("cooktorrance", {"fresnel": "dielectric", "int_ior": eta, "alpha": 0.2,
                                                          "diffuse_reflectance": 1.0}))
@@ -272,13 +285,13 @@ def _cooktorrance_checks():
     def run_roughplastic(row):
         from mitsuba_shade.compare import bsdf_checks as bc
 
-        params = {"alpha": 0.2, "int_ior": 1.5, "diffuse_reflectance": 0.5}
+        params = ref.ROUGHPLASTIC_FULL
         bsdf = _load("cooktorrance", {"fresnel": "dielectric", **params})
-        ref = _load("roughplastic", params)
+        reference = _load("roughplastic", params)
         worst, albedo = 0.0, 0.0
         for theta in FURNACE_ANGLES_DEG + (85.0,):
             a, _ = bc.directional_albedo(bsdf, math.radians(theta), n=N_FURNACE, seed=2)
-            b, _ = bc.directional_albedo(ref, math.radians(theta), n=N_FURNACE, seed=2)
+            b, _ = bc.directional_albedo(reference, math.radians(theta), n=N_FURNACE, seed=2)
             worst = max(worst, float(abs(a - b).max()))
             albedo = max(albedo, float(a.max()))
         row.albedo = albedo
@@ -297,34 +310,96 @@ def _cooktorrance_checks():
     return checks
 
 
+def vcavity_ratio_error(vcavity, smith, params, n, seed):
+    """Largest relative error of ``eval_vcavity / eval_smith`` against ``G_vcav / (G1 G1)``.
+
+    Both BSDFs share D, F and every other factor, so their ratio is the ratio
+    of the shadowing terms, computed here in float64 from
+    :mod:`~mitsuba_shade.compare.references` (isotropic ``alpha``). Pairs with
+    a direction within 3 degrees of the horizon are left out (float32 noise of
+    the tiny values there). Returns ``(error, number of pairs compared)``.
+    """
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    wi, wo = bc.upper_hemisphere_pairs(n, seed=seed)
+    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    wi, wo = wi[keep], wo[keep]
+    v, s = bc.evaluate(vcavity, wi, wo)["eval"][:, 0], bc.evaluate(smith, wi, wo)["eval"][:, 0]
+    h = ref.half_vector(wi, wo)
+    alpha, kind = params["alpha"], params.get("distribution", "beckmann")
+    g_smith = ref.smith_g1(wi, h, kind, alpha) * ref.smith_g1(wo, h, kind, alpha)
+    lit = (s > NOISE_FLOOR) & (g_smith > 0)
+    if not lit.any():
+        return 0.0, 0
+    g_v = ref.vcavity_g(wi, wo, h)
+    return bc.max_relative_error(v[lit] / s[lit], g_v[lit] / g_smith[lit]), int(lit.sum())
+
+
+def plastic_base_error(ours, plastic, eta, n, seed):
+    """Largest relative error of cooktorrance's diffuse base against ``plastic``'s times
+    :func:`~mitsuba_shade.compare.references.plastic_diffuse_ratio`.
+
+    Returns ``(error, ratio, number of pairs compared)`` (pairs where plastic's
+    diffuse value is above the noise floor, upper hemisphere).
+    """
+    import mitsuba as mi
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    wi, wo = bc.upper_hemisphere_pairs(n, seed=seed)
+    e, r = bc.evaluate(ours, wi, wo, _context(1)), bc.evaluate(plastic, wi, wo, _context(1))
+    fdr = float(np.atleast_1d(np.array(mi.fresnel_diffuse_reflectance(mi.Float(1 / eta))))[0])
+    factor = ref.plastic_diffuse_ratio(eta, fdr)
+    lit = r["eval"][:, 0] > NOISE_FLOOR
+    if not lit.any():
+        return 0.0, factor, 0
+    return bc.max_relative_error(e["eval"][lit], r["eval"][lit] * factor), factor, int(lit.sum())
+
+
+def toon_band_error(bsdf_bands, rho, bands, smooth, n, seed):
+    """Largest relative error of a highlight-free toon's ``eval`` against ``rho Q(cos theta_o) / pi``
+    with Q the float64 band table of :func:`~mitsuba_shade.compare.references.toon_band_table`.
+
+    ``rho`` : (3,) reflectance. Returns ``(error, number of pairs with Q > 0)``.
+    """
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    wi, wo = bc.upper_hemisphere_pairs(n, seed=seed)
+    q = ref.toon_band_table(wo[:, 2], bands, smooth)
+    e = bc.evaluate(bsdf_bands, wi, wo)["eval"]
+    expected = np.asarray(rho, np.float64)[None, :] * q[:, None] / np.pi
+    return bc.max_relative_error(e, expected, floor=NOISE_FLOOR), int((q > 0).sum())
+
+
+#: toon's reflectance in the rows where the configuration does not give one.
+TOON_RHO = 0.8
+
+
 def _toon_checks():
     checks = []
-    for params, factor in (({}, 0.75), ({"bands": 3, "smooth": 0.1}, 2 / 3),
-                           ({"specular_reflectance": 0.3, "highlight_size": 0.2}, None)):
-        def run(row, params=params, factor=factor):
-            import numpy as np
-
-            from mitsuba_shade.brdf import toon as toon_math
-            from mitsuba_shade.compare import bsdf_checks as bc
-
-            rho = 0.8
-            bsdf = _load("toon", {"reflectance": rho, **params})
+    for params in ref.TOON_CONFIGS:
+        def run(row, params=params):
+            rho = _grey_or_rgb(params.get("reflectance"), TOON_RHO)
+            config = {**params, "reflectance": ref.RGB(*rho)}
+            bsdf = _load("toon", config)
             bands, smooth = params.get("bands", 4), params.get("smooth", 0.0)
-            # eval against the band table rho Q(cos theta_o) / pi (bands only)
-            lobe = _load("toon", {"reflectance": rho, "bands": bands, "smooth": smooth})
-            wi, wo = bc.upper_hemisphere_pairs(N_PAIRS, seed=4)
-            import mitsuba as mi
-
-            q = np.array(toon_math.band_quantize(mi.Float(wo[:, 2]), bands, smooth), dtype=np.float64)
-            e = bc.evaluate(lobe, wi, wo)["eval"][:, 0]
-            row.eval_error = bc.max_relative_error(e, rho * q / np.pi, floor=NOISE_FLOOR)
-            ok = row.eval_error <= MATCH_TOL
+            # eval against the float64 band table rho Q(cos theta_o) / pi (bands only)
+            lobe = _load("toon", {"reflectance": config["reflectance"], "bands": bands, "smooth": smooth})
+            row.eval_error, n_lit = toon_band_error(lobe, rho, bands, smooth, N_PAIRS, seed=4)
+            ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
             hard = smooth == 0
-            ok &= _fill_chi2(row, bsdf, res=201 if hard else 101)
-            ok &= _fill_furnace(row, bsdf, limit=1.0 if factor is None else factor * rho)
-            if factor is not None:
-                ok &= abs(row.albedo - factor * rho) <= 1e-4
-                row.note += f" albedo = {factor:.4g} rho (rho = {rho});"
+            ok &= _fill_chi2(row, bsdf, res=ref.CHI2_RES_HARD_EDGES if hard else ref.CHI2_RES)
+            has_highlight = params.get("specular_reflectance", 0) != 0
+            factor = ref.toon_band_albedo_factor(bands)
+            ok &= _fill_furnace(row, bsdf, limit=1.0 if has_highlight else factor * rho)
+            if not has_highlight:
+                ok &= abs(row.albedo - factor * rho.max()) <= 1e-4
+                row.note += f" albedo = {factor:.4g} rho (rho = {_describe({'r': ref.RGB(*rho)})[2:]});"
             row.passed = ok
         checks.append(Check("toon", _describe(params), "band table", run))
     return checks
