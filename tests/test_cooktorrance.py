@@ -10,54 +10,16 @@ import pytest
 import mitsuba_shade  # noqa: F401  (registers the plugins)
 from mitsuba_shade._params import ParameterError
 from mitsuba_shade.compare import bsdf_checks as bc
+from mitsuba_shade.compare import references as ref
+# Pairs per comparison, the "equal to the reference" bound, the float-noise
+# floor and the robustness sample count: shared with `mitsuba-shade verify`.
+from mitsuba_shade.compare.references import MATCH_TOL, N_PAIRS, N_ROBUST, NOISE_FLOOR, RGB
 
-# The issue asks for >= 1e5 random direction pairs against the reference.
-N_PAIRS = 100_000
-# "Equal to the reference": max relative error where the reference is above float noise.
-MATCH_TOL = 1e-4
-# Below this value a BSDF value/pdf is float noise; errors there count as absolute.
-NOISE_FLOOR = 1e-4
-# Robustness: the issue asks for 10^6 pairs incl. grazing and below-horizon.
-N_ROBUST = 1_000_000
 # Furnace: 5e5 sampled weights give a standard error ~1e-4 on the albedo.
 N_FURNACE = 500_000
 # Incident angles from normal to grazing for chi-square and the furnace.
 CHI2_ANGLES_DEG = [0, 60, 85]
 FURNACE_ANGLES_DEG = [0, 45, 70, 85]
-
-RGB = lambda *v: {"type": "rgb", "value": list(v)}  # noqa: E731
-
-# Every factor of the issue appears at least once: Beckmann/GGX, iso/aniso,
-# sample_visible on/off, presets none/Cu/Au/Al, explicit eta/k, specular_reflectance.
-ROUGHCONDUCTOR_CONFIGS = [
-    {},
-    {"distribution": "ggx", "alpha": 0.3, "material": "Cu"},
-    {"alpha_u": 0.05, "alpha_v": 0.3, "material": "Au", "specular_reflectance": RGB(0.9, 0.6, 0.3)},
-    {"distribution": "ggx", "alpha_u": 0.4, "alpha_v": 0.1, "sample_visible": False, "material": "Al"},
-    {"sample_visible": False, "alpha": 0.5, "eta": RGB(0.2, 1.5, 3.0), "k": RGB(3.0, 2.1, 0.5)},
-    {"distribution": "ggx", "sample_visible": False, "alpha": 0.02, "specular_reflectance": 0.7},
-    {"alpha_u": 0.6, "alpha_v": 0.2, "sample_visible": False, "material": "Cu"},
-    {"distribution": "ggx", "alpha_u": 0.1, "alpha_v": 0.25, "eta": RGB(1.1, 0.8, 0.5), "k": RGB(2.0, 3.0, 4.0)},
-]
-
-# Modes for chi-square/consistency: every distribution x sampling x shadowing,
-# and the Fresnel layers with a diffuse base.
-MODES = [
-    {"alpha": 0.2},
-    {"distribution": "ggx", "alpha_u": 0.1, "alpha_v": 0.4},
-    {"sample_visible": False, "alpha": 0.3, "material": "Cu"},
-    {"distribution": "ggx", "sample_visible": False, "alpha": 0.5},
-    {"shadowing": "vcavity", "alpha": 0.3},
-    {"shadowing": "vcavity", "distribution": "ggx", "sample_visible": False, "alpha_u": 0.5, "alpha_v": 0.2},
-    {"fresnel": "dielectric", "alpha": 0.2, "diffuse_reflectance": 0.5},
-    {"fresnel": "schlick", "f0": 0.1, "alpha": 0.4, "shadowing": "vcavity", "diffuse_reflectance": RGB(0.8, 0.2, 0.1)},
-]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _variant():
-    mi.set_variant("llvm_ad_rgb")
-
 
 def load(kind="cooktorrance", **params):
     return mi.load_dict({"type": kind, **params})
@@ -71,7 +33,7 @@ def context(component):
 
 # --- match the reference ----------------------------------------------------------
 
-@pytest.mark.parametrize("params", ROUGHCONDUCTOR_CONFIGS, ids=lambda p: ",".join(f"{k}" for k in p) or "defaults")
+@pytest.mark.parametrize("params", ref.ROUGHCONDUCTOR_CONFIGS, ids=lambda p: ",".join(f"{k}" for k in p) or "defaults")
 def test_matches_roughconductor(params):
     r = bc.compare_to_reference(load(**params), load("roughconductor", **params), n=N_PAIRS, seed=11,
                                 floor=NOISE_FLOOR)
@@ -80,21 +42,18 @@ def test_matches_roughconductor(params):
         assert r[key] <= MATCH_TOL, (key, r[key])
 
 
-@pytest.mark.parametrize("variant", ["llvm_ad_spectral", "llvm_ad_mono"])
+@pytest.mark.parametrize("variant", ["llvm_ad_spectral", "llvm_ad_mono"], indirect=True)
 def test_presets_match_roughconductor_in_other_variants(variant):
     # The tabulated IORs become an irregular spectrum (spectral) or a luminance
     # (mono) there, built without a nested mi.load_dict.
-    mi.set_variant(variant)
-    try:
-        for material in ("Cu", "Au"):
-            params = {"material": material, "alpha": 0.2}
-            r = bc.compare_to_reference(load(**params), load("roughconductor", **params), n=20_000, seed=5,
-                                        floor=NOISE_FLOOR)
-            assert r["n_nonzero"] > 1000
-            for key in ("eval", "pdf", "sample_weight"):
-                assert r[key] <= MATCH_TOL, (material, key, r[key])
-    finally:
-        mi.set_variant("llvm_ad_rgb")
+    assert mi.variant() == variant
+    for material in ("Cu", "Au"):
+        params = {"material": material, "alpha": 0.2}
+        r = bc.compare_to_reference(load(**params), load("roughconductor", **params), n=20_000, seed=5,
+                                    floor=NOISE_FLOOR)
+        assert r["n_nonzero"] > 1000
+        for key in ("eval", "pdf", "sample_weight"):
+            assert r[key] <= MATCH_TOL, (material, key, r[key])
 
 
 # A parallel mi.load_file runs plugin constructors on worker threads; a nested
@@ -121,23 +80,42 @@ def test_defaults_are_roughconductor_defaults():
     assert load().m_flags == load("roughconductor").m_flags
 
 
-@pytest.mark.parametrize("variant,size,spp", [("llvm_ad_rgb", 48, 16), ("scalar_rgb", 16, 4)])
+@pytest.mark.parametrize("params", [{}, {"alpha_u": 0.1, "alpha_v": 0.3, "material": "Cu", "specular_reflectance": 0.5},
+                                    {"distribution": "ggx", "eta": 2.0, "k": 3.0}],
+                         ids=["defaults", "anisotropic", "eta-k"])
+def test_traverse_flags_equal_roughconductor(params):
+    # Same keys and the same flags (Discontinuous for alpha, eta, k) as the
+    # built-in, and nothing marked NonDifferentiable. ParamFlags.Differentiable
+    # is 0, so only the NonDifferentiable bit can tell (see the phong tests'
+    # negative control).
+    ours, theirs = mi.traverse(load(**params)), mi.traverse(load("roughconductor", **params))
+    assert set(ours.keys()) == set(theirs.keys()) and len(ours.keys()) >= 3
+    for key in ours.keys():
+        assert int(ours.flags(key)) == int(theirs.flags(key)), key
+        assert not bc.non_differentiable(ours, key), key
+
+
+def test_layer_parameters_are_differentiable():
+    params = mi.traverse(load(fresnel="schlick", f0=0.1, diffuse_reflectance=0.5))
+    assert {"f0.value", "diffuse_reflectance.value"} <= set(params.keys())
+    for key in params.keys():
+        assert not bc.non_differentiable(params, key), key
+
+
+@pytest.mark.parametrize("variant,size,spp", [("llvm_ad_rgb", 48, 16), ("scalar_rgb", 16, 4)], indirect=["variant"])
 def test_render_equals_roughconductor(variant, size, spp):
     # scalar_rgb runs Python per sample: keep that image tiny (16x16, 4 spp).
-    mi.set_variant(variant)
-    try:
-        bsdf = {"distribution": "ggx", "alpha": 0.25, "material": "Cu"}
-        images = [bc.render_array(mi.load_dict(bc.sphere_scene({"type": kind, **bsdf}, size, size, spp)), seed=3)
-                  for kind in ("cooktorrance", "roughconductor")]
-    finally:
-        mi.set_variant("llvm_ad_rgb")
+    assert mi.variant() == variant
+    bsdf = {"distribution": "ggx", "alpha": 0.25, "material": "Cu"}
+    images = [bc.render_array(mi.load_dict(bc.sphere_scene({"type": kind, **bsdf}, size, size, spp)), seed=3)
+              for kind in ("cooktorrance", "roughconductor")]
     assert images[1].max() > 0.05  # the sphere and floor are lit
     # Cu's IOR table is converted to RGB in float here and in double in C++: 1e-6 relative.
     assert np.abs(images[0] - images[1]).max() <= 1e-4 * max(1.0, images[1].max())
 
 
 def test_dielectric_glossy_component_equals_roughplastic():
-    params = {"alpha": 0.2, "int_ior": 1.5, "specular_reflectance": 0.8}
+    params = ref.ROUGHPLASTIC_GLOSSY
     # roughplastic's specular pdf is non-zero below the horizon: compare where both are defined.
     pairs = bc.upper_hemisphere_pairs(N_PAIRS, seed=5)
     r = bc.compare_to_reference(load(fresnel="dielectric", **params), load("roughplastic", **params),
@@ -150,6 +128,7 @@ def test_dielectric_glossy_component_equals_roughplastic():
 def test_diffuse_base_against_plastic_is_the_stated_factor():
     # plastic's diffuse lobe is rho/(1 - fdr_int) / eta^2 (1-F_i)(1-F_o) cos/pi (nonlinear=false);
     # ours is rho (1-F_i)(1-F_o) cos/pi: their ratio is exactly eta^2 (1 - fdr_int) (0.907 at eta 1.5).
+    # Catches a dropped (1 - F_o) or (1 - F_i) weight: the ratio is then not constant.
     eta = 1.5
     ours = load(fresnel="dielectric", int_ior=eta, diffuse_reflectance=0.5)
     plastic = load("plastic", int_ior=eta, diffuse_reflectance=0.5)
@@ -158,7 +137,8 @@ def test_diffuse_base_against_plastic_is_the_stated_factor():
     lit = r["eval"][:, 0] > NOISE_FLOOR
     assert lit.mean() > 0.9
     fdr_int = float(np.atleast_1d(np.array(mi.fresnel_diffuse_reflectance(mi.Float(1 / eta))))[0])
-    expected = eta ** 2 * (1 - fdr_int)
+    expected = ref.plastic_diffuse_ratio(eta, fdr_int)
+    assert expected == pytest.approx(0.907, abs=1e-3)
     assert bc.max_relative_error(e["eval"][lit], r["eval"][lit] * expected) < MATCH_TOL
 
 
@@ -167,46 +147,42 @@ def test_full_plugin_against_roughplastic_albedo_is_bounded():
     # under the coating; ours the smooth (1 - F) weights: directional albedos differ,
     # by at most this much for rho = 0.5, eta = 1.5, alpha = 0.2 (measured 0.03 at
     # normal incidence, 0.12 at 85 degrees, where the rough interface still transmits).
-    bound = 0.15
-    params = {"alpha": 0.2, "int_ior": 1.5, "diffuse_reflectance": 0.5}
-    ours, ref = load(fresnel="dielectric", **params), load("roughplastic", **params)
+    bound = ref.ROUGHPLASTIC_ALBEDO_BOUND
+    params = ref.ROUGHPLASTIC_FULL
+    ours, rough = load(fresnel="dielectric", **params), load("roughplastic", **params)
     for theta in np.radians(FURNACE_ANGLES_DEG):
         a, _ = bc.directional_albedo(ours, theta, n=N_FURNACE, seed=2)
-        b, _ = bc.directional_albedo(ref, theta, n=N_FURNACE, seed=2)
+        b, _ = bc.directional_albedo(rough, theta, n=N_FURNACE, seed=2)
         assert np.all(np.abs(a - b) <= bound), (np.degrees(theta), a, b)
         assert np.all(a <= b + 1e-3)  # no brightening under the coating: ours is the darker
 
 
 # --- V-cavity shadowing ---------------------------------------------------------------
 
-def _beckmann_g1(v, m, alpha):
-    tan2 = (v[:, 0] ** 2 + v[:, 1] ** 2) / v[:, 2] ** 2
-    a = 1 / (alpha * np.sqrt(tan2))
-    g = np.where(a >= 1.6, 1.0, (3.535 * a + 2.181 * a * a) / (1 + 2.276 * a + 2.577 * a * a))
-    return np.where(np.sum(v * m, 1) * v[:, 2] > 0, g, 0.0)
+@pytest.mark.parametrize("params", ref.VCAVITY_CONFIGS, ids=lambda p: p.get("distribution", "beckmann"))
+def test_vcavity_ratio_to_smith_is_analytic(params):
+    # D, F and the rest are shared, so eval_vcavity / eval_smith must be
+    # G_vcav / (G1 G1), here in float64. Catches a slip in either shadowing term
+    # (e.g. wi and wo swapped in one branch of the min, or a Smith constant).
+    vcavity = load(**params)
+    smith = load(**{k: v for k, v in params.items() if k != "shadowing"})
+    error, n_lit = bc.vcavity_ratio_error(vcavity, smith, params, N_PAIRS, seed=8)
+    assert n_lit > 1000
+    assert error < 1e-4
 
 
-def _vcavity(wi, wo, m):
-    return np.minimum(1, np.minimum(2 * m[:, 2] * wo[:, 2] / np.sum(wo * m, 1), 2 * m[:, 2] * wi[:, 2] / np.sum(wi * m, 1)))
-
-
-def test_vcavity_ratio_to_smith_is_analytic():
+def test_reference_shadowing_formulas_give_the_known_values():
+    # The float64 references themselves, at a configuration where V-cavity and
+    # Smith differ most: theta_i = 80, theta_o = 70 degrees, same azimuth,
+    # Beckmann alpha 0.3: G_vcav 0.090 against Smith's G1 G1 0.871.
     alpha = 0.3
-    wi, wo = bc.upper_hemisphere_pairs(N_PAIRS, seed=8)
-    wi, wo = wi[(wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)], wo[(wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)]
-    h = (wi + wo).astype(np.float64)
-    h /= np.linalg.norm(h, axis=1, keepdims=True)
-    v = bc.evaluate(load(alpha=alpha, shadowing="vcavity"), wi, wo)["eval"][:, 0]
-    s = bc.evaluate(load(alpha=alpha), wi, wo)["eval"][:, 0]
-    ok = s > NOISE_FLOOR
-    assert ok.sum() > 1000
-    expected = _vcavity(wi, wo, h) / (_beckmann_g1(wi.astype(np.float64), h, alpha) * _beckmann_g1(wo.astype(np.float64), h, alpha))
-    assert bc.max_relative_error(v[ok] / s[ok], expected[ok]) < 1e-4
-    # REFERENCE.md 5: theta_i = 80, theta_o = 70 degrees, same azimuth: G_vcav 0.090 vs Smith 0.871
     pi, po = bc.spherical_to_vector(np.radians([80.0]), 0.0), bc.spherical_to_vector(np.radians([70.0]), 0.0)
-    hh = (pi + po) / np.linalg.norm(pi + po)
-    assert _vcavity(pi, po, hh)[0] == pytest.approx(0.090, abs=5e-4)
-    assert (_beckmann_g1(pi, hh, alpha) * _beckmann_g1(po, hh, alpha))[0] == pytest.approx(0.871, abs=5e-4)
+    hh = ref.half_vector(pi, po)
+    assert ref.vcavity_g(pi, po, hh)[0] == pytest.approx(0.090, abs=5e-4)
+    g_smith = ref.smith_g1(pi, hh, "beckmann", alpha) * ref.smith_g1(po, hh, "beckmann", alpha)
+    assert g_smith[0] == pytest.approx(0.871, abs=5e-4)
+    # G1 is 0 where the direction sees the back of the microfacet
+    assert ref.smith_g1(pi, -hh, "beckmann", alpha)[0] == 0.0
 
 
 def test_vcavity_is_one_at_mirror_configurations():
@@ -224,21 +200,39 @@ def test_vcavity_is_one_at_mirror_configurations():
 
 # --- consistency ----------------------------------------------------------------------
 
-@pytest.mark.parametrize("params", MODES, ids=lambda p: ",".join(f"{k}={v}" for k, v in p.items() if k != "diffuse_reflectance"))
+@pytest.mark.parametrize("params", ref.COOKTORRANCE_MODES,
+                         ids=lambda p: ",".join(f"{k}={v}" if not isinstance(v, dict) else k for k, v in p.items()))
 def test_consistency_and_chi2(params):
-    bsdf = load(**params)
-    wi, wo = bc.random_direction_pairs(N_PAIRS, seed=1)
-    e = bc.evaluate(bsdf, wi, wo)
-    assert np.array_equal(e["eval"], e["eval_pdf_value"])
-    assert np.array_equal(e["pdf"], e["eval_pdf_pdf"])
-    assert (e["pdf"] > 0).mean() > 0.05
-    for theta in np.radians(CHI2_ANGLES_DEG):
-        wi1 = bc.spherical_to_vector(theta).astype(np.float32)
-        weight_error, pdf_error, n_valid = bc.sampling_consistency(bsdf, wi1, n=N_PAIRS, seed=2)
-        assert n_valid > N_PAIRS // 4
-        assert weight_error < 1e-4 and pdf_error < 1e-4
-        passed, p_value, messages = bc.chi2_sampling(bsdf, wi1)
-        assert passed, (np.degrees(theta), p_value, messages[-400:])
+    # eval_pdf == (eval, pdf) on pairs with > 5% non-zero pdf; weight == eval/pdf
+    # and bs.pdf == pdf (1e-4) on > 25% valid samples; chi-square at each angle.
+    report = bc.sampling_battery(load(**params), CHI2_ANGLES_DEG)
+    assert len(report.angles) == len(CHI2_ANGLES_DEG)
+    assert report.failures(min_nonzero_pdf_fraction=0.05, min_valid_fraction=0.25, tol=1e-4) == []
+
+
+@pytest.mark.parametrize("params, theta_deg", [
+    ({"fresnel": "dielectric", "int_ior": 1.5, "ext_ior": 1.0, "alpha": 0.2, "diffuse_reflectance": 0.5}, 30.0),
+    ({"fresnel": "schlick", "f0": 0.1, "alpha": 0.4, "diffuse_reflectance": RGB(0.8, 0.2, 0.1),
+      "specular_reflectance": 0.6}, 60.0),
+])
+def test_lobe_choice_follows_the_documented_probability(params, theta_deg):
+    # sample1 < p_s picks the glossy lobe with
+    # p_s = F_i k_s / (F_i k_s + (1 - F_i) rho) (channel means, F at the macro-normal).
+    # A wrong p_s stays unbiased (pdf and weight use the same p_s), so neither
+    # chi-square nor the furnace notices it; this does (e.g. (1 - F_i) dropped
+    # from the diffuse weight, or F taken at normal incidence).
+    wi = bc.spherical_to_vector(np.radians(theta_deg))
+    cos_i = float(wi[2])
+    if params["fresnel"] == "dielectric":
+        f_i = float(ref.fresnel_dielectric(cos_i, params["int_ior"] / params["ext_ior"]))
+    else:
+        f_i = float(ref.schlick(cos_i, params["f0"]))
+    rho = params["diffuse_reflectance"]
+    rho_mean = float(np.mean(rho["value"])) if isinstance(rho, dict) else rho
+    ks = params.get("specular_reflectance", 1.0)
+    expected = f_i * ks / (f_i * ks + (1 - f_i) * rho_mean)
+    assert 0.02 < expected < 0.5
+    assert bc.lobe_choice_fraction(load(**params), wi, component=0) == pytest.approx(expected, abs=2e-5)
 
 
 def test_chi2_rejects_a_wrong_jacobian():

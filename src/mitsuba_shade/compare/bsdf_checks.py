@@ -439,6 +439,20 @@ def sampling_battery(bsdf, angles_deg, ctx=None, n_pairs: int = ref.N_PAIRS, chi
     return result
 
 
+def lobe_choice_fraction(bsdf, wi, component: int, n: int = 100_000, ctx=None) -> float:
+    """Share of ``sample`` calls at ``wi`` that pick ``component`` (``bs.sampled_component``).
+
+    ``sample1`` is stratified, ``(k + 0.5) / n`` for k = 0 .. n-1, so for a
+    plugin that picks a lobe by ``sample1 < p`` the share equals p to within
+    1/n: a lobe-selection probability can be checked to 1e-5, far below any
+    slip in its formula, without Monte Carlo noise.
+    """
+    sample1 = ((np.arange(n) + 0.5) / n).astype(np.float32)
+    sample2 = np.full((n, 2), 0.5, np.float32)
+    s = sample(bsdf, np.asarray(wi, np.float32), sample1, sample2, ctx)
+    return float((s["sampled_component"] == component).mean())
+
+
 def non_differentiable(params, key: str) -> bool:
     """Whether ``mi.traverse`` marked ``key`` non-differentiable.
 
@@ -527,6 +541,69 @@ def compare_to_reference(bsdf, reference, n: int = 100_000, seed: int = 0, ctx=N
     result["sample_weight"] = max_relative_error(s["weight"], t["weight"], floor)
     result["n_valid_samples"] = int(valid.sum())
     return result
+
+
+# ---------------------------------------------------------------------------
+# plugin-specific comparisons with float64 references
+
+
+def _component_context(component: int):
+    ctx = mi.BSDFContext()
+    ctx.component = component
+    return ctx
+
+
+def vcavity_ratio_error(vcavity, smith, params, n, seed):
+    """Largest relative error of ``eval_vcavity / eval_smith`` against ``G_vcav / (G1 G1)``.
+
+    Both BSDFs share D, F and every other factor, so their ratio is the ratio
+    of the shadowing terms, computed here in float64 from
+    :mod:`~mitsuba_shade.compare.references` (isotropic ``alpha``). Pairs with
+    a direction within 3 degrees of the horizon are left out (float32 noise of
+    the tiny values there). Returns ``(error, number of pairs compared)``.
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    wi, wo = wi[keep], wo[keep]
+    v, s = evaluate(vcavity, wi, wo)["eval"][:, 0], evaluate(smith, wi, wo)["eval"][:, 0]
+    h = ref.half_vector(wi, wo)
+    alpha, kind = params["alpha"], params.get("distribution", "beckmann")
+    g_smith = ref.smith_g1(wi, h, kind, alpha) * ref.smith_g1(wo, h, kind, alpha)
+    lit = (s > ref.NOISE_FLOOR) & (g_smith > 0)
+    if not lit.any():
+        return 0.0, 0
+    g_v = ref.vcavity_g(wi, wo, h)
+    return max_relative_error(v[lit] / s[lit], g_v[lit] / g_smith[lit]), int(lit.sum())
+
+
+def plastic_base_error(ours, plastic, eta, n, seed):
+    """Largest relative error of cooktorrance's diffuse base against ``plastic``'s times
+    :func:`~mitsuba_shade.compare.references.plastic_diffuse_ratio`.
+
+    Returns ``(error, ratio, number of pairs compared)`` (pairs where plastic's
+    diffuse value is above the noise floor, upper hemisphere).
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    e, r = evaluate(ours, wi, wo, _component_context(1)), evaluate(plastic, wi, wo, _component_context(1))
+    fdr = float(np.atleast_1d(np.array(mi.fresnel_diffuse_reflectance(mi.Float(1 / eta))))[0])
+    factor = ref.plastic_diffuse_ratio(eta, fdr)
+    lit = r["eval"][:, 0] > ref.NOISE_FLOOR
+    if not lit.any():
+        return 0.0, factor, 0
+    return max_relative_error(e["eval"][lit], r["eval"][lit] * factor), factor, int(lit.sum())
+
+
+def toon_band_error(bsdf_bands, rho, bands, smooth, n, seed):
+    """Largest relative error of a highlight-free toon's ``eval`` against ``rho Q(cos theta_o) / pi``
+    with Q the float64 band table of :func:`~mitsuba_shade.compare.references.toon_band_table`.
+
+    ``rho`` : (3,) reflectance. Returns ``(error, number of pairs with Q > 0)``.
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    q = ref.toon_band_table(wo[:, 2], bands, smooth)
+    e = evaluate(bsdf_bands, wi, wo)["eval"]
+    expected = np.asarray(rho, np.float64)[None, :] * q[:, None] / np.pi
+    return max_relative_error(e, expected, floor=ref.NOISE_FLOOR), int((q > 0).sum())
 
 
 def sphere_scene(bsdf: dict, width: int = 64, height: int = 64, spp: int = 16, max_depth: int = 4) -> dict:

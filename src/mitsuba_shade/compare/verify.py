@@ -247,7 +247,7 @@ def _cooktorrance_checks():
 
             bsdf = _load("cooktorrance", params)
             smith = _load("cooktorrance", {k: v for k, v in params.items() if k != "shadowing"})
-            ratio_err, n_lit = vcavity_ratio_error(bsdf, smith, params, N_PAIRS, seed=8)
+            ratio_err, n_lit = bc.vcavity_ratio_error(bsdf, smith, params, N_PAIRS, seed=8)
             row.eval_error = ratio_err
             ok = ratio_err <= MATCH_TOL and n_lit >= MIN_COMPARED
             ok &= _fill_chi2(row, bsdf)
@@ -269,10 +269,12 @@ def _cooktorrance_checks():
     checks.append(Check("cooktorrance", "fresnel=dielectric, alpha=0.2, int_ior=1.5", "roughplastic glossy", run_glossy))
 
     def run_plastic(row):
+        from mitsuba_shade.compare import bsdf_checks as bc
+
         eta = 1.5
         bsdf = _load("cooktorrance", {"fresnel": "dielectric", "int_ior": eta, "alpha": 0.2, "diffuse_reflectance": 0.5})
         plastic = _load("plastic", {"int_ior": eta, "diffuse_reflectance": 0.5})
-        row.eval_error, factor, n_lit = plastic_base_error(bsdf, plastic, eta, N_PAIRS, seed=6)
+        row.eval_error, factor, n_lit = bc.plastic_base_error(bsdf, plastic, eta, N_PAIRS, seed=6)
         ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
         ok &= _fill_chi2(row, bsdf)
         ok &= _fill_furnace(row, _load("cooktorrance", {"fresnel": "dielectric", "int_ior": eta, "alpha": 0.2,
@@ -310,72 +312,6 @@ def _cooktorrance_checks():
     return checks
 
 
-def vcavity_ratio_error(vcavity, smith, params, n, seed):
-    """Largest relative error of ``eval_vcavity / eval_smith`` against ``G_vcav / (G1 G1)``.
-
-    Both BSDFs share D, F and every other factor, so their ratio is the ratio
-    of the shadowing terms, computed here in float64 from
-    :mod:`~mitsuba_shade.compare.references` (isotropic ``alpha``). Pairs with
-    a direction within 3 degrees of the horizon are left out (float32 noise of
-    the tiny values there). Returns ``(error, number of pairs compared)``.
-    """
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
-    wi, wo = bc.upper_hemisphere_pairs(n, seed=seed)
-    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
-    wi, wo = wi[keep], wo[keep]
-    v, s = bc.evaluate(vcavity, wi, wo)["eval"][:, 0], bc.evaluate(smith, wi, wo)["eval"][:, 0]
-    h = ref.half_vector(wi, wo)
-    alpha, kind = params["alpha"], params.get("distribution", "beckmann")
-    g_smith = ref.smith_g1(wi, h, kind, alpha) * ref.smith_g1(wo, h, kind, alpha)
-    lit = (s > NOISE_FLOOR) & (g_smith > 0)
-    if not lit.any():
-        return 0.0, 0
-    g_v = ref.vcavity_g(wi, wo, h)
-    return bc.max_relative_error(v[lit] / s[lit], g_v[lit] / g_smith[lit]), int(lit.sum())
-
-
-def plastic_base_error(ours, plastic, eta, n, seed):
-    """Largest relative error of cooktorrance's diffuse base against ``plastic``'s times
-    :func:`~mitsuba_shade.compare.references.plastic_diffuse_ratio`.
-
-    Returns ``(error, ratio, number of pairs compared)`` (pairs where plastic's
-    diffuse value is above the noise floor, upper hemisphere).
-    """
-    import mitsuba as mi
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
-    wi, wo = bc.upper_hemisphere_pairs(n, seed=seed)
-    e, r = bc.evaluate(ours, wi, wo, _context(1)), bc.evaluate(plastic, wi, wo, _context(1))
-    fdr = float(np.atleast_1d(np.array(mi.fresnel_diffuse_reflectance(mi.Float(1 / eta))))[0])
-    factor = ref.plastic_diffuse_ratio(eta, fdr)
-    lit = r["eval"][:, 0] > NOISE_FLOOR
-    if not lit.any():
-        return 0.0, factor, 0
-    return bc.max_relative_error(e["eval"][lit], r["eval"][lit] * factor), factor, int(lit.sum())
-
-
-def toon_band_error(bsdf_bands, rho, bands, smooth, n, seed):
-    """Largest relative error of a highlight-free toon's ``eval`` against ``rho Q(cos theta_o) / pi``
-    with Q the float64 band table of :func:`~mitsuba_shade.compare.references.toon_band_table`.
-
-    ``rho`` : (3,) reflectance. Returns ``(error, number of pairs with Q > 0)``.
-    """
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
-    wi, wo = bc.upper_hemisphere_pairs(n, seed=seed)
-    q = ref.toon_band_table(wo[:, 2], bands, smooth)
-    e = bc.evaluate(bsdf_bands, wi, wo)["eval"]
-    expected = np.asarray(rho, np.float64)[None, :] * q[:, None] / np.pi
-    return bc.max_relative_error(e, expected, floor=NOISE_FLOOR), int((q > 0).sum())
-
-
 #: toon's reflectance in the rows where the configuration does not give one.
 TOON_RHO = 0.8
 
@@ -384,13 +320,15 @@ def _toon_checks():
     checks = []
     for params in ref.TOON_CONFIGS:
         def run(row, params=params):
+            from mitsuba_shade.compare import bsdf_checks as bc
+
             rho = _grey_or_rgb(params.get("reflectance"), TOON_RHO)
             config = {**params, "reflectance": ref.RGB(*rho)}
             bsdf = _load("toon", config)
             bands, smooth = params.get("bands", 4), params.get("smooth", 0.0)
             # eval against the float64 band table rho Q(cos theta_o) / pi (bands only)
             lobe = _load("toon", {"reflectance": config["reflectance"], "bands": bands, "smooth": smooth})
-            row.eval_error, n_lit = toon_band_error(lobe, rho, bands, smooth, N_PAIRS, seed=4)
+            row.eval_error, n_lit = bc.toon_band_error(lobe, rho, bands, smooth, N_PAIRS, seed=4)
             ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
             hard = smooth == 0
             ok &= _fill_chi2(row, bsdf, res=ref.CHI2_RES_HARD_EDGES if hard else ref.CHI2_RES)
