@@ -9,28 +9,14 @@ import mitsuba_shade  # noqa: F401  (registers the plugins)
 from mitsuba_shade._params import ParameterError
 from mitsuba_shade.brdf import toon as toon_math
 from mitsuba_shade.compare import bsdf_checks as bc
+from mitsuba_shade.compare import references as ref
+# Pair and sample counts, and the chi-square rows for hard band edges: shared
+# with `mitsuba-shade verify` (see compare/references.py for why each).
+from mitsuba_shade.compare.references import CHI2_RES, CHI2_RES_HARD_EDGES, N_PAIRS, N_ROBUST
 
-N_PAIRS = 100_000
-# Robustness: the issue asks for 10^6 pairs incl. grazing and below-horizon.
-N_ROBUST = 1_000_000
 # Furnace: 5e5 samples; with the bands alone the weight is constant (no noise at all).
 N_FURNACE = 500_000
 CHI2_ANGLES_DEG = [0, 45, 80]
-# Hard band edges are discontinuities of the pdf; 201 histogram rows keep the
-# trapezoid integration of the cells at the edges accurate enough (101 gives p ~ 0.02).
-CHI2_RES_HARD_EDGES = 201
-
-CONFIGS = [
-    {},
-    {"bands": 3, "smooth": 0.1},
-    {"specular_reflectance": 0.5, "highlight_size": 0.2},
-    {"bands": 6, "smooth": 0.05, "specular_reflectance": 0.3, "reflectance": {"type": "rgb", "value": [0.8, 0.3, 0.2]}},
-]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _variant():
-    mi.set_variant("llvm_ad_rgb")
 
 
 def toon(**params):
@@ -39,7 +25,7 @@ def toon(**params):
 
 # --- band values and energy --------------------------------------------------------
 
-def test_band_values_match_the_seed_table():
+def test_band_values_match_the_four_band_table():
     rho = 0.6
     cosines = np.array([0.0001, 0.1, 0.2499, 0.25, 0.3, 0.4999, 0.5, 0.6, 0.7499, 0.75, 0.9, 1.0])
     expected_q = np.array([0, 0, 0, 0.25, 0.25, 0.25, 0.5, 0.5, 0.5, 0.75, 0.75, 0.75])
@@ -48,6 +34,20 @@ def test_band_values_match_the_seed_table():
     wi = np.tile(np.float32([0.3, 0.0, 0.954]), (len(cosines), 1))
     value = bc.evaluate(toon(reflectance=rho), wi, wo)["eval"][:, 0]
     np.testing.assert_allclose(value, rho * expected_q / np.pi, rtol=1e-6, atol=1e-9)
+    # the float64 reference that verify uses agrees with the literal table
+    np.testing.assert_array_equal(ref.toon_band_table(cosines.astype(np.float32), 4), expected_q)
+
+
+@pytest.mark.parametrize("params", [{"bands": 3}, {"bands": 5, "smooth": 0.15}, {"bands": 7, "smooth": 0.02}],
+                         ids=["3", "5-smooth", "7-smooth"])
+def test_band_values_match_the_reference_table(params):
+    # eval = rho Q(cos theta_o) / pi on 1e5 pairs against the float64 table:
+    # catches a wrong edge (k/N off by one), a ramp not centred on its edge.
+    rho = np.array([0.9, 0.5, 0.2])
+    bands, smooth = params["bands"], params.get("smooth", 0.0)
+    error, n_lit = bc.toon_band_error(toon(reflectance=ref.RGB(*rho), **params), rho, bands, smooth, N_PAIRS, seed=4)
+    assert n_lit > N_PAIRS // 2
+    assert error < ref.MATCH_TOL
 
 
 @pytest.mark.parametrize("params,factor", [({}, 0.75), ({"bands": 2}, 0.5), ({"bands": 5, "smooth": 0.15}, 0.8),
@@ -59,6 +59,7 @@ def test_albedo_is_rho_times_band_factor(params, factor):
         sampled, _ = bc.directional_albedo(bsdf, theta, n=N_FURNACE, seed=1)
         uniform, se = bc.directional_albedo(bsdf, theta, n=N_FURNACE, seed=1, method="uniform")
         np.testing.assert_allclose(sampled, factor * rho, rtol=1e-5, atol=1e-7)
+        assert ref.toon_band_albedo_factor(params.get("bands", 4)) == pytest.approx(factor, abs=1e-12)
         assert np.all(np.abs(uniform - factor * rho) <= 4 * se + 1e-6)  # independent of the sampler
 
 
@@ -74,6 +75,17 @@ def test_highlight_band_is_hard_edged_on_n_dot_h():
     assert h[0, 2] >= threshold > h[1, 2]
     value = bc.evaluate(bsdf, wi, wo)["eval"][:, 0]
     np.testing.assert_allclose(value, [ks / np.pi, 0.0], rtol=1e-6)
+    # The edge itself: h 0.05 degrees inside and outside the 18-degree cone
+    # (n.h differs by 2.7e-4 from the threshold, float32 noise is 1e-7).
+    # Catches a threshold off by more than 0.05 degrees, e.g. size * 90 * 0.9.
+    edge = size * np.pi / 2
+    h_edge = bc.spherical_to_vector(np.array([edge - np.radians(0.05), edge + np.radians(0.05)]), 0.0)
+    wi_edge = np.tile(bc.spherical_to_vector(np.radians(30.0), 0.0), (2, 1))
+    wo_edge = 2 * np.sum(wi_edge * h_edge, 1, keepdims=True) * h_edge - wi_edge
+    assert np.all(wo_edge[:, 2] > 0.1)
+    value = bc.evaluate(bsdf, wi_edge.astype(np.float32), wo_edge.astype(np.float32))["eval"][:, 0]
+    np.testing.assert_allclose(value, [ks / np.pi, 0.0], rtol=1e-6)
+    assert ref.toon_highlight_cos(size) == pytest.approx(threshold)
     # the same function the rasterizer can use
     cos_threshold = toon_math.highlight_cos_threshold(size)
     assert list(np.array(toon_math.highlight_band(mi.Float(h[:, 2]), cos_threshold))) == [1.0, 0.0]
@@ -90,22 +102,38 @@ def test_is_not_reciprocal_as_documented():
 
 # --- consistency and sampling ------------------------------------------------------
 
-@pytest.mark.parametrize("params", CONFIGS, ids=lambda p: ",".join(p) or "defaults")
+@pytest.mark.parametrize("params", ref.TOON_CONFIGS, ids=lambda p: ",".join(f"{k}={v}" if not isinstance(v, dict) else k
+                                                                  for k, v in p.items()) or "defaults")
 def test_consistency_and_chi2(params):
-    bsdf = toon(**params)
-    wi, wo = bc.random_direction_pairs(N_PAIRS, seed=1)
-    e = bc.evaluate(bsdf, wi, wo)
-    assert np.array_equal(e["eval"], e["eval_pdf_value"])
-    assert np.array_equal(e["pdf"], e["eval_pdf_pdf"])
-    assert (e["pdf"] > 0).mean() > 0.1
-    res = CHI2_RES_HARD_EDGES if params.get("smooth", 0) == 0 else 101
-    for theta in np.radians(CHI2_ANGLES_DEG):
-        wi1 = bc.spherical_to_vector(theta).astype(np.float32)
-        weight_error, pdf_error, n_valid = bc.sampling_consistency(bsdf, wi1, n=N_PAIRS, seed=2)
-        assert n_valid > N_PAIRS // 2
-        assert weight_error < 1e-4 and pdf_error < 1e-4
-        passed, p_value, messages = bc.chi2_sampling(bsdf, wi1, res=res)
-        assert passed, (np.degrees(theta), p_value, messages[-400:])
+    # eval_pdf == (eval, pdf) on pairs with > 10% non-zero pdf; weight == eval/pdf
+    # and bs.pdf == pdf (1e-4) on > 50% valid samples; chi-square at each angle.
+    res = CHI2_RES_HARD_EDGES if params.get("smooth", 0) == 0 else CHI2_RES
+    report = bc.sampling_battery(toon(**params), CHI2_ANGLES_DEG, chi2_res=res)
+    assert len(report.angles) == len(CHI2_ANGLES_DEG)
+    assert report.failures(min_nonzero_pdf_fraction=0.1, min_valid_fraction=0.5, tol=1e-4) == []
+
+
+@pytest.mark.parametrize("params, theta_deg", [({"specular_reflectance": 0.3, "highlight_size": 0.2}, 0.0),
+                                               ({"bands": 6, "specular_reflectance": 0.1, "highlight_size": 0.5,
+                                                 "reflectance": ref.RGB(0.8, 0.3, 0.2)}, 50.0)])
+def test_lobe_choice_follows_the_documented_probability(params, theta_deg):
+    # sample1 < p_h picks the highlight with p_h = 8 ks (1 - cos theta_h) /
+    # (8 ks (1 - cos theta_h) + rho (N-1)/N). A wrong p_h stays unbiased
+    # (pdf and weight use it alike): chi-square and the furnace cannot see it.
+    rho = params.get("reflectance", 0.5)
+    rho_mean = float(np.mean(rho["value"])) if isinstance(rho, dict) else rho
+    expected = ref.toon_highlight_probability(params["specular_reflectance"], rho_mean, params.get("bands", 4),
+                                              params["highlight_size"])
+    assert 0.05 < expected < 0.95
+    wi = bc.spherical_to_vector(np.radians(theta_deg))
+    assert bc.lobe_choice_fraction(toon(**params), wi, component=1) == pytest.approx(expected, abs=2e-5)
+
+
+def test_traverse_exposes_differentiable_parameters():
+    params = mi.traverse(toon(specular_reflectance=0.4))
+    assert {"reflectance.value", "specular_reflectance.value"} <= set(params.keys())
+    for key in params.keys():
+        assert not bc.non_differentiable(params, key), key
 
 
 def test_chi2_rejects_cosine_pdf_for_band_sampling():
