@@ -10,26 +10,22 @@ import pytest
 import mitsuba_shade
 from mitsuba_shade.brdf import phong as phong_math
 from mitsuba_shade.compare import bsdf_checks as bc
+from mitsuba_shade.compare import references as ref
+# Chi-square samples (1M resolve a 1% density error in the 101 x 202
+# histogram), pairs per consistency check, robustness pairs: shared with
+# `mitsuba-shade verify` (compare/references.py says why each).
+from mitsuba_shade.compare.references import CHI2_SAMPLES, N_PAIRS, N_ROBUST
 
-# Chi-square: exponents from a broad lobe to a near-mirror one, incident angles
-# from normal to grazing, as the issue asks (1 ... >= 1000, 0 ... 85 degrees).
+# Chi-square: exponents from a broad lobe (1) to a near-mirror one (1000),
+# incident angles from normal to grazing (85 degrees): the lobe's sampler
+# changes regime across both (the mirror lobe is cut by the horizon at grazing
+# angles, the n = 1000 lobe is narrower than one histogram cell at 101 rows).
 CHI2_EXPONENTS = [1, 10, 100, 1000]
 CHI2_ANGLES_DEG = [0, 30, 60, 85]
-# 1M samples resolve a 1% density error in the 101x202 histogram (REFERENCE.md 3).
-CHI2_SAMPLES = 1_000_000
-# Consistency checks on this many direction pairs / samples.
-N_PAIRS = 100_000
-# Robustness: the issue asks for 10^6 random pairs incl. the hard cases.
-N_ROBUST = 1_000_000
 # Furnace: 10^6 sampled weights give a standard error ~1e-4 on the albedo.
 N_FURNACE = 1_000_000
 # Seed of the gradient pass, shared by the finite differences.
 GRAD_SEED = 2
-
-
-@pytest.fixture(autouse=True)
-def _variant():
-    mi.set_variant("llvm_ad_rgb")
 
 
 def phong(**params):
@@ -43,11 +39,10 @@ def phong(**params):
 def test_eval_pdf_equals_eval_and_pdf(lobe, exponent):
     bsdf = phong(lobe=lobe, exponent=exponent)
     wi, wo = bc.random_direction_pairs(N_PAIRS, seed=1)
-    e = bc.evaluate(bsdf, wi, wo)
-    assert np.array_equal(e["eval"], e["eval_pdf_value"])
-    assert np.array_equal(e["pdf"], e["eval_pdf_pdf"])
+    e = bc.eval_pdf_consistency(bsdf, wi, wo)
+    assert e["value_equal"] and e["pdf_equal"]
     # The check above must not pass vacuously on all-zero arrays.
-    assert (e["pdf"] > 0).mean() > 0.2
+    assert e["nonzero_pdf_fraction"] > 0.2
 
 
 @pytest.mark.parametrize("lobe", ["blinn", "mirror"])
@@ -63,12 +58,16 @@ def test_sampled_weight_is_eval_over_pdf(lobe, exponent, theta_deg):
 
 
 def test_sampled_component_and_type_follow_the_lobe():
-    bsdf = phong(exponent=200.0, diffuse_reflectance=0.3, specular_reflectance=0.3)
+    # p_s = mean(rho_s) / (mean(rho_d) + mean(rho_s)) = 0.45 / (0.3 + 0.45) = 0.6.
+    # Unequal reflectances, channel means: a p_s with the two swapped, or taken
+    # from one channel only, is unbiased (so chi-square and the furnace pass)
+    # but gives another share of glossy samples.
+    bsdf = phong(exponent=200.0, diffuse_reflectance=ref.RGB(0.2, 0.4, 0.3), specular_reflectance=0.45)
+    assert bc.lobe_choice_fraction(bsdf, [0, 0, 1], component=1) == pytest.approx(0.6, abs=2e-5)
     s1, s2 = bc.uniform_samples(20_000, seed=3)
     s = bc.sample(bsdf, [0, 0, 1], s1, s2)
     glossy = s["sampled_component"] == 1
-    # p_s = 0.3 / (0.3 + 0.3): half of the samples pick the glossy lobe.
-    assert abs(glossy.mean() - 0.5) < 0.02
+    assert abs(glossy.mean() - 0.6) < 0.02
     assert np.all(s["sampled_type"][glossy] == int(mi.BSDFFlags.GlossyReflection))
     assert np.all(s["sampled_type"][~glossy] == int(mi.BSDFFlags.DiffuseReflection))
 
@@ -162,16 +161,16 @@ def test_furnace_independent_of_the_sampler(lobe):
     assert abs(albedo[0] - 1.0) < 4 * error[0]
 
 
+@pytest.mark.variant("scalar_rgb")
 def test_blinn_normalization_is_exact_and_differs_from_the_approximation():
     # The exact factor integrates (n.h)^n cos(theta_o) to one at normal incidence;
-    # check by 1D quadrature in theta_o (h is at theta_o / 2).
-    for n in [1.0, 8.0, 100.0]:
-        theta = np.linspace(0, np.pi / 2, 200_001)
-        integrand = np.cos(theta / 2) ** n * np.cos(theta) * np.sin(theta) * 2 * np.pi
-        integral = np.trapz(integrand, theta) if hasattr(np, "trapz") else np.trapezoid(integrand, theta)
-        mi.set_variant("scalar_rgb")
-        assert abs(phong_math.blinn_normalization(n) * integral - 1) < 1e-6
+    # check against 1D quadrature in theta_o (h is at theta_o / 2).
+    for n in [1.0, 8.0, 100.0, 1000.0]:
+        assert abs(phong_math.blinn_normalization(n) / ref.blinn_normalization_quadrature(n) - 1) < 1e-6
     assert abs((8 + 8) / (8 * np.pi) / phong_math.blinn_normalization(8.0) - 1.075) < 1e-3
+    # and the quadrature itself reproduces the closed form of the mirror lobe's
+    # normalisation (the same integral with cos(theta) in place of cos(theta/2)^n)
+    assert ref.mirror_normalization(30.0) == pytest.approx((30 + 2) / (2 * np.pi))
 
 
 # --- reciprocity --------------------------------------------------------------------
@@ -226,9 +225,9 @@ def _sphere_scene(bsdf, integrator="path", res=48, emitters=("point", "constant"
     return mi.load_dict(scene)
 
 
-@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
+@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"], indirect=True)
 def test_zero_specular_renders_the_diffuse_image(variant):
-    mi.set_variant(variant)
+    assert mi.variant() == variant
     res = 48 if variant.startswith("llvm") else 12  # scalar runs Python per sample
     rho = {"type": "rgb", "value": [0.7, 0.4, 0.1]}
     ours = mi.render(_sphere_scene({"type": "phong", "diffuse_reflectance": rho, "specular_reflectance": 0.0}, res=res), seed=3)
@@ -245,17 +244,33 @@ def test_zero_specular_renders_the_diffuse_image(variant):
 
 # --- variants and gradients ---------------------------------------------------------
 
+@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"], indirect=True)
 @pytest.mark.parametrize("lobe", ["blinn", "mirror"])
-def test_scalar_and_llvm_agree(lobe):
-    params = dict(lobe=lobe, exponent=20.0, specular_reflectance=0.3)
+def test_scalar_and_llvm_agree(lobe, variant):
+    # Each variant against the float64 formula to 5e-5, so the two variants
+    # agree to 1e-4 with each other; unlike a comparison of the two variants
+    # alone, this also fails on a slip both share (e.g. a normalisation factor).
+    kd, ks, n = 0.5, 0.3, 20.0
     wi, wo = bc.random_direction_pairs(300, seed=11)
-    mi.set_variant("llvm_ad_rgb")
-    jit = bc.evaluate(phong(**params), wi, wo)
-    mi.set_variant("scalar_rgb")
-    scalar = bc.evaluate(phong(**params), wi, wo)
-    assert (jit["pdf"] > 0).sum() > 50
-    assert bc.max_relative_error(scalar["eval"], jit["eval"], floor=1e-5) < 1e-4
-    assert bc.max_relative_error(scalar["pdf"], jit["pdf"], floor=1e-5) < 1e-4
+    e = bc.evaluate(phong(lobe=lobe, exponent=n, diffuse_reflectance=kd, specular_reflectance=ks), wi, wo)
+    value, pdf = ref.phong_eval_pdf(wi, wo, kd, ks, n, lobe)
+    assert (pdf > 0).sum() > 50
+    assert bc.max_relative_error(e["eval"], np.repeat(value[:, None], 3, 1), floor=1e-5) < 5e-5
+    assert bc.max_relative_error(e["pdf"], pdf, floor=1e-5) < 5e-5
+
+
+@pytest.mark.parametrize("lobe", ["blinn", "mirror"])
+@pytest.mark.parametrize("exponent", [1.0, 30.0, 300.0])
+def test_eval_and_pdf_match_the_float64_formula(lobe, exponent):
+    # 1e5 pairs incl. the hard cases: normalisation, cosine factor, lobe axis,
+    # Jacobian and the mixture pdf all at once (float32 pow: ~1e-7 n relative).
+    kd, ks = 0.4, 0.5
+    wi, wo = bc.random_direction_pairs(N_PAIRS, seed=12)
+    e = bc.evaluate(phong(lobe=lobe, exponent=exponent, diffuse_reflectance=kd, specular_reflectance=ks), wi, wo)
+    value, pdf = ref.phong_eval_pdf(wi, wo, kd, ks, exponent, lobe)
+    assert (value > ref.NOISE_FLOOR).mean() > 0.2
+    assert bc.max_relative_error(e["eval"], np.repeat(value[:, None], 3, 1), ref.NOISE_FLOOR) < ref.MATCH_TOL
+    assert bc.max_relative_error(e["pdf"], pdf, ref.NOISE_FLOOR) < ref.MATCH_TOL
 
 
 @pytest.mark.parametrize("key, value, step", [("exponent.value", 20.0, 1.0),
@@ -287,8 +302,9 @@ def test_render_gradient_matches_finite_differences(key, value, step):
     assert abs(grad - fd) < 0.01 * abs(fd), f"AD {grad} vs FD {fd}"
 
 
+@pytest.mark.variant("llvm_ad_spectral")
 def test_spectral_variant_loads_and_renders():
-    mi.set_variant("llvm_ad_spectral")
+    assert mi.variant() == "llvm_ad_spectral"
     image = np.array(mi.render(_sphere_scene({"type": "phong", "exponent": 40.0}, res=16), spp=4))
     assert np.isfinite(image).all() and image.mean() > 0.01
 
@@ -342,7 +358,16 @@ def test_traverse_exposes_differentiable_parameters():
     params = mi.traverse(phong())
     for key in ("diffuse_reflectance.value", "specular_reflectance.value", "exponent.value"):
         assert key in params
-        assert params.flags(key) & mi.ParamFlags.Differentiable == 0  # 0 means differentiable in Mitsuba's flags
+        # ParamFlags.Differentiable is 0: only the NonDifferentiable bit tells.
+        assert not bc.non_differentiable(params, key)
+
+
+def test_non_differentiable_flag_is_detected():
+    # Negative control of the check above: dielectric exposes its IOR ratio as
+    # NonDifferentiable, and a flags test with `& Differentiable` cannot see it.
+    params = mi.traverse(mi.load_dict({"type": "dielectric"}))
+    assert bc.non_differentiable(params, "eta")
+    assert int(params.flags("eta")) & int(mi.ParamFlags.Differentiable) == 0  # the old, vacuous test
 
 
 def test_parameters_changed_revalidates():

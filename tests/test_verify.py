@@ -4,17 +4,15 @@ and the output policy holds."""
 
 import json
 
-import mitsuba as mi
-import pytest
-
 import mitsuba_shade  # noqa: F401
 from mitsuba_shade import cli
+from mitsuba_shade.compare import references as ref
 from mitsuba_shade.compare import verify
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _variant():
-    mi.set_variant("llvm_ad_rgb")
+#: The report's promise: a plugin equals its reference to this relative error.
+#: Written out here, not read from verify, so that loosening verify's limit
+#: fails these tests instead of moving their goalposts with it.
+PROMISED_MATCH = 1e-4
 
 
 def test_full_battery_passes_and_writes_json(tmp_path, capsys):
@@ -32,7 +30,36 @@ def test_full_battery_passes_and_writes_json(tmp_path, capsys):
     assert printed.count(" pass") >= len(report["rows"])
     # the reference matches are real numbers, and small
     conductor = [r for r in report["rows"] if r["reference"] == "roughconductor" and r["pdf_error"] is not None]
-    assert len(conductor) >= 4 and all(r["eval_error"] <= verify.MATCH_TOL for r in conductor)
+    assert len(conductor) == len(ref.ROUGHCONDUCTOR_CONFIGS)
+    assert all(max(r["eval_error"], r["pdf_error"], r["sample_error"]) <= PROMISED_MATCH for r in conductor)
+
+
+def _conductor_row(reference_params, plugin_params=None):
+    def run(row):
+        row.passed = verify._fill_reference(row, verify._load("cooktorrance", plugin_params or {}),
+                                            verify._load("roughconductor", reference_params))
+    return verify.Check("cooktorrance", "defaults", f"roughconductor {reference_params}", run)
+
+
+def test_match_tolerance_rejects_a_0_1_percent_slip():
+    # A reference whose specular_reflectance is 0.999 instead of 1: eval and the
+    # sampled weight are off by 1.0e-3 relative, ten times the promised match
+    # and ten times below a loosened 1e-2 limit, which would let it pass. The
+    # same reference with the right value must pass (positive control).
+    assert verify.MATCH_TOL <= PROMISED_MATCH
+    slipped, exact = verify.run_checks([_conductor_row({"specular_reflectance": 0.999}), _conductor_row({})])
+    assert 0.9e-3 < slipped.eval_error < 1.1e-3 and 0.9e-3 < slipped.sample_error < 1.1e-3
+    assert not slipped.passed
+    assert exact.passed and exact.eval_error <= PROMISED_MATCH
+
+
+def test_a_match_on_an_empty_selection_fails():
+    # Plugin and reference both zero everywhere (specular_reflectance 0): every
+    # error is 0, computed on no lit pair at all; the row must fail, not pass vacuously.
+    black = {"specular_reflectance": 0.0}
+    (row,) = verify.run_checks([_conductor_row(black, black)])
+    assert row.eval_error == 0 and row.pdf_error == 0
+    assert not row.passed and "non-zero pairs" in row.note
 
 
 def test_a_wrong_plugin_fails_the_run(tmp_path, monkeypatch, capsys):
