@@ -185,6 +185,24 @@ def test_reference_shadowing_formulas_give_the_known_values():
     assert ref.smith_g1(pi, -hh, "beckmann", alpha)[0] == 0.0
 
 
+@pytest.mark.parametrize("fresnel", [{"fresnel": "schlick", "f0": RGB(0.1, 0.5, 0.9)},
+                                     {"fresnel": "dielectric", "int_ior": 1.5, "ext_ior": 1.0}],
+                         ids=["schlick", "dielectric"])
+def test_fresnel_layer_ratio_to_the_mirror_is_analytic(fresnel):
+    # The glossy lobe with a Fresnel layer over the same lobe with F = 1 is
+    # F(wi.h), per channel, here in float64. Catches a slip in the Schlick
+    # polynomial (e.g. exponent 4) or F taken at cos(theta_i) instead of wi.h.
+    lobe = {"alpha": 0.3, "shadowing": "vcavity"}
+    if fresnel["fresnel"] == "schlick":
+        f0 = np.asarray(fresnel["f0"]["value"])
+        reference = lambda c: ref.schlick(c[:, None], f0[None, :])  # noqa: E731
+    else:
+        reference = lambda c: ref.fresnel_dielectric(c, fresnel["int_ior"] / fresnel["ext_ior"])  # noqa: E731
+    error, n_lit = bc.fresnel_ratio_error(load(**lobe, **fresnel), load(**lobe), reference, N_PAIRS, seed=3)
+    assert n_lit > 1000
+    assert error < MATCH_TOL
+
+
 def test_vcavity_is_one_at_mirror_configurations():
     # h = n there, so G_vcav = 1; where Smith's G1 is also 1 (tan theta <= 1/(1.6 alpha)) the two agree.
     alpha = 0.3

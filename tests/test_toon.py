@@ -38,14 +38,19 @@ def test_band_values_match_the_four_band_table():
     np.testing.assert_array_equal(ref.toon_band_table(cosines.astype(np.float32), 4), expected_q)
 
 
-@pytest.mark.parametrize("params", [{"bands": 3}, {"bands": 5, "smooth": 0.15}, {"bands": 7, "smooth": 0.02}],
-                         ids=["3", "5-smooth", "7-smooth"])
+@pytest.mark.parametrize("params", [{"bands": 3}, {"bands": 5, "smooth": 0.15}, {"bands": 7, "smooth": 0.02},
+                                    {"bands": 4, "specular_reflectance": 0.4, "highlight_size": 0.3}],
+                         ids=["3", "5-smooth", "7-smooth", "4-highlight"])
 def test_band_values_match_the_reference_table(params):
-    # eval = rho Q(cos theta_o) / pi on 1e5 pairs against the float64 table:
-    # catches a wrong edge (k/N off by one), a ramp not centred on its edge.
+    # eval = rho Q(cos theta_o) / pi (+ ks / pi where n.h >= cos(size 90 deg))
+    # on 1e5 pairs against the float64 table: catches a wrong edge (k/N off by
+    # one), a ramp not centred on its edge, a highlight threshold or value slip.
     rho = np.array([0.9, 0.5, 0.2])
     bands, smooth = params["bands"], params.get("smooth", 0.0)
-    error, n_lit = bc.toon_band_error(toon(reflectance=ref.RGB(*rho), **params), rho, bands, smooth, N_PAIRS, seed=4)
+    ks = np.full(3, params["specular_reflectance"]) if "specular_reflectance" in params else None
+    bsdf = toon(**{**params, "reflectance": ref.RGB(*rho)})
+    error, n_lit = bc.toon_band_error(bsdf, rho, bands, smooth, N_PAIRS, seed=4, ks=ks,
+                                      highlight_size=params.get("highlight_size", 0.1))
     assert n_lit > N_PAIRS // 2
     assert error < ref.MATCH_TOL
 

@@ -354,7 +354,7 @@ class AngleResult:
     weight_error: float
     pdf_error: float
     n_valid: int
-    chi2_passed: bool
+    chi2_passed: bool | None  # None: chi-square not run at this angle
     chi2_p: float
     chi2_messages: str = ""
 
@@ -396,7 +396,7 @@ class BatteryResult:
                 problems.append(f"{at} weight != eval/pdf (relative error {a.weight_error:.2e})")
             if not a.pdf_error < tol:
                 problems.append(f"{at} sampled pdf != pdf (relative error {a.pdf_error:.2e})")
-            if not a.chi2_passed:
+            if a.chi2_passed is False:
                 problems.append(f"{at} chi-square rejects sample vs pdf (p = {a.chi2_p:.3g})\n"
                                 f"{a.chi2_messages[-400:]}")
         return problems
@@ -404,12 +404,12 @@ class BatteryResult:
     @property
     def min_chi2_p(self) -> float:
         """The smallest chi-square p-value over the angles (nan without angles)."""
-        return min((a.chi2_p for a in self.angles), default=float("nan"))
+        return min((a.chi2_p for a in self.angles if a.chi2_passed is not None), default=float("nan"))
 
 
 def sampling_battery(bsdf, angles_deg, ctx=None, n_pairs: int = ref.N_PAIRS, chi2_res: int = ref.CHI2_RES,
-                     chi2_samples: int = ref.CHI2_SAMPLES,
-                     significance_level: float = ref.CHI2_SIGNIFICANCE) -> BatteryResult:
+                     chi2_samples: int = ref.CHI2_SAMPLES, significance_level: float = ref.CHI2_SIGNIFICANCE,
+                     chi2_angles_deg=None) -> BatteryResult:
     """The consistency and sampling checks every BSDF must pass, in one call.
 
     * ``eval_pdf == (eval, pdf)`` bit for bit on ``n_pairs``
@@ -418,7 +418,9 @@ def sampling_battery(bsdf, angles_deg, ctx=None, n_pairs: int = ref.N_PAIRS, chi
       the sampled weight equals eval/pdf and the sampled pdf equals pdf at the
       sampled directions (:func:`sampling_consistency`, ``n_pairs`` samples,
       seed 2), and the chi-square test of ``sample`` against ``pdf``
-      (:func:`chi2_sampling`, ``chi2_samples`` samples, ``chi2_res`` rows).
+      (:func:`chi2_sampling`, ``chi2_samples`` samples, ``chi2_res`` rows),
+      at the angles of ``chi2_angles_deg`` only where given (the chi-square
+      test costs ten times the rest).
 
     Catches: an ``eval_pdf`` that drifts from ``eval``/``pdf`` (e.g. a mask
     applied in one only), a weight that is not f cos / pdf (a missing cosine or
@@ -432,8 +434,10 @@ def sampling_battery(bsdf, angles_deg, ctx=None, n_pairs: int = ref.N_PAIRS, chi
     for theta_deg in angles_deg:
         wi1 = spherical_to_vector(np.radians(theta_deg)).astype(np.float32)
         weight_error, pdf_error, n_valid = sampling_consistency(bsdf, wi1, n=n_pairs, seed=2, ctx=ctx)
-        passed, p_value, messages = chi2_sampling(bsdf, wi1, ctx=ctx, sample_count=chi2_samples, res=chi2_res,
-                                                  significance_level=significance_level)
+        passed, p_value, messages = None, float("nan"), ""
+        if chi2_angles_deg is None or theta_deg in chi2_angles_deg:
+            passed, p_value, messages = chi2_sampling(bsdf, wi1, ctx=ctx, sample_count=chi2_samples, res=chi2_res,
+                                                      significance_level=significance_level)
         result.angles.append(AngleResult(float(theta_deg), weight_error, pdf_error, n_valid, passed, p_value,
                                          messages))
     return result
@@ -593,17 +597,49 @@ def plastic_base_error(ours, plastic, eta, n, seed):
     return max_relative_error(e["eval"][lit], r["eval"][lit] * factor), factor, int(lit.sum())
 
 
-def toon_band_error(bsdf_bands, rho, bands, smooth, n, seed):
-    """Largest relative error of a highlight-free toon's ``eval`` against ``rho Q(cos theta_o) / pi``
-    with Q the float64 band table of :func:`~mitsuba_shade.compare.references.toon_band_table`.
+def toon_band_error(bsdf, rho, bands, smooth, n, seed, ks=None, highlight_size=0.1):
+    """Largest relative error of toon's ``eval`` against
+    ``rho Q(cos theta_o) / pi + ks / pi [n.h >= cos(size 90 deg)]`` in float64.
 
-    ``rho`` : (3,) reflectance. Returns ``(error, number of pairs with Q > 0)``.
+    Q is :func:`~mitsuba_shade.compare.references.toon_band_table`; ``rho``
+    and ``ks`` are (3,) arrays (``ks=None``: no highlight). Pairs whose n.h
+    lies within 1e-5 of the highlight's threshold are left out (float32
+    rounding may put them on either side). Returns ``(error, number of pairs
+    with a non-zero reference value)``.
     """
     wi, wo = upper_hemisphere_pairs(n, seed=seed)
-    q = ref.toon_band_table(wo[:, 2], bands, smooth)
-    e = evaluate(bsdf_bands, wi, wo)["eval"]
-    expected = np.asarray(rho, np.float64)[None, :] * q[:, None] / np.pi
-    return max_relative_error(e, expected, floor=ref.NOISE_FLOOR), int((q > 0).sum())
+    expected = np.asarray(rho, np.float64)[None, :] * ref.toon_band_table(wo[:, 2], bands, smooth)[:, None] / np.pi
+    keep = np.ones(n, bool)
+    if ks is not None:
+        n_h = ref.half_vector(wi, wo)[:, 2]
+        cos_h = ref.toon_highlight_cos(highlight_size)
+        expected = expected + np.asarray(ks, np.float64)[None, :] * (n_h >= cos_h)[:, None] / np.pi
+        keep = np.abs(n_h - cos_h) > 1e-5
+    e = evaluate(bsdf, wi, wo)["eval"]
+    return (max_relative_error(e[keep], expected[keep], floor=ref.NOISE_FLOOR),
+            int((expected[keep].max(axis=1) > 0).sum()))
+
+
+def fresnel_ratio_error(layered, mirror, fresnel, n, seed):
+    """Largest relative error of ``eval_layered / eval_mirror`` against ``fresnel(wi.h)``.
+
+    ``layered`` and ``mirror`` are the same microfacet BSDF with a Fresnel
+    term and with F = 1 (no diffuse base), so their ratio is F at the
+    microfacet, computed here in float64: ``fresnel`` maps ``(n,)`` cosines to
+    ``(n,)`` or ``(n, c)`` reflectances. Pairs within 3 degrees of the horizon
+    are left out. Returns ``(error, number of pairs compared)``.
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    wi, wo = wi[keep], wo[keep]
+    a, b = evaluate(layered, wi, wo)["eval"], evaluate(mirror, wi, wo)["eval"]
+    lit = b.min(axis=1) > ref.NOISE_FLOOR
+    if not lit.any():
+        return 0.0, 0
+    f = np.asarray(fresnel(np.sum(wi * ref.half_vector(wi, wo), axis=1)), np.float64)
+    f = f[:, None] if f.ndim == 1 else f
+    expected = np.broadcast_to(f, a.shape)
+    return max_relative_error(a[lit] / b[lit], expected[lit]), int(lit.sum())
 
 
 def sphere_scene(bsdf: dict, width: int = 64, height: int = 64, spp: int = 16, max_depth: int = 4) -> dict:

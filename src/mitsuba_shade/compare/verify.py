@@ -42,6 +42,10 @@ from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: veri
 N_FURNACE = 200_000
 FURNACE_ANGLES_DEG = (0.0, 45.0, 80.0)
 CHI2_ANGLE_DEG = 45.0
+#: weight == eval/pdf also at a near-grazing angle, where Smith's G1(wi) < 1
+#: (at 45 degrees it is exactly 1 for alpha <= 0.6 in Beckmann's rational form,
+#: which hides a weight missing its 1/G1(wi)).
+CONSISTENCY_ANGLES_DEG = (45.0, 80.0)
 #: A comparison must see at least this many pairs where the reference is
 #: non-zero (and samples with a non-zero reference weight): a match on an empty
 #: selection proves nothing.
@@ -137,12 +141,15 @@ def _fill_chi2(row, bsdf, ctx=None, res=ref.CHI2_RES, reference=None):
 
     from mitsuba_shade.compare import bsdf_checks as bc
 
-    battery = bc.sampling_battery(bsdf, [CHI2_ANGLE_DEG], ctx=ctx, n_pairs=N_PAIRS, chi2_res=res)
+    battery = bc.sampling_battery(bsdf, CONSISTENCY_ANGLES_DEG, ctx=ctx, n_pairs=N_PAIRS, chi2_res=res,
+                                  chi2_angles_deg=[CHI2_ANGLE_DEG])
     row.chi2_p = battery.min_chi2_p
     tol = ref.CONSISTENCY_TOL
     if reference is not None:
-        wi = bc.spherical_to_vector(math.radians(CHI2_ANGLE_DEG)).astype(np.float32)
-        own = max(bc.sampling_consistency(reference, wi, n=N_PAIRS, seed=2, ctx=ctx)[:2])
+        own = 0.0
+        for theta in CONSISTENCY_ANGLES_DEG:
+            wi = bc.spherical_to_vector(math.radians(theta)).astype(np.float32)
+            own = max(own, *bc.sampling_consistency(reference, wi, n=N_PAIRS, seed=2, ctx=ctx)[:2])
         if own >= tol:
             tol = own * (1 + 1e-3)
             row.note += f" weight/pdf consistency bound {tol:.1e}, the reference's own;"
@@ -303,12 +310,21 @@ def _cooktorrance_checks():
     checks.append(Check("cooktorrance", "fresnel=dielectric + diffuse 0.5 (full)", "roughplastic", run_roughplastic))
 
     def run_schlick(row):
-        bsdf = _load("cooktorrance", {"fresnel": "schlick", "f0": 0.1, "alpha": 0.4, "shadowing": "vcavity",
-                                      "diffuse_reflectance": 1.0})
-        ok = _fill_chi2(row, bsdf)
+        from mitsuba_shade.compare import bsdf_checks as bc
+
+        lobe = {"alpha": 0.4, "shadowing": "vcavity"}
+        bsdf = _load("cooktorrance", {"fresnel": "schlick", "f0": 0.1, **lobe, "diffuse_reflectance": 1.0})
+        # the glossy lobe alone against F = 1 times Schlick's F(wi.h) in float64
+        row.eval_error, n_lit = bc.fresnel_ratio_error(_load("cooktorrance", {"fresnel": "schlick", "f0": 0.1, **lobe}),
+                                                       _load("cooktorrance", lobe), lambda c: ref.schlick(c, 0.1),
+                                                       N_PAIRS, seed=3)
+        ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
+        ok &= _fill_chi2(row, bsdf)
         ok &= _fill_furnace(row, bsdf)
+        row.note += " eval error: glossy lobe over the F = 1 lobe vs Schlick's F(wi.h);"
         row.passed = ok
-    checks.append(Check("cooktorrance", "fresnel=schlick f0=0.1 vcavity + diffuse 1", "-", run_schlick))
+    checks.append(Check("cooktorrance", "fresnel=schlick f0=0.1 vcavity + diffuse 1", "F=1 x schlick (analytic)",
+                        run_schlick))
     return checks
 
 
@@ -326,13 +342,14 @@ def _toon_checks():
             config = {**params, "reflectance": ref.RGB(*rho)}
             bsdf = _load("toon", config)
             bands, smooth = params.get("bands", 4), params.get("smooth", 0.0)
-            # eval against the float64 band table rho Q(cos theta_o) / pi (bands only)
-            lobe = _load("toon", {"reflectance": config["reflectance"], "bands": bands, "smooth": smooth})
-            row.eval_error, n_lit = bc.toon_band_error(lobe, rho, bands, smooth, N_PAIRS, seed=4)
+            has_highlight = params.get("specular_reflectance", 0) != 0
+            # eval against the float64 band table rho Q(cos theta_o) / pi plus the highlight band
+            ks = _grey_or_rgb(params.get("specular_reflectance"), 0.0) if has_highlight else None
+            row.eval_error, n_lit = bc.toon_band_error(bsdf, rho, bands, smooth, N_PAIRS, seed=4, ks=ks,
+                                                       highlight_size=params.get("highlight_size", 0.1))
             ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
             hard = smooth == 0
             ok &= _fill_chi2(row, bsdf, res=ref.CHI2_RES_HARD_EDGES if hard else ref.CHI2_RES)
-            has_highlight = params.get("specular_reflectance", 0) != 0
             factor = ref.toon_band_albedo_factor(bands)
             ok &= _fill_furnace(row, bsdf, limit=1.0 if has_highlight else factor * rho)
             if not has_highlight:
