@@ -33,7 +33,8 @@ def context(component):
 
 # --- match the reference ----------------------------------------------------------
 
-@pytest.mark.parametrize("params", ref.ROUGHCONDUCTOR_CONFIGS, ids=lambda p: ",".join(f"{k}" for k in p) or "defaults")
+@pytest.mark.parametrize("params", ref.ROUGHCONDUCTOR_CONFIGS,
+                         ids=lambda p: ",".join(f"{k}={v}" if not isinstance(v, dict) else k for k, v in p.items()) or "defaults")
 def test_matches_roughconductor(params):
     r = bc.compare_to_reference(load(**params), load("roughconductor", **params), n=N_PAIRS, seed=11,
                                 floor=NOISE_FLOOR)
