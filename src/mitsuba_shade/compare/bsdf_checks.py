@@ -14,9 +14,13 @@ from __future__ import annotations
 import os
 import tempfile
 
+from dataclasses import dataclass, field
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+
+from mitsuba_shade.compare import references as ref
 
 # ---------------------------------------------------------------------------
 # directions and interactions
@@ -244,8 +248,8 @@ class TangentSphericalDomain:
         return mi.Vector2f(dr.atan2(v.z, v.x), -v.y)
 
 
-def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = 1_000_000, res: int = 101, ires: int = 12,
-                  pdf_func=None, seed: int = 0, significance_level: float = 0.01):
+def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = ref.CHI2_SAMPLES, res: int = ref.CHI2_RES, ires: int = 12,
+                  pdf_func=None, seed: int = 0, significance_level: float = ref.CHI2_SIGNIFICANCE):
     """Pearson chi-square test of ``bsdf.sample`` against ``bsdf.pdf`` (``mitsuba.chi2``).
 
     Parameters
@@ -327,6 +331,141 @@ def sampling_consistency(bsdf, wi, n: int = 100_000, seed: int = 0, ctx=None):
     return weight_error, pdf_error, int(valid.sum())
 
 
+def eval_pdf_consistency(bsdf, wi, wo, ctx=None) -> dict:
+    """Whether ``eval_pdf`` returns exactly ``(eval, pdf)`` on the pairs ``(wi, wo)``.
+
+    Returns ``value_equal`` and ``pdf_equal`` (bit for bit, bools) and
+    ``nonzero_pdf_fraction``: the share of pairs with a positive pdf, which
+    the caller bounds from below so that the equality is not that of two
+    all-zero arrays.
+    """
+    e = evaluate(bsdf, wi, wo, ctx)
+    return {
+        "value_equal": bool(np.array_equal(e["eval"], e["eval_pdf_value"])),
+        "pdf_equal": bool(np.array_equal(e["pdf"], e["eval_pdf_pdf"])),
+        "nonzero_pdf_fraction": float((e["pdf"] > 0).mean()),
+    }
+
+
+@dataclass
+class AngleResult:
+    """The sampling checks at one incident angle (see :func:`sampling_battery`)."""
+    theta_deg: float
+    weight_error: float
+    pdf_error: float
+    n_valid: int
+    chi2_passed: bool | None  # None: chi-square not run at this angle
+    chi2_p: float
+    chi2_messages: str = ""
+
+
+@dataclass
+class BatteryResult:
+    """What :func:`sampling_battery` measured; :meth:`failures` judges it."""
+    n_pairs: int
+    value_equal: bool
+    pdf_equal: bool
+    nonzero_pdf_fraction: float
+    angles: list = field(default_factory=list)
+
+    def failures(self, min_nonzero_pdf_fraction: float = 0.05, min_valid_fraction: float = 0.25,
+                 tol: float = ref.CONSISTENCY_TOL) -> list[str]:
+        """One line per broken promise; empty when the BSDF passes.
+
+        Parameters
+        ----------
+        min_nonzero_pdf_fraction : the share of the random pairs that must have
+            a positive pdf (the eval_pdf equality must not hold vacuously)
+        min_valid_fraction : the share of the samples at each angle that must
+            count in the weight == eval/pdf check (non-zero weight, pdf > 1e-3)
+        tol : largest relative error of weight vs eval/pdf and bs.pdf vs pdf
+        """
+        problems = []
+        if not self.value_equal:
+            problems.append("eval_pdf value != eval")
+        if not self.pdf_equal:
+            problems.append("eval_pdf pdf != pdf")
+        if not self.nonzero_pdf_fraction > min_nonzero_pdf_fraction:
+            problems.append(f"only {self.nonzero_pdf_fraction:.3f} of the pairs have pdf > 0 "
+                            f"(need > {min_nonzero_pdf_fraction})")
+        for a in self.angles:
+            at = f"theta_i={a.theta_deg:g}:"
+            if not a.n_valid > min_valid_fraction * self.n_pairs:
+                problems.append(f"{at} only {a.n_valid} of {self.n_pairs} samples valid")
+            if not a.weight_error < tol:
+                problems.append(f"{at} weight != eval/pdf (relative error {a.weight_error:.2e})")
+            if not a.pdf_error < tol:
+                problems.append(f"{at} sampled pdf != pdf (relative error {a.pdf_error:.2e})")
+            if a.chi2_passed is False:
+                problems.append(f"{at} chi-square rejects sample vs pdf (p = {a.chi2_p:.3g})\n"
+                                f"{a.chi2_messages[-400:]}")
+        return problems
+
+    @property
+    def min_chi2_p(self) -> float:
+        """The smallest chi-square p-value over the angles (nan without angles)."""
+        return min((a.chi2_p for a in self.angles if a.chi2_passed is not None), default=float("nan"))
+
+
+def sampling_battery(bsdf, angles_deg, ctx=None, n_pairs: int = ref.N_PAIRS, chi2_res: int = ref.CHI2_RES,
+                     chi2_samples: int = ref.CHI2_SAMPLES, significance_level: float = ref.CHI2_SIGNIFICANCE,
+                     chi2_angles_deg=None) -> BatteryResult:
+    """The consistency and sampling checks every BSDF must pass, in one call.
+
+    * ``eval_pdf == (eval, pdf)`` bit for bit on ``n_pairs``
+      :func:`random_direction_pairs` (seed 1), hard cases included;
+    * at each incident polar angle in ``angles_deg`` (degrees, in the xz plane):
+      the sampled weight equals eval/pdf and the sampled pdf equals pdf at the
+      sampled directions (:func:`sampling_consistency`, ``n_pairs`` samples,
+      seed 2), and the chi-square test of ``sample`` against ``pdf``
+      (:func:`chi2_sampling`, ``chi2_samples`` samples, ``chi2_res`` rows),
+      at the angles of ``chi2_angles_deg`` only where given (the chi-square
+      test costs ten times the rest).
+
+    Catches: an ``eval_pdf`` that drifts from ``eval``/``pdf`` (e.g. a mask
+    applied in one only), a weight that is not f cos / pdf (a missing cosine or
+    mixture weight in ``sample``), and a sampler whose density is not ``pdf``
+    (a missing Jacobian, a wrong lobe probability). Returns a
+    :class:`BatteryResult`; ``result.failures()`` lists what broke.
+    """
+    wi, wo = random_direction_pairs(n_pairs, seed=1)
+    e = eval_pdf_consistency(bsdf, wi, wo, ctx)
+    result = BatteryResult(n_pairs, e["value_equal"], e["pdf_equal"], e["nonzero_pdf_fraction"])
+    for theta_deg in angles_deg:
+        wi1 = spherical_to_vector(np.radians(theta_deg)).astype(np.float32)
+        weight_error, pdf_error, n_valid = sampling_consistency(bsdf, wi1, n=n_pairs, seed=2, ctx=ctx)
+        passed, p_value, messages = None, float("nan"), ""
+        if chi2_angles_deg is None or theta_deg in chi2_angles_deg:
+            passed, p_value, messages = chi2_sampling(bsdf, wi1, ctx=ctx, sample_count=chi2_samples, res=chi2_res,
+                                                      significance_level=significance_level)
+        result.angles.append(AngleResult(float(theta_deg), weight_error, pdf_error, n_valid, passed, p_value,
+                                         messages))
+    return result
+
+
+def lobe_choice_fraction(bsdf, wi, component: int, n: int = 100_000, ctx=None) -> float:
+    """Share of ``sample`` calls at ``wi`` that pick ``component`` (``bs.sampled_component``).
+
+    ``sample1`` is stratified, ``(k + 0.5) / n`` for k = 0 .. n-1, so for a
+    plugin that picks a lobe by ``sample1 < p`` the share equals p to within
+    1/n: a lobe-selection probability can be checked to 1e-5, far below any
+    slip in its formula, without Monte Carlo noise.
+    """
+    sample1 = ((np.arange(n) + 0.5) / n).astype(np.float32)
+    sample2 = np.full((n, 2), 0.5, np.float32)
+    s = sample(bsdf, np.asarray(wi, np.float32), sample1, sample2, ctx)
+    return float((s["sampled_component"] == component).mean())
+
+
+def non_differentiable(params, key: str) -> bool:
+    """Whether ``mi.traverse`` marked ``key`` non-differentiable.
+
+    ``mi.ParamFlags.Differentiable`` is 0, so ``flags & Differentiable`` is 0
+    for every parameter; only the ``NonDifferentiable`` bit tells.
+    """
+    return bool(int(params.flags(key)) & int(mi.ParamFlags.NonDifferentiable))
+
+
 # ---------------------------------------------------------------------------
 # energy
 
@@ -406,6 +545,101 @@ def compare_to_reference(bsdf, reference, n: int = 100_000, seed: int = 0, ctx=N
     result["sample_weight"] = max_relative_error(s["weight"], t["weight"], floor)
     result["n_valid_samples"] = int(valid.sum())
     return result
+
+
+# ---------------------------------------------------------------------------
+# plugin-specific comparisons with float64 references
+
+
+def _component_context(component: int):
+    ctx = mi.BSDFContext()
+    ctx.component = component
+    return ctx
+
+
+def vcavity_ratio_error(vcavity, smith, params, n, seed):
+    """Largest relative error of ``eval_vcavity / eval_smith`` against ``G_vcav / (G1 G1)``.
+
+    Both BSDFs share D, F and every other factor, so their ratio is the ratio
+    of the shadowing terms, computed here in float64 from
+    :mod:`~mitsuba_shade.compare.references` (isotropic ``alpha``). Pairs with
+    a direction within 3 degrees of the horizon are left out (float32 noise of
+    the tiny values there). Returns ``(error, number of pairs compared)``.
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    wi, wo = wi[keep], wo[keep]
+    v, s = evaluate(vcavity, wi, wo)["eval"][:, 0], evaluate(smith, wi, wo)["eval"][:, 0]
+    h = ref.half_vector(wi, wo)
+    alpha, kind = params["alpha"], params.get("distribution", "beckmann")
+    g_smith = ref.smith_g1(wi, h, kind, alpha) * ref.smith_g1(wo, h, kind, alpha)
+    lit = (s > ref.NOISE_FLOOR) & (g_smith > 0)
+    if not lit.any():
+        return 0.0, 0
+    g_v = ref.vcavity_g(wi, wo, h)
+    return max_relative_error(v[lit] / s[lit], g_v[lit] / g_smith[lit]), int(lit.sum())
+
+
+def plastic_base_error(ours, plastic, eta, n, seed):
+    """Largest relative error of cooktorrance's diffuse base against ``plastic``'s times
+    :func:`~mitsuba_shade.compare.references.plastic_diffuse_ratio`.
+
+    Returns ``(error, ratio, number of pairs compared)`` (pairs where plastic's
+    diffuse value is above the noise floor, upper hemisphere).
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    e, r = evaluate(ours, wi, wo, _component_context(1)), evaluate(plastic, wi, wo, _component_context(1))
+    fdr = float(np.atleast_1d(np.array(mi.fresnel_diffuse_reflectance(mi.Float(1 / eta))))[0])
+    factor = ref.plastic_diffuse_ratio(eta, fdr)
+    lit = r["eval"][:, 0] > ref.NOISE_FLOOR
+    if not lit.any():
+        return 0.0, factor, 0
+    return max_relative_error(e["eval"][lit], r["eval"][lit] * factor), factor, int(lit.sum())
+
+
+def toon_band_error(bsdf, rho, bands, smooth, n, seed, ks=None, highlight_size=0.1):
+    """Largest relative error of toon's ``eval`` against
+    ``rho Q(cos theta_o) / pi + ks / pi [n.h >= cos(size 90 deg)]`` in float64.
+
+    Q is :func:`~mitsuba_shade.compare.references.toon_band_table`; ``rho``
+    and ``ks`` are (3,) arrays (``ks=None``: no highlight). Pairs whose n.h
+    lies within 1e-5 of the highlight's threshold are left out (float32
+    rounding may put them on either side). Returns ``(error, number of pairs
+    with a non-zero reference value)``.
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    expected = np.asarray(rho, np.float64)[None, :] * ref.toon_band_table(wo[:, 2], bands, smooth)[:, None] / np.pi
+    keep = np.ones(n, bool)
+    if ks is not None:
+        n_h = ref.half_vector(wi, wo)[:, 2]
+        cos_h = ref.toon_highlight_cos(highlight_size)
+        expected = expected + np.asarray(ks, np.float64)[None, :] * (n_h >= cos_h)[:, None] / np.pi
+        keep = np.abs(n_h - cos_h) > 1e-5
+    e = evaluate(bsdf, wi, wo)["eval"]
+    return (max_relative_error(e[keep], expected[keep], floor=ref.NOISE_FLOOR),
+            int((expected[keep].max(axis=1) > 0).sum()))
+
+
+def fresnel_ratio_error(layered, mirror, fresnel, n, seed):
+    """Largest relative error of ``eval_layered / eval_mirror`` against ``fresnel(wi.h)``.
+
+    ``layered`` and ``mirror`` are the same microfacet BSDF with a Fresnel
+    term and with F = 1 (no diffuse base), so their ratio is F at the
+    microfacet, computed here in float64: ``fresnel`` maps ``(n,)`` cosines to
+    ``(n,)`` or ``(n, c)`` reflectances. Pairs within 3 degrees of the horizon
+    are left out. Returns ``(error, number of pairs compared)``.
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed=seed)
+    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    wi, wo = wi[keep], wo[keep]
+    a, b = evaluate(layered, wi, wo)["eval"], evaluate(mirror, wi, wo)["eval"]
+    lit = b.min(axis=1) > ref.NOISE_FLOOR
+    if not lit.any():
+        return 0.0, 0
+    f = np.asarray(fresnel(np.sum(wi * ref.half_vector(wi, wo), axis=1)), np.float64)
+    f = f[:, None] if f.ndim == 1 else f
+    expected = np.broadcast_to(f, a.shape)
+    return max_relative_error(a[lit] / b[lit], expected[lit]), int(lit.sum())
 
 
 def sphere_scene(bsdf: dict, width: int = 64, height: int = 64, spp: int = 16, max_depth: int = 4) -> dict:
