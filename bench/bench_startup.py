@@ -9,8 +9,12 @@ both alike,
 the unavoidable part: importing Mitsuba, setting the variant (which loads
 its AD integrators) and loading the same scene. It prints the median and the
 range of each and the ratio of the medians a/b against the target <= 1.3.
-Kernel compilation is cached by Dr.Jit on disk, so one untimed warm-up run of
-each comes first.
+Kernel compilation is cached by Dr.Jit on disk and Python's byte code in
+``__pycache__``, so one untimed warm-up run of each comes first. The children
+run with ``PYTHONDONTWRITEBYTECODE`` removed from their environment (some
+sandboxes set it): with it every module is compiled from source at every
+start, which no installed package pays and which would time Python's
+compiler rather than the command.
 
 Usage: ``.venv/bin/python bench/bench_startup.py [--runs N] [--scene XML]``
 """
@@ -31,9 +35,13 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET = 1.3
 
 
+#: The children's environment: this one, with byte-code caching allowed.
+CHILD_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _timed(cmd, cwd) -> float:
     start = time.perf_counter()
-    result = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    result = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=CHILD_ENV)
     elapsed = time.perf_counter() - start
     if result.returncode != 0:
         sys.exit(f"bench_startup: {' '.join(map(str, cmd))} failed ({result.returncode}):\n{result.stderr}")
