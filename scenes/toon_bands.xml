@@ -1,5 +1,6 @@
 <scene version="3.0.0">
-    <!-- Left: the `toon` plugin with the seed's four hard bands and a highlight
+    <!-- Left: the `toon` plugin with the classic four hard bands of cel
+         shading ([0.75, 1] -> 0.75, [0.5, 0.75) -> 0.5, ...) and a highlight
          band. Middle: three bands with smoothed edges. Right: Mitsuba's diffuse
          with the same colour, for reference (toon's albedo is 0.75 of it). -->
     <default name="spp" value="64"/>

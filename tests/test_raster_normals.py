@@ -37,7 +37,8 @@ def test_angle_weighted_vertex_normals_match_trimesh(meshes, name):
 
 
 def test_uniform_weighting_differs_from_angle_at_box_corners(meshes):
-    # REFERENCE.md: the slide's plain average differs by up to 19.5 degrees at a box corner.
+    # The textbook plain average differs from trimesh's angle weighting by up to 19.5 degrees
+    # at a box corner (docs/conventions.md, "Vertex normals").
     box = meshes["box"]
     uniform = normals.vertex_normals(box.vertices, box.faces, "uniform")
     angle = normals.vertex_normals(box.vertices, box.faces, "angle")

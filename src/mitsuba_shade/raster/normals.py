@@ -7,7 +7,7 @@ Normals are computed once per mesh before rendering, on plain arrays:
   robust for nearly degenerate triangles (and would be for non-planar polygons).
   Degenerate faces get a zero normal.
 * :func:`vertex_normals` -- the average of the incident face normals,
-  weighted ``uniform`` (the slide's formula: plain average of unit face
+  weighted ``uniform`` (the textbook formula: plain average of unit face
   normals), ``area`` (unit normal times face area, i.e. the raw cross
   product) or ``angle`` (unit normal times the corner angle; trimesh's choice
   and the **default** here, since it does not depend on how a surface is

@@ -23,7 +23,7 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
   shininess 30.
 * ka = kd (the ambient colour is the diffuse colour); Ia = the ``constant``
   emitter's radiance; Id = Is = each light's :attr:`Light.classic_intensity`,
-  without per-fragment distance falloff (the seed's OpenGL-style formula). For
+  without per-fragment distance falloff (the OpenGL-style classic formula of docs/conventions.md). For
   lights read from a Mitsuba scene that is ``I / (pi d^2)`` for a point light
   of intensity I at distance d from the centre of the meshes' bounding box,
   and ``E / pi`` for a directional light of irradiance E: the value for which
