@@ -40,3 +40,41 @@ def variant(request):
     mi.set_variant(name)
     yield name
     mi.set_variant(DEFAULT_VARIANT)
+
+
+#: A tiny path-traced scene for the command-line tests, its knobs as
+#: ``$``-parameters so that tests can also set them with ``-D``.
+TINY_SCENE = """<scene version="3.0.0">
+    <default name="spp" value="{spp}"/>
+    <default name="res_x" value="{res_x}"/>
+    <default name="res_y" value="{res_y}"/>
+    <default name="exponent" value="{exponent}"/>
+    <integrator type="path"><integer name="max_depth" value="3"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="40"/>
+        <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="$res_x"/><integer name="height" value="$res_y"/></film>
+    </sensor>
+    <emitter type="point"><point name="position" x="2" y="2" z="3"/><rgb name="intensity" value="20"/></emitter>
+    <shape type="sphere">
+        <bsdf type="phong"><float name="exponent" value="$exponent"/></bsdf>
+    </shape>
+</scene>
+"""
+
+
+@pytest.fixture
+def tiny_scene(tmp_path):
+    """``tiny_scene(**defaults) -> Path``: writes :data:`TINY_SCENE` into ``tmp_path``.
+
+    ``defaults`` override the ``$``-parameters' defaults: spp 2, res_x 16,
+    res_y 16, exponent 20.
+    """
+    def write(name="tiny.xml", **defaults):
+        values = {"spp": 2, "res_x": 16, "res_y": 16, "exponent": 20, **defaults}
+        path = tmp_path / name
+        path.write_text(TINY_SCENE.format(**values))
+        return path
+
+    return write

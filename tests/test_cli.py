@@ -13,30 +13,9 @@ from mitsuba_shade.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# A tiny scene with $-parameters, so tests can set them through -D.
-TINY_SCENE = """<scene version="3.0.0">
-    <default name="spp" value="4"/>
-    <default name="exponent" value="20"/>
-    <integrator type="path"><integer name="max_depth" value="3"/></integrator>
-    <sensor type="perspective">
-        <float name="fov" value="40"/>
-        <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="24"/><integer name="height" value="16"/></film>
-    </sensor>
-    <emitter type="point"><point name="position" x="2" y="2" z="3"/><rgb name="intensity" value="20"/></emitter>
-    <shape type="sphere">
-        <bsdf type="phong"><float name="exponent" value="$exponent"/></bsdf>
-    </shape>
-</scene>
-"""
-
-
 @pytest.fixture
-def scene_file(tmp_path):
-    path = tmp_path / "tiny.xml"
-    path.write_text(TINY_SCENE)
-    return path
+def scene_file(tiny_scene):
+    return tiny_scene(spp=4, res_x=24)
 
 
 def test_render_writes_png_and_exr(scene_file, tmp_path, capsys):

@@ -6,6 +6,7 @@ render followed by a traceback before these checks existed (named per case).
 """
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -19,20 +20,6 @@ from mitsuba_shade.compare import verify
 
 ROOT = Path(__file__).resolve().parents[1]
 HAS_CUDA = dr.has_backend(dr.JitBackend.CUDA)
-
-TINY_SCENE = """<scene version="3.0.0">
-    <default name="spp" value="2"/>
-    <default name="res_x" value="16"/>
-    <integrator type="path"/>
-    <sensor type="perspective">
-        <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="$res_x"/><integer name="height" value="16"/></film>
-    </sensor>
-    <emitter type="point"><point name="position" x="2" y="2" z="3"/><rgb name="intensity" value="20"/></emitter>
-    <shape type="sphere"><bsdf type="phong"/></shape>
-</scene>
-"""
 
 # (command line, fragment of the message). {scene}: the tiny scene, {tmp}: a scratch folder,
 # {file}: a regular file there, {dir}: a folder there named like an image.
@@ -110,12 +97,14 @@ CASES = [
 
 
 @pytest.fixture
-def places(tmp_path):
-    scene = tmp_path / "tiny.xml"
-    scene.write_text(TINY_SCENE)
+def places(tmp_path, tiny_scene):
+    scene = tiny_scene()
+    text = scene.read_text()
     (tmp_path / "scenes").mkdir()
-    (tmp_path / "scenes" / "tiny.xml").write_text(TINY_SCENE)
-    (tmp_path / "nointegrator.xml").write_text(TINY_SCENE.replace('<integrator type="path"/>', ""))
+    (tmp_path / "scenes" / "tiny.xml").write_text(text)
+    without_integrator = re.sub(r"<integrator.*?</integrator>", "", text)
+    assert without_integrator != text
+    (tmp_path / "nointegrator.xml").write_text(without_integrator)
     regular = tmp_path / "regular.txt"
     regular.write_text("not a folder")
     (tmp_path / "folder.exr").mkdir()

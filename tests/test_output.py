@@ -17,24 +17,9 @@ from mitsuba_shade.commands._common import ProgressBar
 ROOT = Path(__file__).resolve().parents[1]
 EXE = str(Path(sys.executable).parent / "mitsuba-shade")
 
-TINY_SCENE = """<scene version="3.0.0">
-    <integrator type="path"/>
-    <sensor type="perspective">
-        <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="2"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="16"/><integer name="height" value="16"/></film>
-    </sensor>
-    <emitter type="point"><point name="position" x="2" y="2" z="3"/><rgb name="intensity" value="20"/></emitter>
-    <shape type="sphere"><bsdf type="phong"/></shape>
-</scene>
-"""
-
-
 @pytest.fixture
-def scene_file(tmp_path):
-    path = tmp_path / "tiny.xml"
-    path.write_text(TINY_SCENE)
-    return path
+def scene_file(tiny_scene):
+    return tiny_scene()
 
 
 def leftovers(folder):
