@@ -315,6 +315,10 @@ class CookTorranceBSDF(_plugin.plugin_base()):
             return None, None, None
         return _plugin.representative_color(self.m_diffuse_reflectance), None, None
 
+    def classic_textures(self):
+        """``(kd, None)``: the diffuse base's texture where it varies over the surface, else ``None``."""
+        return _plugin.varying_texture(self.m_diffuse_reflectance), None
+
     # --- shared pieces -------------------------------------------------------
 
     def _distribution(self, si, active):

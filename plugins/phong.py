@@ -169,6 +169,12 @@ class PhongBSDF(_plugin.plugin_base()):
                 _plugin.representative_color(self.m_specular_reflectance),
                 _params.texture_mean(self.m_exponent))
 
+    def classic_textures(self):
+        """``(kd, ks)``: the textures of ``diffuse_reflectance`` and ``specular_reflectance``
+        where they vary over the surface, else ``None`` (the rasterizer's classic
+        and toon models evaluate them at each shading point's uv)."""
+        return _plugin.varying_texture(self.m_diffuse_reflectance), _plugin.varying_texture(self.m_specular_reflectance)
+
     # --- shared pieces -------------------------------------------------------
 
     def _setup(self, ctx, si, active):

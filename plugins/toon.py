@@ -187,6 +187,12 @@ class ToonBSDF(_plugin.plugin_base()):
         ks = _plugin.representative_color(self.m_specular_reflectance) if self.m_has_highlight else np.zeros(3)
         return _plugin.representative_color(self.m_reflectance), ks, None
 
+    def classic_textures(self):
+        """``(kd, ks)``: the textures of ``reflectance`` and (with a highlight)
+        ``specular_reflectance`` where they vary over the surface, else ``None``."""
+        ks = _plugin.varying_texture(self.m_specular_reflectance) if self.m_has_highlight else None
+        return _plugin.varying_texture(self.m_reflectance), ks
+
     # --- shared pieces -------------------------------------------------------
 
     def _setup(self, ctx, si, active):

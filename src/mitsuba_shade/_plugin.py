@@ -115,6 +115,16 @@ def plugin_base() -> type:
     return base
 
 
+def varying_texture(texture):
+    """``texture`` if it varies over the surface, else ``None``.
+
+    Used by the plugins' ``classic_textures()``: the rasterizer's classic and
+    toon models look such a coefficient up at each shading point's uv instead
+    of using one colour per mesh.
+    """
+    return texture if texture is not None and texture.is_spatially_varying() else None
+
+
 def representative_color(texture):
     """One RGB triple (NumPy, float64) standing for ``texture``, or ``None``.
 

@@ -9,9 +9,11 @@ a frame then touches only those.
 Material mapping (documented contract of the ``classic`` and ``toon`` models)
 ----------------------------------------------------------------------------
 * ``phong`` BSDF: kd = ``diffuse_reflectance``, ks = ``specular_reflectance``,
-  shininess = ``exponent`` (the plugin's ``classic_coefficients()``; a
-  texture gives its mean as a grey where it provides one, e.g. ``bitmap`` or
-  ``checkerboard``, otherwise the default below).
+  shininess = ``exponent`` (the plugin's ``classic_coefficients()``). A
+  textured kd or ks (of ``phong``, ``toon`` and ``cooktorrance``: the plugin's
+  ``classic_textures()``) is looked up at each shading point's uv, in RGB
+  variants: at the face centroid (flat), the vertices (Gouraud) or each
+  fragment (Phong); a textured exponent gives its mean.
 * ``toon`` BSDF: kd = ``reflectance``, ks = ``specular_reflectance`` (0
   without a highlight), and the plugin's ``bands``, ``smooth`` and
   ``highlight_cos`` (the same hard band the plugin has). Other materials in
@@ -23,7 +25,8 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
   shininess 30.
 * ka = kd (the ambient colour is the diffuse colour); Ia = the ``constant``
   emitter's radiance; Id = Is = each light's :attr:`Light.classic_intensity`,
-  without per-fragment distance falloff (the OpenGL-style classic formula of docs/conventions.md). For
+  without per-fragment distance falloff (the OpenGL-style classic formula
+  of docs/conventions.md). For
   lights read from a Mitsuba scene that is ``I / (pi d^2)`` for a point light
   of intensity I at distance d from the centre of the meshes' bounding box,
   and ``E / pi`` for a directional light of irradiance E: the value for which
@@ -132,6 +135,9 @@ class Material:
     bands : int >= 1, toon bands; smooth : float >= 0, toon band-edge ramp width
     highlight_cos : float or None, n.h above which the toon highlight is lit
         (None: where the classic lobe ``(n.h)^shininess`` is above half its peak)
+    kd_texture, ks_texture : mi.Texture or None, textures that replace kd / ks
+        where given: evaluated at each shading point's uv (face centroid, vertex
+        or fragment, by frequency), negative or NaN values read as 0
     bsdf : mi.BSDF or None, evaluated by the ``bsdf`` model
     albedo : (64, 3) float32 or None, the BSDF's directional-albedo table for the
         ``bsdf`` model's ambient term, filled on first use (recreate the
@@ -144,6 +150,8 @@ class Material:
     bands: int = 4
     smooth: float = 0.0
     highlight_cos: float | None = None
+    kd_texture: object = None
+    ks_texture: object = None
     bsdf: object = None
     albedo: np.ndarray | None = None
 
@@ -323,14 +331,17 @@ def material_from_bsdf(bsdf) -> Material:
     The plugins of mitsuba-shade are recognised by their public ``plugin_name``
     and report their coefficients through ``classic_coefficients()`` (and the
     toon plugin its ``bands``, ``smooth`` and ``highlight_cos``). A textured
-    coefficient becomes the texture's mean as a grey where the texture provides
-    a mean (``bitmap``, ``checkerboard``), else the default of :class:`Material`
-    (kd 0.5 grey, ks 0, shininess 30).
+    kd or ks of a plugin is kept as the texture itself (``classic_textures()``),
+    looked up at each shading point's uv in RGB variants; kd and ks also hold
+    the texture's mean as a grey where it provides one (``bitmap``,
+    ``checkerboard``), else the default of :class:`Material` (kd 0.5 grey,
+    ks 0, shininess 30). A textured exponent gives its mean.
     """
     material = Material(bsdf=bsdf)
     plugin = getattr(bsdf, "plugin_name", None) if bsdf is not None else None
     if plugin in ("phong", "toon", "cooktorrance"):
         kd, ks, shininess = bsdf.classic_coefficients()
+        material.kd_texture, material.ks_texture = bsdf.classic_textures()
         if kd is not None:
             material.kd = kd
         if plugin == "phong":

@@ -105,8 +105,9 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
             value = material.bsdf.eval(ctx, si, si.sh_frame.to_local(direction))
             result += value * _color(light.intensity) * dr.rcp(falloff)
         return result
+    kd = _coefficient(kd, material.kd_texture, points)
     result = classic.ambient(kd, _color(ambient))
-    ks = _color(material.ks)
+    ks = _coefficient(_color(material.ks), material.ks_texture, points)
     for light in lights:
         direction, _ = _light_direction(light, points.position)
         half, _ = half_vector(direction, view)
@@ -122,6 +123,21 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
                                        material.bands, material.smooth)
         result += term
     return result
+
+
+def _coefficient(constant, texture, points: ShadingPoints):
+    """A classic/toon coefficient at ``points``: ``texture`` at their uv if given (RGB variants), else ``constant``.
+
+    Texture values below 0 or NaN (which a plugin cannot always rule out at load,
+    e.g. for a ``checkerboard``) read as 0, so the classic formula never gives a
+    negative or NaN pixel.
+    """
+    if texture is None or not mi.is_rgb:
+        return constant
+    si = dr.zeros(mi.SurfaceInteraction3f, dr.width(points.position))
+    si.uv = points.uv
+    value = mi.Color3f(texture.eval(si))
+    return dr.select(value >= 0, value, 0.0)
 
 
 def albedo_table(bsdf, size: int = ALBEDO_TABLE_SIZE, samples: int = ALBEDO_TABLE_SAMPLES) -> np.ndarray:
