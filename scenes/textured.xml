@@ -8,8 +8,9 @@
          same image as Mitsuba's diffuse). The spheres are meshes with uv
          coordinates (meshes/uvsphere.ply, poles on the y axis). The
          rasterizer's bsdf model evaluates the BSDF, textures included, at each
-         fragment's uv; its classic and toon models shade a textured colour
-         with the texture's mean.
+         fragment's uv; its classic and toon models look a textured colour up
+         at the face centroid (flat), the vertices (Gouraud) or each fragment
+         (Phong), so the three frequencies show what each does to a texture.
          Parameters ($name, -D name=value): spp (64), res_x (480), res_y (270),
          checks (8: checkerboard tiles per unit of uv). -->
     <default name="spp" value="64"/>
