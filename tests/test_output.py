@@ -152,12 +152,12 @@ def test_render_refuses_what_does_not_fit_before_rendering(scene_file, monkeypat
 
     scene = mi.load_file(str(scene_file))
     io.set_film_size(scene, (20000, 20000))
-    with pytest.raises(io.InputError, match=r"20000x20000 render .* needs about [\d.]+ GB.*smaller --resolution"):
+    with pytest.raises(io.InputError, match=r"20000x20000 render .* needs about [\d.,]+ GiB.*smaller --resolution"):
         io.render(scene, spp=1)
     # The budget is documented and can be changed: a tiny one refuses even a small render ...
     monkeypatch.setenv(io.MEMORY_BUDGET_ENV, "1M")
     io.set_film_size(scene, (256, 256))
-    with pytest.raises(io.InputError, match="budget of 1 MB"):
+    with pytest.raises(io.InputError, match="budget of 1 MiB"):
         io.render(scene, spp=1)
     # ... a large one lets a big render through to Dr.Jit's hard limit, still refused in one line.
     monkeypatch.setenv(io.MEMORY_BUDGET_ENV, "100T")

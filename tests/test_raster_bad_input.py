@@ -269,10 +269,11 @@ def test_ssaa_16_at_4096_squared_is_refused_beyond_the_32_bit_sample_index():
 
 
 def test_a_frame_over_the_default_budget_is_refused_with_the_estimate_and_the_fix():
-    """Used to run away in memory (ssaa 8 at 4096^2): the estimate is checked against half the physical memory."""
+    """Used to run away in memory (ssaa 8 at 4096^2): the estimate is checked against the commands' budget."""
+    from mitsuba_shade import io
     from mitsuba_shade.raster import api
 
-    budget = api.MEMORY_FRACTION * api.physical_memory()
+    budget = io.memory_budget()
     side = int(np.sqrt(budget / api.BYTES_PER_SAMPLE / 4)) + 1  # at ssaa 2 the estimate exceeds the budget
     renderer = raster.Renderer(big_frame(side, side))
     message = assert_refused_without_allocating(renderer, r"GiB, more than the budget of .* GiB", ssaa=2)
@@ -362,3 +363,13 @@ def test_guard_band_clipping_changes_neither_coverage_nor_interpolation():
 
     assert ray_error(guarded_world) < max(2 * ray_error(plain_world), 1e-3) < 1e-2
     np.testing.assert_allclose(guarded_world, plain_world, rtol=1e-4, atol=1e-2)
+
+
+def test_the_raster_and_the_path_tracer_share_one_budget(monkeypatch):
+    """MITSUBA_SHADE_MEMORY_BUDGET bounds the rasterizer's frames too (one budget for every command)."""
+    monkeypatch.setenv("MITSUBA_SHADE_MEMORY_BUDGET", "64M")
+    renderer = raster.Renderer(big_frame(1024, 1024))
+    message = assert_refused_without_allocating(renderer, r"more than the budget of 64 MiB", ssaa=1)
+    assert "MITSUBA_SHADE_MEMORY_BUDGET" in message
+    monkeypatch.setenv("MITSUBA_SHADE_MEMORY_BUDGET", "1G")
+    assert raster.Renderer(big_frame(64, 48)).render("phong", "classic").shape == (48, 64, 3)

@@ -342,8 +342,9 @@ def memory_budget() -> int:
     return int(physical * MEMORY_BUDGET_FRACTION)
 
 
-def _gb(n: float) -> str:
-    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+def format_bytes(n: float) -> str:
+    """``n`` bytes for a message, in binary units: ``1.5 GiB``, ``128 MiB``."""
+    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.0f} MiB"
 
 
 def render_memory(width: int, height: int, spp_per_pass: int, channels: int = 5) -> int:
@@ -362,8 +363,8 @@ def check_render_memory(width: int, height: int, spp_per_pass: int, channels: in
     need = render_memory(width, height, spp_per_pass, channels)
     budget = memory_budget() if budget is None else budget
     if need > budget:
-        raise InputError(f"a {width}x{height} render ({spp_per_pass} spp per pass) needs about {_gb(need)}, more "
-                         f"than the memory budget of {_gb(budget)}; {fix}, or raise the budget with "
+        raise InputError(f"a {width}x{height} render ({spp_per_pass} spp per pass) needs about {format_bytes(need)}, more "
+                         f"than the memory budget of {format_bytes(budget)}; {fix}, or raise the budget with "
                          f"{MEMORY_BUDGET_ENV}=BYTES")
     if samples >= JIT_MAX_ENTRIES or width * height * channels >= JIT_MAX_ENTRIES:
         raise InputError(f"a {width}x{height} render with {spp_per_pass} spp per pass exceeds Dr.Jit's limit "

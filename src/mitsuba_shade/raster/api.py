@@ -9,12 +9,10 @@
 
 from __future__ import annotations
 
-import os
-
 import drjit as dr
 import numpy as np
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.io import MEMORY_BUDGET_ENV, InputError, format_bytes, memory_budget
 from mitsuba_shade.raster import pipeline
 from mitsuba_shade.raster.scene import DeviceScene, RasterScene, from_mitsuba, prepare
 from mitsuba_shade.raster.shade import MODELS, ShadingPoints, shade
@@ -30,8 +28,6 @@ MAX_SSAA = 16
 BYTES_PER_SAMPLE = 96
 #: Peak bytes per fragment of one fragment batch (marker, rank, indices).
 BYTES_PER_FRAGMENT = 32
-#: Default memory budget of a frame: this fraction of the physical memory.
-MEMORY_FRACTION = 0.5
 #: Samples are indexed with 32-bit integers.
 MAX_SAMPLES = (1 << 32) - 1
 
@@ -43,11 +39,6 @@ def _check_options(shading, model, ssaa):
         raise InputError(f"unknown shading model '{model}'; allowed: {', '.join(MODELS)}")
     if not isinstance(ssaa, (int, np.integer)) or not 1 <= ssaa <= MAX_SSAA:
         raise InputError(f"ssaa must be an integer from 1 to {MAX_SSAA}, got {ssaa}")
-
-
-def physical_memory() -> int:
-    """Bytes of physical memory of this machine (``os.sysconf``)."""
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
 def frame_memory_estimate(width: int, height: int, ssaa: int,
@@ -63,13 +54,14 @@ def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.Ras
 
     Runs before anything is allocated. Limits: fewer than 2^32 samples (the
     sample index is 32-bit), and :func:`frame_memory_estimate` within
-    ``options.memory_budget`` (default: :data:`MEMORY_FRACTION` of the physical memory).
+    ``options.memory_budget`` (default: :func:`mitsuba_shade.io.memory_budget`, the
+    budget of every command: half the physical memory, or ``$MITSUBA_SHADE_MEMORY_BUDGET``).
     """
     options = options or pipeline.RasterOptions()
     samples = width * ssaa * height * ssaa
     if options.memory_budget is None:
-        budget = int(MEMORY_FRACTION * physical_memory())
-        where = f"{MEMORY_FRACTION:.0%} of this machine's {_size(physical_memory())}"
+        budget = memory_budget()
+        where = f"half this machine's memory, or ${MEMORY_BUDGET_ENV}"
     else:
         budget, where = options.memory_budget, "RasterOptions.memory_budget"
     estimate = frame_memory_estimate(width, height, ssaa, options)
@@ -82,11 +74,7 @@ def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.Ras
         raise InputError(f"{width}x{height} pixels at ssaa {ssaa} are {samples:,} samples; the rasterizer's "
                          f"32-bit sample index allows at most {MAX_SAMPLES:,}; {fix}")
     raise InputError(f"{width}x{height} pixels at ssaa {ssaa} ({samples:,} samples) need about "
-                     f"{_size(estimate)}, more than the budget of {_size(budget)} ({where}); {fix}")
-
-
-def _size(count: int) -> str:
-    return f"{count / 2**30:,.1f} GiB" if count >= 2**30 else f"{count / 2**20:,.0f} MiB"
+                     f"{format_bytes(estimate)}, more than the budget of {format_bytes(budget)} ({where}); {fix}")
 
 
 class Renderer:
