@@ -3,7 +3,9 @@
          Middle: Mitsuba's own roughconductor with the same parameters: the two
          are the same image (mitsuba-shade verify checks it to float noise).
          Right: `cooktorrance` with Cook and Torrance's V-cavity shadowing, which
-         differs from Smith only where light or view graze the surface. -->
+         differs from Smith only where light or view graze the surface. The
+         Beckmann twin is cooktorrance_beckmann_vs_roughconductor.xml.
+         Parameters ($name, -D name=value): spp (64), res_x (480), res_y (270). -->
     <default name="spp" value="64"/>
     <default name="res_x" value="480"/>
     <default name="res_y" value="270"/>

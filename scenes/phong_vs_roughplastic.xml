@@ -2,7 +2,10 @@
     <!-- Left: the `phong` plugin (Blinn lobe, n = 30). Right: Mitsuba's own
          roughplastic at the equivalent Beckmann roughness alpha = sqrt(2/(n+2)) = 0.25.
          Same diffuse colour; specular_reflectance 0.06 is close to the plastic's
-         Fresnel reflectance near normal incidence, so the highlights look alike. -->
+         Fresnel reflectance near normal incidence, so the highlights look alike.
+         Parameters ($name, -D name=value): spp (64), res_x (480), res_y (270),
+         exponent (30). The plastic's alpha is written out (0.25): when changing
+         the exponent, edit it to sqrt(2/(exponent+2)) (100 -> 0.14, 300 -> 0.081). -->
     <default name="spp" value="64"/>
     <default name="res_x" value="480"/>
     <default name="res_y" value="270"/>

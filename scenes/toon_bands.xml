@@ -2,7 +2,8 @@
     <!-- Left: the `toon` plugin with the classic four hard bands of cel
          shading ([0.75, 1] -> 0.75, [0.5, 0.75) -> 0.5, ...) and a highlight
          band. Middle: three bands with smoothed edges. Right: Mitsuba's diffuse
-         with the same colour, for reference (toon's albedo is 0.75 of it). -->
+         with the same colour, for reference (toon's albedo is 0.75 of it).
+         Parameters ($name, -D name=value): spp (64), res_x (480), res_y (270). -->
     <default name="spp" value="64"/>
     <default name="res_x" value="480"/>
     <default name="res_y" value="270"/>
