@@ -255,33 +255,36 @@ HIGHLIGHT_SIZE = 200
 HIGHLIGHT_LIGHT = np.array([0.45, 0.35, 1.0])
 
 
-def highlight_rotation() -> np.ndarray:
+def highlight_rotation(on_vertex: bool = False) -> np.ndarray:
     """The rotation putting a point inside a base face of the icosphere (away from every vertex) at the highlight.
 
     The chosen surface direction is a base face's centroid moved a third of the
     way toward one of its edge midpoints, so that no subdivision puts a vertex
-    there: the highlight falls between vertices at every level.
+    there: the highlight falls between vertices at every level. With
+    ``on_vertex`` it is a base vertex instead (a vertex at every level: the
+    control under which Gouraud does not miss).
     """
     base = icosphere(0)
     face = np.asarray(base.vertices)[np.asarray(base.faces)[0]]
     centroid = face.mean(axis=0)
     edge_mid = (face[0] + face[1]) / 2
-    target = centroid + (edge_mid - centroid) / 3
+    target = face[0] if on_vertex else centroid + (edge_mid - centroid) / 3
     toward = HIGHLIGHT_LIGHT / np.linalg.norm(HIGHLIGHT_LIGHT)
     half = toward + np.array([0.0, 0.0, 1.0])  # h for a distant viewer on +z
     return _rotation_between(target, half)
 
 
 def highlight_peaks(subdivisions=HIGHLIGHT_SUBDIVISIONS, exponent: float = HIGHLIGHT_EXPONENT,
-                    size: int = HIGHLIGHT_SIZE) -> dict:
+                    size: int = HIGHLIGHT_SIZE, on_vertex: bool = False) -> dict:
     """Brightest pixel of a specular-only sphere (kd 0, ks 1, one directional light of I = 1) per frequency and level.
 
     Returns ``{"flat" | "gouraud" | "phong": [peak per subdivision], "analytic": ks I}``.
     The analytic peak of the true sphere is ``ks I (n.h)^n`` at n = h, i.e. ``ks I``.
+    ``on_vertex``: the highlight on a vertex instead (see :func:`highlight_rotation`).
     """
     from mitsuba_shade.raster import Material, Renderer
 
-    rotation = highlight_rotation()
+    rotation = highlight_rotation(on_vertex)
     peaks = {"flat": [], "gouraud": [], "phong": []}
     for level in subdivisions:
         material = Material(kd=0.0, ks=HIGHLIGHT_KS, shininess=exponent)
