@@ -239,10 +239,11 @@ def mach_band_figure(path: Path, force: bool = False) -> Figure:
                "step_values": [round(r[2], 5) for r in runs],
                "step_starts": [r[0] for r in runs],
                "largest_jump": round(float(jumps.max()), 5) if len(jumps) else 0.0,
-               "smallest_jump": round(float(jumps.min()), 5) if len(jumps) else 0.0}
+               "median_jump": round(float(np.median(jumps)), 5) if len(jumps) else 0.0}
     caption = (f"One scanline across a flat-shaded icosphere (subdivision {MACH_SUBDIVISION}) lit from the right: "
-               f"{len(runs)} constant steps, one per face crossed, jumps of {numbers['smallest_jump']:.3f} to "
-               f"{numbers['largest_jump']:.3f}. The eye's lateral inhibition exaggerates each step, so a band "
+               f"{len(runs)} constant steps, one per face crossed (the faces turned away from the light share the "
+               f"step at 0), jumps up to {numbers['largest_jump']:.3f} (median {numbers['median_jump']:.3f}). "
+               "The eye's lateral inhibition exaggerates each step, so a band "
                "looks lighter at its dark neighbour's edge and darker at its light neighbour's (Mach bands); "
                "Gouraud removes the steps but keeps kinks in the slope, where bands are still seen.")
     return Figure(path, "Mach bands on a flat-shaded sphere", caption, numbers)
