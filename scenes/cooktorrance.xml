@@ -22,7 +22,7 @@
     <sensor type="perspective">
         <float name="fov" value="35"/>
         <transform name="to_world">
-            <lookat origin="0, 1.2, 5.5" target="0, 0.2, 0" up="0, 1, 0"/>
+            <lookat origin="0, 1.4, 6.5" target="0, 0.35, 0" up="0, 1, 0"/>
         </transform>
         <sampler type="independent">
             <integer name="sample_count" value="$spp"/>
