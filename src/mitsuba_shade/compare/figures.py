@@ -477,6 +477,8 @@ def make_figures(out_dir: Path, force: bool = False, progress=None) -> list[Figu
     Refuses (:class:`InputError`, before any work) a missing matplotlib, an
     output folder that is a file or not writable, and existing figures without
     ``force``. ``progress(done, total)`` is called after each figure.
+    The rasterizer needs a JIT RGB variant: the current one is kept if it is
+    one, else ``llvm_ad_rgb`` is set (and stays set).
     """
     _pyplot()
     paths = check_outputs(out_dir, force)
