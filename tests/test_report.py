@@ -1,0 +1,365 @@
+"""The report page (``mitsuba-shade report``), checked in a real browser.
+
+The page is built from real results: verify rows of the toon plugin (and one
+check that crashes, which ``run_checks`` turns into a failed row), a
+path-traced render, a rasterizer render of the same scene and their
+false-colour difference. Headless Chromium (Debian's ``chromium`` and
+``chromium-driver``) then loads it from ``file://`` and the test asserts that
+the page logs no console error, loads nothing from outside its folder, and
+decodes every image to something that is not one flat colour.
+
+Without Chromium the browser tests skip with a message naming the package, and
+fail where ``CI=true`` (CI installs it, see ``.ci/run``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mitsuba_shade
+from mitsuba_shade import io
+from mitsuba_shade.compare import report
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMEDRIVER = Path("/usr/bin/chromedriver")
+INSTALL = "apt-get install chromium chromium-driver"
+
+
+def _need_browser():
+    """Skip (or, with CI=true, fail) naming the package when Chromium or Selenium is missing."""
+    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
+    problem = None
+    if missing:
+        problem = f"the report's browser test needs {', '.join(missing)}: as root run '{INSTALL}'"
+    else:
+        try:
+            import selenium  # noqa: F401
+        except ImportError:
+            problem = "the report's browser test needs Selenium: .venv/bin/python -m pip install -e '.[test]'"
+    if problem:
+        if os.environ.get("CI") == "true":
+            pytest.fail(problem)
+        pytest.skip(problem)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    _need_browser()
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = str(CHROMIUM)
+    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 # lets the page's own file:// images be read back through a canvas (else "tainted")
+                 "--allow-file-access-from-files", "--window-size=1200,900"):
+        options.add_argument(flag)
+    profile = tempfile.mkdtemp(prefix="mitsuba-shade-chromium-")
+    options.add_argument(f"--user-data-dir={profile}")
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+#: An image whose channels each span at most this many 8-bit levels counts as blank (one flat colour).
+FLAT_LEVELS = 4
+#: For every <img>: decoded size, and whether its pixels are one flat colour (read back through a canvas).
+IMAGE_PROBE = """
+const FLAT_LEVELS = %d;
+const out = [];
+for (const im of document.images) {
+    const r = {src: im.getAttribute('src'), complete: im.complete, width: im.naturalWidth,
+               height: im.naturalHeight, flat: null, error: null};
+    try {
+        const c = document.createElement('canvas');
+        c.width = im.naturalWidth; c.height = im.naturalHeight;
+        const g = c.getContext('2d');
+        g.drawImage(im, 0, 0);
+        const d = g.getImageData(0, 0, c.width, c.height).data;
+        let spread = 0;  // the largest range of any channel (8-bit dithering of a flat image spans 1-2 levels)
+        for (let k = 0; k < 4; k++) {
+            let lo = 255, hi = 0;
+            for (let i = k; i < d.length; i += 4) { lo = Math.min(lo, d[i]); hi = Math.max(hi, d[i]); }
+            spread = Math.max(spread, hi - lo);
+        }
+        r.spread = spread;
+        r.flat = spread <= FLAT_LEVELS;
+    } catch (e) { r.error = String(e); }
+    out.push(r);
+}
+return out;
+"""
+
+
+def page_problems(driver, index: Path) -> list[str]:
+    """Load ``index`` and list what is wrong: console errors, outside resources, undecoded or flat images."""
+    driver.get_log("browser")  # drop earlier pages' messages
+    driver.get(index.resolve().as_uri())
+    problems = [f"console: {e['message']}" for e in driver.get_log("browser") if e["level"] in ("SEVERE", "WARNING")]
+    folder = index.resolve().parent.as_uri() + "/"
+    # every URL the page refers to (images, links, scripts, style sheets), resolved against the page
+    urls = driver.execute_script(
+        "return [...document.querySelectorAll('[src], link[href], a[href]')]"
+        ".map(e => e.src || e.href).filter(u => !u.startsWith(location.href.split('#')[0] + '#'))")
+    for url in urls:
+        if not url.startswith(folder):
+            problems.append(f"refers to something outside the report's folder: {url}")
+    images = driver.execute_script(IMAGE_PROBE % FLAT_LEVELS)
+    if not images:
+        problems.append("no images on the page")
+    for im in images:
+        if not im["complete"] or im["width"] == 0 or im["height"] == 0:
+            problems.append(f"image not decoded: {im['src']}")
+        elif im["error"]:
+            problems.append(f"image not readable: {im['src']}: {im['error']}")
+        elif im["flat"]:
+            problems.append(f"image is one flat colour: {im['src']}")
+    return problems
+
+
+# ---------------------------------------------------------------------------
+# the page's content: real results
+
+
+def _false_colour(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a - b| averaged over channels, scaled to its maximum: black -> red -> yellow."""
+    d = np.abs(a - b).mean(axis=-1)
+    d = d / max(float(d.max()), 1e-12)
+    return np.stack([np.clip(2 * d, 0, 1), np.clip(2 * d - 1, 0, 1), np.zeros_like(d)], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Real verify rows (two toon checks and one crashing check) and three real images, outside the report."""
+    import mitsuba as mi
+
+    from mitsuba_shade.compare import verify
+    from mitsuba_shade.raster import api as raster
+
+    from conftest import TINY_SCENE
+
+    mitsuba_shade.set_variant("llvm_ad_rgb")
+    folder = tmp_path_factory.mktemp("results")
+    scene_path = folder / "tiny.xml"
+    scene_path.write_text(TINY_SCENE.format(spp=16, res_x=48, res_y=32, exponent=20))
+    scene = io.load_scene(scene_path)
+    path_traced = io.to_numpy_image(io.render(scene, seed=0))
+    rasterized = raster.render(scene, shading="phong", model="bsdf")
+    images = {"reference": path_traced, "render": rasterized, "difference": _false_colour(path_traced, rasterized)}
+    paths = {}
+    for name, image in images.items():
+        paths[name] = io.write_image(folder / f"tiny.{name}.png", image)
+
+    def crash(row):
+        raise RuntimeError("deliberately broken check")
+
+    checks = [c for c in verify.all_checks() if c.plugin == "toon"][:2]
+    checks.append(verify.Check("toon", "a check that crashes", "none", crash))
+    rows = verify.run_checks(checks)
+    mi.set_variant("llvm_ad_rgb")
+    return rows, paths
+
+
+def _sections(results):
+    rows, paths = results
+    images = [report.Image(paths[k], k, thumbnail=True) for k in ("reference", "render", "difference")]
+    return [report.verify_section(rows, "llvm_ad_rgb"),
+            report.Section("renders", "Renders", "The path tracer against the rasterizer <on one scene>.",
+                           groups=[report.Group("tiny: phong x bsdf", images, True),
+                                   report.Group("tiny, full size", [report.Image(paths["reference"], "path")])])]
+
+
+# ---------------------------------------------------------------------------
+# tests
+
+
+def test_page_opens_offline_in_chromium(browser, results, tmp_path):
+    """The page loads without console errors, only from its folder, and shows every image.
+
+    Catches: an absolute or missing image path (not decoded / outside the
+    folder), an image referenced but not copied beside the page (broken once
+    the folder moves: the page is checked after moving it), a CDN style sheet
+    or script (a resource outside the folder), a blank PNG written from an
+    empty render (flat colour), and a script error (console).
+    """
+    built = tmp_path / "built"
+    index = report.build_report(built, sections=_sections(results), variant="llvm_ad_rgb")
+    assert index == built / "index.html"
+    moved = tmp_path / "moved"
+    shutil.move(str(built), str(moved))  # the page refers to its images relatively: it works anywhere
+    index = moved / "index.html"
+    assert page_problems(browser, index) == []
+
+    n_images = browser.execute_script("return document.images.length")
+    assert n_images == 4  # three thumbnails and one full-size image
+    assert sorted(p.name for p in (moved / "images").iterdir()) == \
+        ["tiny.difference.png", "tiny.reference.png", "tiny.render.png"]  # the full-size reference: copied once
+
+    # pass/fail colouring: every verify row is marked, and the crashed check's row is red
+    rows, _ = results
+    classes = browser.execute_script(
+        "return [...document.querySelectorAll('#verify ~ table.data')].slice(0, 1)"
+        ".flatMap(t => [...t.querySelectorAll('tr')].slice(1).map(r => r.className))")
+    assert classes == ["pass" if r.passed else "fail" for r in rows]
+    assert classes.count("fail") == 1 and classes.count("pass") == 2
+    colours = browser.execute_script(
+        "return ['tr.pass td', 'tr.fail td'].map(s => getComputedStyle(document.querySelector(s)).backgroundColor)")
+    assert colours[0] != colours[1]
+
+    # the header says when, where and with what
+    text = browser.find_element("tag name", "body").text
+    for needle in ("generated", "llvm_ad_rgb", "cores", "mitsuba ", "drjit ", "mitsuba-shade 0"):
+        assert needle in text
+
+    shot = tmp_path / "report.png"
+    assert browser.save_screenshot(str(shot))
+    pixels = io.read_image(shot)
+    assert pixels.shape[0] > 100 and pixels.std() > 0.01  # a rendered page, not a blank window
+
+
+def test_browser_check_catches_broken_pages(browser, results, tmp_path):
+    """Negative controls of :func:`page_problems`: it sees a missing image, a flat one, a console error
+    and a resource from outside the folder; without them the same page is clean."""
+    index = report.build_report(tmp_path / "r", sections=_sections(results))
+    (tmp_path / "r" / "images" / "tiny.render.png").unlink()
+    io.write_image(tmp_path / "r" / "images" / "tiny.difference.png", np.full((8, 8, 3), 0.5), force=True)
+    page = index.read_text()
+    index.write_text(page.replace("</body>", '<img src="../outside.png"><script>undefined_name();</script></body>'))
+    io.write_image(tmp_path / "outside.png", np.random.default_rng(1).random((8, 8, 3)))
+    problems = page_problems(browser, index)
+    assert any("not decoded: images/tiny.render.png" in p for p in problems), problems
+    assert any("flat colour: images/tiny.difference.png" in p for p in problems), problems
+    assert any(p.startswith("console:") and "undefined_name" in p for p in problems), problems
+    assert any("outside the report's folder" in p and "outside.png" in p for p in problems), problems
+
+
+def test_page_escapes_text_and_uses_no_network(results, tmp_path):
+    """Catches: unescaped text (a note or configuration with '<' would break or inject markup),
+    and any http(s) URL in the page (it must open offline)."""
+    rows, paths = results
+    section = report.Section("x", "A <b>title</b> & more", 'text with <script>alert("x")</script>',
+                             tables=[report.Table(["a<b"], [["<i>cell</i>"]], [False])],
+                             groups=[report.Group("g", [report.Image(paths["render"], 'cap "quoted" <x>')])])
+    page = report.build_report(tmp_path / "r", sections=[section]).read_text()
+    assert "<script>" not in page and "<b>title" not in page and "<i>cell" not in page
+    assert "A &lt;b&gt;title&lt;/b&gt; &amp; more" in page and "&lt;i&gt;cell&lt;/i&gt;" in page
+    assert 'alt="cap &quot;quoted&quot; &lt;x&gt;"' in page
+    assert "http://" not in page and "https://" not in page
+    assert 'src="images/tiny.render.png"' in page
+
+
+def test_refuses_existing_report_without_force(results, tmp_path):
+    """Catches: a second run silently replacing a report (or its images), and the check coming after
+    the (slow) gathering instead of before it."""
+    out = tmp_path / "r"
+    sections = _sections(results)
+    index = report.build_report(out, sections=sections)
+    before = index.read_text()
+    with pytest.raises(io.InputError, match="exists.*--force"):
+        report.build_report(out, sections=sections)
+    assert index.read_text() == before
+    index.unlink()
+    with pytest.raises(io.InputError, match=r"images' exists.*--force"):  # the folder of the earlier images
+        report.build_report(out, sections=sections)
+
+    def gathered(*args, **kwargs):
+        raise AssertionError("gathered before the output check")
+
+    report.GATHERERS["verify"], saved = gathered, report.GATHERERS["verify"]
+    try:
+        (out / "index.html").write_text("old")
+        with pytest.raises(io.InputError, match="exists"):
+            report.build_report(out, sections=["verify"])
+    finally:
+        report.GATHERERS["verify"] = saved
+    assert report.build_report(out, sections=sections, force=True).read_text() != "old"
+
+
+def test_bad_sections_and_images_are_errors(results, tmp_path):
+    """Catches: a mistyped section name ignored, and a missing image silently dropped from the page."""
+    with pytest.raises(io.InputError, match="unknown section 'verfy'; choose from verify, regress, lobes, figures"):
+        report.build_report(tmp_path / "a", sections=["verfy"])
+    assert not (tmp_path / "a").exists()
+    gone = report.Section("x", "x", groups=[report.Group("g", [report.Image(tmp_path / "nope.png", "c")])])
+    with pytest.raises(io.InputError, match="nope.png' does not exist"):
+        report.build_report(tmp_path / "b", sections=[gone])
+    assert not (tmp_path / "b" / "index.html").exists()
+
+
+def test_optional_module_only_skips_when_that_module_is_missing(tmp_path, monkeypatch):
+    """A section is "not available" only if its own module is absent; a module that exists but
+    fails to import (a missing dependency inside it) is an error, not a quietly empty section."""
+    module, missing = report._import_optional("mitsuba_shade.compare.no_such_module")
+    assert module is None and missing.name == "mitsuba_shade.compare.no_such_module"
+    section = report.unavailable_section("figures", "Figures", "mitsuba_shade.compare.no_such_module", missing)
+    assert section.unavailable.startswith("module mitsuba_shade.compare.no_such_module is not installed")
+    (tmp_path / "broken_report_probe.py").write_text("import a_dependency_that_is_not_installed\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ModuleNotFoundError, match="a_dependency_that_is_not_installed"):
+        report._import_optional("broken_report_probe")
+    page = report.build_report(tmp_path / "r", sections=[section]).read_text()
+    assert '<p class="note">not available: module mitsuba_shade.compare.no_such_module' in page
+
+
+def test_sections_of_the_other_tools_read_their_fields(results, tmp_path):
+    """The sections of regress, lobes and figures, fed records with exactly the fields of their dataclasses.
+
+    Catches: a field read under another name, a failed regression row not
+    coloured, a row without images given empty thumbnails, metrics not tabled by angle.
+    """
+    from types import SimpleNamespace as Record
+
+    _, paths = results
+    regress_rows = [
+        Record(scene="tiny", renderer="path", mode="path", metric="p-value", value=0.42, threshold=0.01,
+               passed=True, note="", image=str(paths["render"]), reference=str(paths["reference"]),
+               difference=str(paths["difference"])),
+        Record(scene="tiny", renderer="raster", mode="phong x bsdf", metric="max abs error", value=0.2,
+               threshold=1e-5, passed=False, note="changed", image=None, reference=None, difference=None)]
+    s = report.regression_section(regress_rows)
+    assert s.tables[0].passed == [True, False] and s.passed is False
+    assert [len(g.images) for g in s.groups] == [3]
+    comparisons = [Record(name="a_vs_b", title="a against b", figure=paths["render"], csv=None,
+                          metrics={"a vs b": {0: 0.01, 60: 0.2}, "a vs c": {0: 0.0, 30: 0.5}})]
+    s = report.lobes_section(comparisons)
+    assert s.tables[0].columns == ["pair", "θi = 0°", "θi = 30°", "θi = 60°"]
+    assert s.tables[0].rows == [["a vs b", "0.01", "-", "0.2"], ["a vs c", "0", "0.5", "-"]]
+    figures = [Record(path=paths["reference"], title="Mach bands", caption="steps of 0.1", numbers={"steps": 5})]
+    s = report.figures_section(figures)
+    assert s.groups[0].text == "steps = 5" and s.groups[0].images[0].caption == "steps of 0.1"
+    page = report.build_report(tmp_path / "r", sections=[report.regression_section(regress_rows),
+                                                         report.lobes_section(comparisons),
+                                                         report.figures_section(figures)]).read_text()
+    assert page.count('<tr class="fail">') == 1 and "a against b" in page and "Mach bands" in page
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "mitsuba_shade.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=120)
+
+
+def test_cli_refuses_existing_report_and_bad_variant(tmp_path):
+    """One line on stderr, exit 2, before any work: an existing report, an unknown variant."""
+    (tmp_path / "index.html").write_text("old")
+    result = _cli("report", "-o", str(tmp_path))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        f"mitsuba-shade: error: output '{tmp_path / 'index.html'}' exists; pass --force to overwrite it"]
+    assert (tmp_path / "index.html").read_text() == "old"
+    result = _cli("report", "-o", str(tmp_path / "new"), "--variant", "no_such_variant")
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "'no_such_variant' is not a variant" in result.stderr
+    assert not (tmp_path / "new").exists()
