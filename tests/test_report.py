@@ -50,9 +50,8 @@ def _need_browser():
         pytest.skip(problem)
 
 
-@pytest.fixture(scope="module")
-def browser():
-    _need_browser()
+def start_browser(width: int = 1200, height: int = 900):
+    """Headless Debian Chromium under Selenium, with a fresh profile; returns ``(driver, profile folder)``."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
@@ -61,12 +60,18 @@ def browser():
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  # lets the page's own file:// images be read back through a canvas (else "tainted")
-                 "--allow-file-access-from-files", "--window-size=1200,900"):
+                 "--allow-file-access-from-files", f"--window-size={width},{height}"):
         options.add_argument(flag)
     profile = tempfile.mkdtemp(prefix="mitsuba-shade-chromium-")
     options.add_argument(f"--user-data-dir={profile}")
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
+    return webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options), profile
+
+
+@pytest.fixture(scope="module")
+def browser():
+    _need_browser()
+    driver, profile = start_browser()
     try:
         yield driver
     finally:
@@ -363,3 +368,25 @@ def test_cli_refuses_existing_report_and_bad_variant(tmp_path):
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "'no_such_variant' is not a variant" in result.stderr
     assert not (tmp_path / "new").exists()
+
+
+def screenshot(index: Path, png: Path, width: int = 1200, max_height: int = 2600) -> list[str]:
+    """Open ``index`` in headless Chromium and write a screenshot of its top ``max_height`` pixels to ``png``;
+    returns :func:`page_problems` of the page (empty when it is clean)."""
+    driver, profile = start_browser(width, 900)
+    try:
+        problems = page_problems(driver, Path(index))
+        height = min(driver.execute_script("return document.documentElement.scrollHeight"), max_height)
+        driver.set_window_size(width, height + 140)  # + the headless window's frame
+        driver.save_screenshot(str(png))
+        return problems
+    finally:
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    # python tests/test_report.py out/report/index.html docs/images/report.png
+    found = screenshot(Path(sys.argv[1]), Path(sys.argv[2]))
+    print("\n".join(found) or f"{sys.argv[1]}: no problems; wrote {sys.argv[2]}")
+    sys.exit(1 if found else 0)

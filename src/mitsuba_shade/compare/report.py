@@ -72,10 +72,15 @@ class Table:
 
 @dataclass
 class Image:
-    """An image file shown on the page with its caption (``thumbnail``: drawn small, links to the full size)."""
+    """An image file shown on the page with its caption.
+
+    ``thumbnail``: drawn 160 px high, a link to the full size; ``pixelated``: scaled
+    without smoothing (renders compared pixel by pixel; not for plots).
+    """
     path: Path
     caption: str
     thumbnail: bool = False
+    pixelated: bool = False
 
 
 @dataclass
@@ -133,10 +138,11 @@ span.badge.pass { color: #1d6b1a; } span.badge.fail { color: #a3261d; }
 .group h3 { font-size: 0.95em; margin: 0 0 0.4em 0; }
 figure { display: inline-block; margin: 0.3em; vertical-align: top; }
 figure img { max-width: 100%; image-rendering: auto; }
-figure.thumb img { width: 160px; image-rendering: pixelated; }
+figure.thumb img { height: 160px; width: auto; max-width: 480px; object-fit: contain; }
+img.pixelated { image-rendering: pixelated; }
 figure.full { display: block; }
 figcaption { font-size: 0.8em; color: #444; max-width: 60em; }
-figure.thumb figcaption { max-width: 160px; }
+figure.thumb figcaption { max-width: 240px; }
 """
 
 
@@ -177,7 +183,8 @@ def _table_html(table: Table) -> str:
 
 def _image_html(image: Image, src: str) -> str:
     kind = "thumb" if image.thumbnail else "full"
-    img = f'<img src="{_e(src)}" alt="{_e(image.caption)}">'
+    pixelated = ' class="pixelated"' if image.pixelated else ""
+    img = f'<img src="{_e(src)}" alt="{_e(image.caption)}"{pixelated}>'
     if image.thumbnail:
         img = f'<a href="{_e(src)}">{img}</a>'
     return f'<figure class="{kind}">{img}<figcaption>{_e(image.caption)}</figcaption></figure>'
@@ -263,7 +270,7 @@ def regression_section(rows) -> Section:
                   [bool(r.passed) for r in rows])
     groups = []
     for r in rows:
-        images = [Image(Path(p), label, thumbnail=True)
+        images = [Image(Path(p), label, thumbnail=True, pixelated=True)
                   for p, label in ((r.reference, "reference"), (r.image, "render"), (r.difference, "difference"))
                   if p]
         if images:
