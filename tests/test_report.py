@@ -370,6 +370,20 @@ def test_cli_refuses_existing_report_and_bad_variant(tmp_path):
     assert not (tmp_path / "new").exists()
 
 
+def test_missing_chromium_names_the_package(monkeypatch, tmp_path):
+    """Without Chromium: skipped on a developer's machine, failed under CI=true, both naming the package.
+
+    Catches: the browser test silently skipped in CI (where it must run), and a message
+    that does not say what to install."""
+    monkeypatch.setattr(sys.modules[__name__], "CHROMIUM", tmp_path / "no-chromium")
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="apt-get install chromium chromium-driver"):
+        _need_browser()
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="apt-get install chromium chromium-driver"):
+        _need_browser()
+
+
 def screenshot(index: Path, png: Path, width: int = 1200, max_height: int = 2600) -> list[str]:
     """Open ``index`` in headless Chromium and write a screenshot of its top ``max_height`` pixels to ``png``;
     returns :func:`page_problems` of the page (empty when it is clean)."""
