@@ -342,9 +342,12 @@ def test_sections_of_the_other_tools_read_their_fields(results, tmp_path):
     s = report.lobes_section(comparisons)
     assert s.tables[0].columns == ["pair", "θi = 0°", "θi = 30°", "θi = 60°"]
     assert s.tables[0].rows == [["a vs b", "0.01", "-", "0.2"], ["a vs c", "0", "0.5", "-"]]
-    figures = [Record(path=paths["reference"], title="Mach bands", caption="steps of 0.1", numbers={"steps": 5})]
+    figures = [Record(path=paths["reference"], title="Mach bands", caption="steps of 0.1",
+                      numbers={"steps": 5, "peak": {"flat": [0.5, 0.25]}, "profile": list(range(100))})]
     s = report.figures_section(figures)
-    assert s.groups[0].text == "steps = 5" and s.groups[0].images[0].caption == "steps of 0.1"
+    steps, peak, profile = s.groups[0].text.split("; ")
+    assert (steps, peak) == ("steps = 5", 'peak = {"flat": [0.5, 0.25]}') and s.groups[0].images[0].caption == "steps of 0.1"
+    assert profile.startswith("profile = [0, 1, 2") and profile.endswith("…") and len(profile) < 200
     page = report.build_report(tmp_path / "r", sections=[report.regression_section(regress_rows),
                                                          report.lobes_section(comparisons),
                                                          report.figures_section(figures)]).read_text()

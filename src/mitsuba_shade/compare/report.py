@@ -308,11 +308,19 @@ def lobes_section(comparisons) -> Section:
                    tables=tables, groups=groups)
 
 
+def _short(value, limit: int = 160) -> str:
+    """A figure's number as compact JSON, cut (with an ellipsis) past ``limit`` characters."""
+    import json
+
+    text = value if isinstance(value, str) else json.dumps(value, separators=(", ", ": "), default=str)
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
 def figures_section(figures) -> Section:
     """Each teaching :class:`mitsuba_shade.compare.figures.Figure` with its caption and key numbers."""
     groups = []
     for f in figures:
-        numbers = "; ".join(f"{k} = {v}" for k, v in (f.numbers or {}).items())
+        numbers = "; ".join(f"{k} = {_short(v)}" for k, v in (f.numbers or {}).items())
         groups.append(Group(f.title, [Image(Path(f.path), f.caption)], text=numbers))
     return Section("figures", "Teaching figures (mitsuba-shade figures)",
                    "The phenomena of a shading course, measured.", groups=groups)
