@@ -10,15 +10,27 @@ from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_a
 
 HELP = "render every demo scene and write the pictures"
 DESCRIPTION = ("Path-trace each scene in SCENES (default: ./scenes) to OUT as EXR and PNG, rasterize it (flat, "
-               "Gouraud, Phong x classic, Phong x toon, Phong x bsdf) into SCENE.raster.png, and plot the lobes "
-               "of the phong demo's materials.")
+               "Gouraud, Phong x classic, Phong x toon, Phong x bsdf) into SCENE.raster.png, and compare the lobes "
+               "of the demo scenes' materials (lobes_NAME.png, .metrics.json, .csv).")
 
 #: The rasterizer's panels of each demo scene, left to right: the three
 #: frequencies of the classic formula, toon bands, then the scene's own BSDFs per fragment.
 DEMO_RASTER_PANELS = [("flat", "classic"), ("gouraud", "classic"), ("phong", "classic"), ("phong", "toon"),
                       ("phong", "bsdf")]
 
-LOBE_FIGURE = "lobes_phong_vs_roughplastic.png"
+
+
+def _lobe_outputs(scenes_dir: Path, out: Path) -> list:
+    """The lobe comparisons' outputs, or none when the folder lacks a scene they read their materials from."""
+    from mitsuba_shade.compare import lobes
+
+    if not all((scenes_dir / scene).is_file() for _, _, scene, _ in lobes.DEMO_COMPARISONS):
+        return []
+    outputs = []
+    for name, *_ in lobes.DEMO_COMPARISONS:
+        figure = out / f"lobes_{name}.png"
+        outputs += [figure, lobes.metrics_path(figure), out / f"lobes_{name}.csv"]
+    return outputs
 
 
 def add_arguments(parser) -> None:
@@ -46,7 +58,9 @@ def run(args) -> int:
     for _, *outputs in targets:  # refuse before rendering anything
         for path in outputs:
             io.check_output(path, args.force)
-    lobe_figure = io.check_output(out / LOBE_FIGURE, args.force)
+    lobe_outputs = _lobe_outputs(folder, out)
+    for path in lobe_outputs:
+        io.check_output(path, args.force, extensions=(path.suffix,))
     use_variant(args.variant)
     loaded = [(io.load_scene(scene_path), scene_path, *outputs) for scene_path, *outputs in targets]
     for scene, *_ in loaded:  # every memory estimate before the first render
@@ -59,7 +73,8 @@ def run(args) -> int:
         print(f"wrote {exr} and {png}")
         io.write_image(raster_png, _demo_raster_row(scene), force=args.force)
         print(f"wrote {raster_png} (rasterized: {', '.join(f'{s} x {m}' for s, m in DEMO_RASTER_PANELS)})")
-    _demo_lobe_figure(lobe_figure, args.force)
+    if lobe_outputs:
+        _demo_lobe_figures(folder, out, args.force)
     return 0
 
 
@@ -74,28 +89,15 @@ def _demo_raster_row(scene):
     return np.concatenate([renderer.render(shading, model) for shading, model in DEMO_RASTER_PANELS], axis=1)
 
 
-def _demo_lobe_figure(path: Path, force: bool) -> None:
-    """The lobes of the demo scene's two materials, side by side."""
+def _demo_lobe_figures(scenes_dir: Path, out: Path, force: bool) -> None:
+    """The ready-made lobe comparisons, each material read from its scene file (``lobes.demo_comparisons``)."""
     try:
         import matplotlib  # noqa: F401  (optional: the `plot` extra)
     except ImportError:
-        print("skipped the lobe figure: matplotlib is not installed (pip install 'mitsuba-shade[plot]')",
+        print("skipped the lobe figures: matplotlib is not installed (pip install 'mitsuba-shade[plot]')",
               file=sys.stderr)
         return
-    import mitsuba as mi
-
-    from mitsuba_shade import io
     from mitsuba_shade.compare import lobes
 
-    materials = {
-        "phong (blinn, n=30)": {"type": "phong", "exponent": 30.0, "diffuse_reflectance": 0.2,
-                                "specular_reflectance": 0.5},
-        "roughplastic (alpha=0.25)": {"type": "roughplastic", "alpha": 0.25, "diffuse_reflectance": 0.2},
-        "phong (mirror, n=30)": {"type": "phong", "lobe": "mirror", "exponent": 30.0,
-                                 "diffuse_reflectance": 0.2, "specular_reflectance": 0.5},
-    }
-    thetas = [0, 30, 60, 80]
-    theta_o, curves = lobes.lobe_curves({k: mi.load_dict(v) for k, v in materials.items()}, thetas)
-    with io.atomic_output(path, force) as tmp:
-        lobes.plot_lobes(theta_o, curves, thetas, tmp)
-    print(f"wrote {path}")
+    for comparison in lobes.demo_comparisons(scenes_dir, out, force, echo=print):
+        print(f"wrote {comparison.figure}, {comparison.metrics_json} and {comparison.csv}")

@@ -1,4 +1,4 @@
-"""``mitsuba-shade lobes``: plot BRDF lobes of BSDFs side by side."""
+"""``mitsuba-shade lobes``: compare BRDF lobes of BSDFs in several views."""
 
 from __future__ import annotations
 
@@ -7,23 +7,41 @@ import math
 
 from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, use_variant
 
-HELP = "plot BRDF lobes of BSDFs side by side (plugin vs reference)"
-DESCRIPTION = ("Plot f.cos(theta_o) in the plane of incidence for each BSDF spec, e.g.\n"
-               "  mitsuba-shade lobes phong:exponent=30 roughplastic:alpha=0.25 -o lobes.png")
+HELP = "compare BRDF lobes of BSDFs: polar, 3D, θh/θd slice, albedo, lit sphere"
+VIEW_NAMES = ("polar", "3d", "slice", "albedo", "sphere")  # compare.lobes.VIEWS (not imported: --help stays light)
+DESCRIPTION = (
+    "Compare BSDFs in the chosen views; the first BSDF is the reference. Each BSDF is\n"
+    "  TYPE:name=value,...   e.g. phong:exponent=30 or roughplastic:alpha=0.25\n"
+    "  FILE.xml              a <bsdf type=\"...\">...</bsdf> snippet (mi.load_string)\n"
+    "  FILE.json             a mi.load_dict dictionary, {\"type\": \"phong\", \"exponent\": 30}\n"
+    "Views (--view, comma-separated or repeated): polar (f.cos in the plane of incidence,\n"
+    "--log for a log radius), 3d (the lobe over the hemisphere), slice (f over theta_h x theta_d,\n"
+    "Rusinkiewicz, phi_d = 90), albedo (directional albedo against theta_i), sphere (a sphere\n"
+    "rasterized with the bsdf model under one directional light).\n"
+    "With two or more BSDFs the figure adds their differences and the relative L2 metric\n"
+    "sqrt(int (f - f_ref)^2 cos dw / int f_ref^2 cos dw) per theta_i, printed and written to\n"
+    "OUTPUT.metrics.json. --csv writes the numbers behind every view.\n"
+    "  mitsuba-shade lobes phong:exponent=30 roughplastic:alpha=0.25 --view polar,slice -o lobes.png")
 FORMATTER = argparse.RawDescriptionHelpFormatter
 FIGURE_EXTENSIONS = (".png", ".pdf", ".svg")
 #: One panel per incident angle; more than this makes an unreadably wide figure.
 MAX_ANGLES = 8
+#: One panel (or curve) per BSDF.
+MAX_BSDFS = 6
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("bsdfs", nargs="+", metavar="TYPE:name=value,...", help="BSDFs to plot")
+    parser.add_argument("bsdfs", nargs="+", metavar="BSDF", help="TYPE:name=value,... or FILE.xml or FILE.json")
     parser.add_argument("-o", "--output", default="lobes.png",
                         help="output figure (.png, .pdf, .svg; default lobes.png)")
+    parser.add_argument("--view", action="append", metavar="VIEW[,VIEW...]",
+                        help=f"views, any of {', '.join(VIEW_NAMES)} (default: all)")
     parser.add_argument("--theta", default="0,30,60,80",
                         help=f"incident angles in degrees, each in [0, 90), at most {MAX_ANGLES} (default 0,30,60,80)")
+    parser.add_argument("--log", action="store_true", help="logarithmic radius in the polar view")
+    parser.add_argument("--csv", metavar="OUT.csv", help="also write the numbers behind every view")
     add_variant_argument(parser)
-    add_force_argument(parser, "an existing figure")
+    add_force_argument(parser, "existing outputs")
 
 
 def parse_angles(text: str) -> list[float]:
@@ -42,28 +60,46 @@ def parse_angles(text: str) -> list[float]:
     return thetas
 
 
-def run(args) -> int:
-    import mitsuba as mi
+def parse_views(values) -> list[str]:
+    """``["polar,slice", "3d"]`` -> ``["polar", "slice", "3d"]``; all views when none given."""
+    from mitsuba_shade.io import InputError
 
+    if not values:
+        return list(VIEW_NAMES)
+    views = []
+    for value in values:
+        for view in value.split(","):
+            view = view.strip().lower()
+            if view not in VIEW_NAMES:
+                raise InputError(f"--view: unknown view '{view}'; choose from {', '.join(VIEW_NAMES)}")
+            if view not in views:
+                views.append(view)
+    return views
+
+
+def run(args) -> int:
     from mitsuba_shade import io
     from mitsuba_shade.compare import lobes
 
-    output = io.check_output(args.output, args.force, extensions=FIGURE_EXTENSIONS)
+    views = parse_views(args.view)
     thetas = parse_angles(args.theta)
-    specs = [lobes.parse_bsdf_spec(s) for s in args.bsdfs]
+    if len(args.bsdfs) > MAX_BSDFS:
+        raise io.InputError(f"at most {MAX_BSDFS} BSDFs (one panel each), got {len(args.bsdfs)}")
+    sources = [lobes.read_bsdf_argument(text) for text in args.bsdfs]
+    lobes.check_outputs(args.output, args.csv, args.force, with_metrics=len(sources) >= 2)
     try:
         import matplotlib  # noqa: F401  (optional: the `plot` extra)
     except ImportError:
         raise io.InputError("lobes needs matplotlib: pip install 'mitsuba-shade[plot]'") from None
-    use_variant(args.variant)
+    use_variant(args.variant, jit_only="rgb" if "sphere" in views else False)  # the rasterizer is Dr.Jit
     bsdfs = {}
-    for text, spec in zip(args.bsdfs, specs):
-        try:
-            bsdfs[text] = mi.load_dict(spec)
-        except Exception as exc:
-            raise io.InputError(f"could not load BSDF '{text}': {io.mitsuba_error_message(exc)}") from exc
-    theta_o, curves = lobes.lobe_curves(bsdfs, thetas)
-    with io.atomic_output(output, args.force) as tmp:
-        lobes.plot_lobes(theta_o, curves, thetas, tmp)
-    print(f"wrote {output}")
+    for source in sources:
+        label = source.label
+        while label in bsdfs:  # the same BSDF twice: keep both curves apart
+            label += "'"
+        bsdfs[label] = source.load()
+    result = lobes.compare(bsdfs, args.output, views, thetas, log=args.log, csv=args.csv, force=args.force,
+                           echo=print)
+    written = [result.figure] + [p for p in (result.metrics_json, result.csv) if p is not None]
+    print(f"wrote {', '.join(map(str, written))}")
     return 0

@@ -1,17 +1,66 @@
-"""BRDF lobe plots: a plugin against its reference, in the plane of incidence.
+"""BRDF lobe comparisons: several views of BSDFs side by side, their difference and a metric.
 
-For each incident polar angle the plot shows ``f . cos(theta_o)`` (Mitsuba's
-``eval``) along the plane of incidence, ``theta_o`` from -90 degrees (the side
-of ``wi``) to +90 degrees (the mirror side), as a polar curve, one curve per
-BSDF. It is the picture a shading course draws for a lobe, computed from the
-plugins themselves.
+A BSDF is given as ``TYPE:name=value,...``, as an XML snippet file
+(``<bsdf type="...">...</bsdf>``, loaded with ``mi.load_string``) or as a JSON
+file holding a ``mi.load_dict`` dictionary (``{"type": "phong", ...}``);
+built-in BSDFs and the plugins alike. The views (:data:`VIEWS`):
+
+``polar``
+    ``f . cos(theta_o)`` (Mitsuba's ``eval``) along the plane of incidence,
+    ``theta_o`` from -90 degrees (the side of ``wi``) to +90 degrees (the
+    mirror side), one half-disc per incident angle, linear or logarithmic.
+    With two or more BSDFs a row below shows each one's difference from the
+    first (the reference) in the same plane.
+``3d``
+    the 3D lobe: the surface ``r(wo) = f(wi, wo) cos(theta_o)`` over the
+    hemisphere of ``wo`` at one incident angle, one panel per BSDF, the same
+    axis limits in every panel.
+``slice``
+    the Rusinkiewicz (half/difference angle) slice as BRDF Explorer shows it:
+    ``f`` (no cosine) as an image over ``theta_h`` in [0, 90] degrees
+    (horizontal) and ``theta_d`` in [0, 90] degrees (vertical) at
+    ``phi_d = 90`` degrees, on one logarithmic colour scale shared by the
+    panels; pairs where ``wi`` or ``wo`` lies below the surface are blank.
+    With two or more BSDFs: ``log10(f / f_reference)`` on a diverging scale.
+``albedo``
+    the directional albedo ``integral f cos dwo`` against the incident angle,
+    by the quadrature of :func:`hemisphere_quadrature`.
+``sphere``
+    a unit sphere rendered by the rasterizer's ``bsdf`` model (the BSDF
+    evaluated per fragment, Phong frequency) under one directional light;
+    with two or more BSDFs also ``|image - reference|``.
+
+With two or more BSDFs :func:`relative_l2` gives each one's cosine-weighted
+relative L2 difference from the first at every incident angle; it is printed,
+drawn in a panel of its own, and written beside the figure as JSON.
 """
 
 from __future__ import annotations
 
+import csv as csv_module
+import json
+import math
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass, field
+from pathlib import Path
+
 import numpy as np
 
 from mitsuba_shade.io import InputError
+
+VIEWS = ("polar", "3d", "slice", "albedo", "sphere")
+#: File suffixes read as a BSDF spec file.
+SPEC_FILE_SUFFIXES = (".xml", ".json")
+#: Gauss-Legendre nodes in cos(theta_o) and uniform nodes in phi_o of :func:`hemisphere_quadrature`.
+QUADRATURE_MU, QUADRATURE_PHI = 128, 256
+#: Resolution of the slice image (theta_h x theta_d), of the 3D lobe (theta_o x phi_o) and of the sphere.
+SLICE_RES, LOBE3D_RES, SPHERE_RES = 90, (31, 73), 96
+#: The log views show this many decades below the peak.
+LOG_DECADES = 4
+
+
+# ---------------------------------------------------------------------------
+# BSDF specs: text, XML snippet, JSON dictionary
 
 
 def parse_bsdf_spec(text: str) -> dict:
@@ -23,12 +72,13 @@ def parse_bsdf_spec(text: str) -> dict:
     """
     kind, _, rest = text.partition(":")
     if not kind or not kind.replace("_", "").isalnum():
-        raise InputError(f"BSDF spec '{text}' must look like type:name=value,... (e.g. phong:exponent=30)")
+        raise InputError(f"BSDF spec '{text}' must look like type:name=value,... (e.g. phong:exponent=30), "
+                         f"or be an existing {' or '.join(SPEC_FILE_SUFFIXES)} file")
     spec = {"type": kind}
     for item in filter(None, rest.split(",")):
         name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise InputError(f"BSDF spec '{text}': '{item}' is not name=value")
+        if not sep or not name or not value:
+            raise InputError(f"BSDF spec '{text}': '{item}' is not name=value (e.g. exponent=30)")
         spec[name] = _parse_value(value)
     return spec
 
@@ -41,6 +91,140 @@ def _parse_value(value: str):
     except ValueError:
         return value
     return int(number) if value.lstrip("-").isdigit() else number
+
+
+@dataclass
+class BSDFSource:
+    """A BSDF argument, checked but not loaded: ``kind`` is 'spec', 'xml' or 'json'."""
+
+    text: str
+    kind: str
+    content: object  # the load_dict dictionary (spec, json) or the XML text (xml)
+
+    @property
+    def label(self) -> str:
+        return self.text if self.kind == "spec" else f"{Path(self.text).name}: {_dict_label(self.content)}" \
+            if self.kind == "json" else f"{Path(self.text).name}: {_xml_label(self.content)}"
+
+    def load(self):
+        """The loaded ``mi.BSDF`` (in the active variant); :class:`InputError` naming the argument if Mitsuba refuses."""
+        import mitsuba as mi
+
+        from mitsuba_shade.io import mitsuba_error_message
+
+        try:
+            if self.kind == "xml":
+                bsdf = mi.load_string(self.content)
+            else:
+                bsdf = mi.load_dict(self.content)
+        except Exception as exc:
+            raise InputError(f"could not load BSDF '{self.text}': {mitsuba_error_message(exc)}") from None
+        if not isinstance(bsdf, mi.BSDF):
+            raise InputError(f"BSDF '{self.text}' is a {type(bsdf).__name__}, not a BSDF")
+        return bsdf
+
+
+def _dict_label(spec: dict) -> str:
+    params = ",".join(f"{k}={v}" for k, v in spec.items() if k != "type" and not isinstance(v, dict))
+    return f"{spec.get('type')}:{params}" if params else str(spec.get("type"))
+
+
+def _xml_label(text: str) -> str:
+    root = ElementTree.fromstring(text)
+    params = ",".join(f"{e.get('name')}={e.get('value')}" for e in root if e.get("value") is not None)
+    return f"{root.get('type')}:{params}" if params else str(root.get("type"))
+
+
+def read_bsdf_argument(text: str) -> BSDFSource:
+    """Check one BSDF argument without Mitsuba: a ``TYPE:name=value`` spec, or an XML or JSON spec file.
+
+    Raises :class:`InputError` for a bad spec, a missing file, a file that is
+    not valid XML/JSON, an XML root other than ``<bsdf type=...>`` or a JSON
+    value other than an object with a ``"type"``.
+    """
+    path = Path(text)
+    if path.suffix.lower() in SPEC_FILE_SUFFIXES:
+        if not path.is_file():
+            raise InputError(f"BSDF file '{text}' {'is not a file' if path.exists() else 'does not exist'}; "
+                             "give an XML <bsdf type=...> snippet or a JSON {\"type\": ...} file")
+        try:
+            content = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"cannot read BSDF file '{text}': {exc}") from None
+        if path.suffix.lower() == ".json":
+            try:
+                spec = json.loads(content)
+            except json.JSONDecodeError as exc:
+                raise InputError(f"BSDF file '{text}' is not valid JSON ({exc}); "
+                                 "give an object such as {\"type\": \"phong\", \"exponent\": 30}") from None
+            if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
+                raise InputError(f"BSDF file '{text}' must hold a JSON object with a \"type\" "
+                                 "(e.g. {\"type\": \"phong\", \"exponent\": 30})")
+            return BSDFSource(text, "json", spec)
+        try:
+            root = ElementTree.fromstring(content)
+        except ElementTree.ParseError as exc:
+            raise InputError(f"BSDF file '{text}' is not valid XML ({exc}); "
+                             "give a snippet such as <bsdf type=\"phong\"><float name=\"exponent\" "
+                             "value=\"30\"/></bsdf>") from None
+        if root.tag != "bsdf" or not root.get("type"):
+            raise InputError(f"BSDF file '{text}': the root element is <{root.tag}>, expected <bsdf type=\"...\">")
+        if root.get("version") is None:  # Mitsuba's parser wants a version on the root element
+            root.set("version", "3.0.0")
+            content = ElementTree.tostring(root, encoding="unicode")
+        return BSDFSource(text, "xml", content)
+    return BSDFSource(text, "spec", parse_bsdf_spec(text))
+
+
+def describe(bsdf) -> str:
+    """A short label naming a loaded BSDF's type and its scalar parameters, e.g. ``roughconductor(alpha=0.2)``.
+
+    Choices of the plugins (lobe, distribution, shadowing, material) come from
+    their attributes; numbers from ``mi.traverse`` (single values and colours;
+    long spectra such as a conductor's eta and k are left out).
+    """
+    import mitsuba as mi
+
+    name = type(bsdf).__name__
+    if name == "BSDF":  # a built-in: its C++ class name
+        name = bsdf.class_name()
+    name = name.removesuffix("BSDF").lower()
+    parts = []
+    for attribute in ("m_lobe", "m_distribution", "m_shadowing", "m_material", "m_bands", "m_smooth"):
+        value = getattr(bsdf, attribute, None)
+        if isinstance(value, (str, int, float)) and not isinstance(value, bool):
+            parts.append(f"{attribute[2:]}={value:.3g}" if isinstance(value, float) else f"{attribute[2:]}={value}")
+    params = mi.traverse(bsdf)
+    for key in params.keys():
+        if key.split(".")[0] in ("eta", "k"):
+            continue
+        value = np.asarray(params[key], dtype=np.float64).ravel()
+        short = key.removesuffix(".value")
+        if value.size == 1:
+            parts.append(f"{short}={value[0]:.3g}")
+        elif value.size == 3:
+            parts.append(f"{short}=({', '.join(f'{v:.2g}' for v in value)})")
+    return f"{name}({', '.join(parts)})" if parts else name
+
+
+# ---------------------------------------------------------------------------
+# the numbers behind the views
+
+
+def _eval(bsdf, wi, wo) -> np.ndarray:
+    """Channel-averaged ``f cos(theta_o)`` for direction arrays (n, 3) (float64)."""
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    wi = np.ascontiguousarray(np.broadcast_to(wi, wo.shape), dtype=np.float32)
+    return bc.evaluate(bsdf, wi, np.ascontiguousarray(wo, dtype=np.float32))["eval"].mean(axis=1).astype(np.float64)
+
+
+def _incident(theta_i_deg: float) -> np.ndarray:
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    if not (math.isfinite(theta_i_deg) and 0 <= theta_i_deg < 90):
+        raise InputError(f"incident angle {theta_i_deg} must be in [0, 90) degrees")
+    return bc.spherical_to_vector(np.radians(theta_i_deg)).astype(np.float64)
 
 
 def lobe_curves(bsdfs: dict, theta_i_deg, samples: int = 721):
@@ -61,45 +245,728 @@ def lobe_curves(bsdfs: dict, theta_i_deg, samples: int = 721):
 
     theta_o = np.linspace(-90.0, 90.0, samples)
     # Positive theta_o lies on the mirror side (azimuth pi from wi at azimuth 0).
-    wo = bc.spherical_to_vector(np.radians(np.abs(theta_o)), np.where(theta_o >= 0, np.pi, 0.0)).astype(np.float32)
-    curves = {}
-    for label, bsdf in bsdfs.items():
-        rows = []
-        for theta_i in theta_i_deg:
-            if not 0 <= theta_i < 90:
-                raise InputError(f"incident angle {theta_i} must be in [0, 90) degrees")
-            wi = np.broadcast_to(bc.spherical_to_vector(np.radians(theta_i)), wo.shape).astype(np.float32)
-            rows.append(bc.evaluate(bsdf, wi, wo)["eval"].mean(axis=1))
-        curves[label] = np.array(rows)
-    return theta_o, curves
+    wo = bc.spherical_to_vector(np.radians(np.abs(theta_o)), np.where(theta_o >= 0, np.pi, 0.0))
+    incident = [_incident(t) for t in theta_i_deg]
+    return theta_o, {label: np.array([_eval(bsdf, wi, wo) for wi in incident]) for label, bsdf in bsdfs.items()}
 
 
-def plot_lobes(theta_o_deg, curves, theta_i_deg, path, title: str = "") -> None:
-    """Write a polar lobe plot (PNG/PDF/SVG by extension) with one panel per incident angle."""
+def hemisphere_quadrature(n_mu: int = QUADRATURE_MU, n_phi: int = QUADRATURE_PHI):
+    """Nodes and weights of a fixed product rule on the upper hemisphere.
+
+    ``integral g(wo) dwo = integral_0^1 dmu integral_0^2pi dphi g``: Gauss-Legendre
+    in ``mu = cos(theta_o)`` (``n_mu`` nodes, none at the horizon) times the
+    periodic trapezoid rule in ``phi`` (``n_phi`` nodes, exact for
+    trigonometric polynomials of degree < ``n_phi``). Returns ``(wo (n, 3),
+    mu (n,), weight (n,))`` with ``sum(weight) = 2 pi``.
+    """
+    x, w = np.polynomial.legendre.leggauss(n_mu)
+    mu, w_mu = 0.5 * (x + 1), 0.5 * w
+    phi = (np.arange(n_phi) + 0.5) * (2 * np.pi / n_phi)
+    mu_grid, phi_grid = np.meshgrid(mu, phi, indexing="ij")
+    sin_theta = np.sqrt(np.maximum(0.0, 1 - mu_grid ** 2))
+    wo = np.stack([sin_theta * np.cos(phi_grid), sin_theta * np.sin(phi_grid), mu_grid], axis=-1).reshape(-1, 3)
+    weight = np.repeat(w_mu, n_phi) * (2 * np.pi / n_phi)
+    return wo, mu_grid.ravel(), weight
+
+
+def relative_l2(bsdf, reference, theta_i_deg, n_mu: int = QUADRATURE_MU, n_phi: int = QUADRATURE_PHI) -> dict:
+    """Cosine-weighted relative L2 difference of ``bsdf`` from ``reference`` at each incident angle.
+
+    ``e(theta_i) = sqrt( integral (f - f_ref)^2 cos(theta_o) dwo / integral f_ref^2 cos(theta_o) dwo )``
+    over the upper hemisphere of ``wo``, ``f`` the channel-averaged BSDF value
+    (``eval / cos(theta_o)``) at ``wi = (sin theta_i, 0, cos theta_i)``. It is 0
+    for identical BSDFs, and ``|c - 1|`` for ``f = c f_ref``; 1 means a
+    difference as large as the reference itself. Integrated with
+    :func:`hemisphere_quadrature` (128 x 256 nodes), not sampled, so it is
+    deterministic: for the demo's lobes (Blinn n = 30, GGX alpha = 0.2)
+    doubling both node counts changes it by less than 1e-3 relative; a much
+    sharper lobe (alpha < 0.05, n > 1000) needs more nodes.
+
+    Returns ``{theta_i_deg: e}`` (floats); ``nan`` where the reference is 0 everywhere.
+    """
+    wo, mu, weight = hemisphere_quadrature(n_mu, n_phi)
+    out = {}
+    for theta in theta_i_deg:
+        wi = _incident(theta)
+        f = _eval(bsdf, wi, wo) / mu
+        f_ref = _eval(reference, wi, wo) / mu
+        denominator = np.sum(f_ref ** 2 * mu * weight)
+        out[float(theta)] = float(np.sqrt(np.sum((f - f_ref) ** 2 * mu * weight) / denominator)) \
+            if denominator > 0 else float("nan")
+    return out
+
+
+def albedo_curve(bsdf, theta_i_deg, n_mu: int = 64, n_phi: int = 128) -> np.ndarray:
+    """Directional albedo ``integral f cos dwo`` at each incident angle, by :func:`hemisphere_quadrature`."""
+    wo, _, weight = hemisphere_quadrature(n_mu, n_phi)
+    return np.array([np.sum(_eval(bsdf, _incident(t), wo) * weight) for t in theta_i_deg])
+
+
+def rusinkiewicz_directions(theta_h, theta_d, phi_d=np.pi / 2, phi_h=0.0):
+    """``(wi, wo)`` for half/difference angles (Rusinkiewicz 1998): arrays broadcast together, each (..., 3).
+
+    ``h = (sin theta_h cos phi_h, sin theta_h sin phi_h, cos theta_h)``; ``wi``
+    is ``d = (sin theta_d cos phi_d, sin theta_d sin phi_d, cos theta_d)``
+    rotated from the frame of ``h`` into the shading frame (by ``theta_h``
+    about y, then ``phi_h`` about z), and ``wo`` is ``wi`` reflected about ``h``.
+    """
+    theta_h, theta_d = np.broadcast_arrays(np.asarray(theta_h, float), np.asarray(theta_d, float))
+    d = np.stack([np.sin(theta_d) * np.cos(phi_d), np.sin(theta_d) * np.sin(phi_d), np.cos(theta_d)], axis=-1)
+    ch, sh = np.cos(theta_h), np.sin(theta_h)
+    x = ch * d[..., 0] + sh * d[..., 2]
+    z = -sh * d[..., 0] + ch * d[..., 2]
+    y = d[..., 1]
+    wi = np.stack([np.cos(phi_h) * x - np.sin(phi_h) * y, np.sin(phi_h) * x + np.cos(phi_h) * y, z], axis=-1)
+    h = np.stack([sh * np.cos(phi_h), sh * np.sin(phi_h), ch], axis=-1)
+    wo = 2 * np.sum(wi * h, axis=-1, keepdims=True) * h - wi
+    return wi, wo
+
+
+def slice_image(bsdf, res: int = SLICE_RES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``f`` over ``theta_h`` x ``theta_d`` in [0, 90] degrees at ``phi_d = 90`` degrees.
+
+    Returns ``(theta_h_deg (res,), theta_d_deg (res,), f (res_d, res_h))``:
+    row ``j`` is ``theta_d[j]``, column ``i`` is ``theta_h[i]`` (cell centres);
+    NaN where ``wi`` or ``wo`` is below the surface.
+    """
+    centres = (np.arange(res) + 0.5) * (90.0 / res)
+    th, td = np.meshgrid(np.radians(centres), np.radians(centres), indexing="xy")  # rows: theta_d
+    wi, wo = rusinkiewicz_directions(th, td)
+    wi, wo = wi.reshape(-1, 3), wo.reshape(-1, 3)
+    above = (wi[:, 2] > 1e-6) & (wo[:, 2] > 1e-6)
+    f = np.full(len(wi), np.nan)
+    if above.any():
+        f[above] = _eval_pairs(bsdf, wi[above], wo[above]) / wo[above, 2]
+    return centres, centres.copy(), f.reshape(res, res)
+
+
+def _eval_pairs(bsdf, wi, wo) -> np.ndarray:
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    return bc.evaluate(bsdf, np.ascontiguousarray(wi, dtype=np.float32),
+                       np.ascontiguousarray(wo, dtype=np.float32))["eval"].mean(axis=1).astype(np.float64)
+
+
+def lobe_surface(bsdf, theta_i_deg: float, res=LOBE3D_RES):
+    """``f cos`` over the hemisphere of ``wo`` at one incident angle.
+
+    Returns ``(theta_o_deg (m,), phi_o_deg (k,), fcos (m, k))``, ``phi_o`` from
+    0 (the side of ``wi``) to 360 degrees.
+    """
+    theta_o = np.linspace(0.0, 90.0, res[0])
+    phi_o = np.linspace(0.0, 360.0, res[1])
+    t, p = np.meshgrid(np.radians(theta_o), np.radians(phi_o), indexing="ij")
+    wo = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], axis=-1).reshape(-1, 3)
+    return theta_o, phi_o, _eval(bsdf, _incident(theta_i_deg), wo).reshape(t.shape)
+
+
+#: The sphere view's light: it travels along this direction (from upper left, in front), irradiance pi
+#: so that a white Lambertian surface facing it shows radiance 1.
+SPHERE_LIGHT_DIRECTION = (-1.0, -1.0, -1.5)
+SPHERE_LIGHT_IRRADIANCE = math.pi
+SPHERE_BACKGROUND = 0.02
+
+
+def sphere_image(bsdf, res: int = SPHERE_RES) -> np.ndarray:
+    """A unit icosphere (trimesh, 4 subdivisions) rendered by the rasterizer's ``bsdf`` model, Phong frequency.
+
+    One directional light (:data:`SPHERE_LIGHT_DIRECTION`, irradiance
+    :data:`SPHERE_LIGHT_IRRADIANCE`), no ambient light, camera on +z.
+    Returns the linear RGB image (res, res, 3) float32.
+    """
+    import trimesh
+
+    from mitsuba_shade import raster
+
+    mesh = raster.mesh_from_trimesh(trimesh.creation.icosphere(subdivisions=4), "sphere", use_normals=True)
+    camera = raster.Camera.look_at([0, 0, 4.0], [0, 0, 0], [0, 1, 0], 40.0, res, res)
+    light = raster.Light("directional", SPHERE_LIGHT_DIRECTION, SPHERE_LIGHT_IRRADIANCE)
+    # A dark grey background: the unlit side of the sphere stays black and its outline visible.
+    scene = raster.RasterScene([mesh], [raster.Material(bsdf=bsdf)], [light], camera,
+                               background=np.full(3, SPHERE_BACKGROUND))
+    return np.asarray(raster.Renderer(scene).render("phong", "bsdf"), dtype=np.float32)
+
+
+def compute_views(bsdfs: dict, views=VIEWS, theta_i_deg=(0, 30, 60, 80)) -> dict:
+    """The numbers behind every view (see the module docstring), and the metrics with two or more BSDFs.
+
+    Returns a dict with one entry per view and ``"metrics"``:
+    ``polar``: ``{"theta_o_deg", "curves": {label: (n_theta_i, m)}}``;
+    ``3d``: ``{"theta_i_deg", "theta_o_deg", "phi_o_deg", "surfaces": {label: (m, k)}}``;
+    ``slice``: ``{"theta_h_deg", "theta_d_deg", "images": {label: (res_d, res_h)}}``;
+    ``albedo``: ``{"theta_i_deg", "curves": {label: (n,)}}``;
+    ``sphere``: ``{"images": {label: (res, res, 3)}}``;
+    ``metrics``: ``{"label vs reference": {theta_i: relative L2}}``.
+    """
+    unknown = [v for v in views if v not in VIEWS]
+    if unknown:
+        raise InputError(f"unknown view {', '.join(map(repr, unknown))}; choose from {', '.join(VIEWS)}")
+    if not bsdfs:
+        raise InputError("give at least one BSDF")
+    theta_i_deg = [float(t) for t in theta_i_deg]
+    for t in theta_i_deg:
+        _incident(t)
+    data = {}
+    if "polar" in views:
+        theta_o, curves = lobe_curves(bsdfs, theta_i_deg)
+        data["polar"] = {"theta_i_deg": theta_i_deg, "theta_o_deg": theta_o, "curves": curves}
+    if "3d" in views:
+        theta_3d = lobe3d_angle(theta_i_deg)
+        surfaces = {}
+        for label, bsdf in bsdfs.items():
+            theta_o, phi_o, surfaces[label] = lobe_surface(bsdf, theta_3d)
+        data["3d"] = {"theta_i_deg": theta_3d, "theta_o_deg": theta_o, "phi_o_deg": phi_o, "surfaces": surfaces}
+    if "slice" in views:
+        images = {}
+        for label, bsdf in bsdfs.items():
+            theta_h, theta_d, images[label] = slice_image(bsdf)
+        data["slice"] = {"theta_h_deg": theta_h, "theta_d_deg": theta_d, "images": images}
+    if "albedo" in views:
+        angles = np.linspace(0.0, 88.0, 23)
+        data["albedo"] = {"theta_i_deg": angles, "curves": {k: albedo_curve(b, angles) for k, b in bsdfs.items()}}
+    if "sphere" in views:
+        data["sphere"] = {"images": {label: sphere_image(bsdf) for label, bsdf in bsdfs.items()}}
+    labels = list(bsdfs)
+    data["metrics"] = {f"{label} vs {labels[0]}": relative_l2(bsdfs[label], bsdfs[labels[0]], theta_i_deg)
+                       for label in labels[1:]}
+    return data
+
+
+def lobe3d_angle(theta_i_deg) -> float:
+    """The incident angle of the 3D view: the requested one nearest 45 degrees (lobes lean visibly there)."""
+    return float(min(theta_i_deg, key=lambda t: abs(t - 45)))
+
+
+# ---------------------------------------------------------------------------
+# CSV
+
+CSV_COLUMNS = ("view", "bsdf", "theta_i_deg", "u_name", "u", "v_name", "v", "quantity", "value")
+
+
+def csv_rows(data: dict):
+    """One row per number behind the figure, in :data:`CSV_COLUMNS` (long format)."""
+    if "polar" in data:
+        d = data["polar"]
+        for label, curves in d["curves"].items():
+            for theta_i, row in zip(d["theta_i_deg"], curves):
+                for theta_o, value in zip(d["theta_o_deg"], row):
+                    yield ("polar", label, theta_i, "theta_o_deg", theta_o, "", "", "f_cos", value)
+    if "3d" in data:
+        d = data["3d"]
+        for label, surface in d["surfaces"].items():
+            for i, theta_o in enumerate(d["theta_o_deg"]):
+                for j, phi_o in enumerate(d["phi_o_deg"]):
+                    yield ("3d", label, d["theta_i_deg"], "theta_o_deg", theta_o, "phi_o_deg", phi_o, "f_cos",
+                           surface[i, j])
+    if "slice" in data:
+        d = data["slice"]
+        for label, image in d["images"].items():
+            for j, theta_d in enumerate(d["theta_d_deg"]):
+                for i, theta_h in enumerate(d["theta_h_deg"]):
+                    yield ("slice", label, "", "theta_h_deg", theta_h, "theta_d_deg", theta_d, "f", image[j, i])
+    if "albedo" in data:
+        d = data["albedo"]
+        for label, curve in d["curves"].items():
+            for theta_i, value in zip(d["theta_i_deg"], curve):
+                yield ("albedo", label, theta_i, "", "", "", "", "albedo", value)
+    if "sphere" in data:
+        for label, image in data["sphere"]["images"].items():
+            luminance = image.mean(axis=2)
+            for y in range(luminance.shape[0]):
+                for x in range(luminance.shape[1]):
+                    yield ("sphere", label, "", "x", x, "y", y, "radiance_mean_rgb", luminance[y, x])
+    for pair, values in data.get("metrics", {}).items():
+        for theta_i, value in values.items():
+            yield ("metric", pair, theta_i, "", "", "", "", "relative_l2", value)
+
+
+def write_csv(data: dict, path: Path) -> None:
+    with open(path, "w", newline="") as handle:
+        writer = csv_module.writer(handle)
+        writer.writerow(CSV_COLUMNS)
+        for row in csv_rows(data):
+            writer.writerow([f"{v:.9g}" if isinstance(v, (float, np.floating)) else v for v in row])
+
+
+def read_csv(path) -> list[dict]:
+    """The rows of a CSV written by :func:`write_csv`, numbers as floats (NaN for blank slice cells)."""
+    with open(path, newline="") as handle:
+        rows = list(csv_module.DictReader(handle))
+    for row in rows:
+        for key in ("theta_i_deg", "u", "v", "value"):
+            row[key] = float(row[key]) if row[key] != "" else None
+    return rows
+
+
+# ---------------------------------------------------------------------------
+# the figure
+
+STYLES = ("-", "--", ":", "-.")
+COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+
+
+def plot(data: dict, path, log: bool = False, title: str = "") -> None:
+    """Write the figure of :func:`compute_views`'s ``data`` (PNG/PDF/SVG by extension): one row per view."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = len(theta_i_deg)
-    fig, axes = plt.subplots(1, n, figsize=(3.4 * n, 2.6 + 0.25 * len(curves)),
-                             subplot_kw={"projection": "polar"}, squeeze=False)
-    styles = ["-", "--", ":", "-."]
-    for k, (ax, theta_i) in enumerate(zip(axes[0], theta_i_deg)):
-        peak = max(float(values[k].max()) for values in curves.values()) or 1.0
-        for j, (label, values) in enumerate(curves.items()):
-            ax.plot(np.radians(theta_o_deg), values[k], styles[j % len(styles)], lw=1.6,
-                    label=label if k == 0 else None)
-        ax.plot([np.radians(-theta_i)] * 2, [0, 1.05 * peak], color="0.5", lw=0.8)  # incident direction
-        ax.set_rlim(0, 1.05 * peak)
+    views = [v for v in VIEWS if v in data]
+    labels = _labels(data)
+    n_bsdf = len(labels)
+    compare = n_bsdf >= 2
+    heights = {"polar": 2.3 + (1.8 if compare else 0), "3d": 3.0, "slice": 3.0, "albedo": 2.8, "sphere": 2.6}
+    rows = views + (["metric"] if compare else [])
+    heights["metric"] = 2.4
+    width = 12.0
+    legend_height = 0.3 + 0.22 * n_bsdf
+    fig = plt.figure(figsize=(width, legend_height + sum(heights[r] for r in rows) + 0.4))
+    subfigs = fig.subfigures(len(rows) + 1, 1, height_ratios=[legend_height] + [heights[r] for r in rows])
+    handles = [matplotlib.lines.Line2D([], [], color=COLOURS[j % len(COLOURS)], ls=STYLES[j % len(STYLES)], lw=1.8)
+               for j in range(n_bsdf)]
+    names = [f"{'reference' if compare and j == 0 else chr(ord('A') + j - 1) if compare else ''}"
+             f"{': ' if compare else ''}{label}" for j, label in enumerate(labels)]
+    subfigs[0].legend(handles, names, loc="center", ncol=1, fontsize=8.5, frameon=False)
+    subfigs[0].suptitle(title or "BRDF lobes", fontsize=11, y=0.98)
+    for sub, row in zip(subfigs[1:], rows):
+        {"polar": _plot_polar, "3d": _plot_3d, "slice": _plot_slice, "albedo": _plot_albedo,
+         "sphere": _plot_sphere, "metric": _plot_metric}[row](sub, data, labels, log)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_lobes(theta_o_deg, curves, theta_i_deg, path, title: str = "", log: bool = False) -> None:
+    """The polar view alone, from :func:`lobe_curves`'s output."""
+    plot({"polar": {"theta_i_deg": list(theta_i_deg), "theta_o_deg": theta_o_deg, "curves": curves}}, path,
+         log=log, title=title)
+
+
+def _labels(data) -> list:
+    for view in VIEWS:
+        if view in data:
+            d = data[view]
+            return list((d.get("curves") or d.get("surfaces") or d.get("images")).keys())
+    return []
+
+
+def _style(j):
+    return {"color": COLOURS[j % len(COLOURS)], "ls": STYLES[j % len(STYLES)], "lw": 1.6}
+
+
+def _log_radius(values, floor):
+    """Decades above ``floor`` (0 at or below it): a log radial scale that starts at the origin."""
+    return np.log10(np.maximum(values, floor) / floor)
+
+
+def _plot_polar(sub, data, labels, log):
+    from matplotlib.ticker import MaxNLocator
+
+    d = data["polar"]
+    thetas, theta_o = d["theta_i_deg"], np.radians(d["theta_o_deg"])
+    compare = len(labels) >= 2
+    n = len(thetas)
+    gs = sub.add_gridspec(2 if compare else 1, n, height_ratios=[2.3, 1.8] if compare else [1],
+                          hspace=0.28, wspace=0.32, left=0.06, right=0.98, top=0.88, bottom=0.09)
+    peak_all = max(float(c.max()) for c in d["curves"].values()) or 1.0
+    for k, theta_i in enumerate(thetas):
+        ax = sub.add_subplot(gs[0, k], projection="polar")
+        peak = max(float(c[k].max()) for c in d["curves"].values()) or 1.0
+        floor = peak * 10.0 ** -LOG_DECADES
+        for j, label in enumerate(labels):
+            values = d["curves"][label][k]
+            ax.plot(theta_o, _log_radius(values, floor) if log else values, **_style(j))
+        top = LOG_DECADES * 1.05 if log else 1.08 * peak
+        ax.plot([np.radians(-theta_i)] * 2, [0, top], color="0.55", lw=0.8)  # the incident direction
         ax.set_theta_zero_location("N")
         ax.set_theta_direction(-1)
         ax.set_thetamin(-90)
         ax.set_thetamax(90)
-        ax.set_title(f"θi = {theta_i:g}°  (grey: ωi)", fontsize=9, pad=2)
-        ax.tick_params(labelsize=6)
-    fig.legend(loc="lower center", ncol=1, fontsize=8, frameon=False)
-    fig.suptitle(title or "f·cos θo in the plane of incidence", fontsize=10)
-    fig.subplots_adjust(left=0.03, right=0.97, top=0.85, bottom=0.08 + 0.07 * len(curves), wspace=0.15)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+        ax.set_rlim(0, top)
+        # Radial labels along the horizon on the wi side, away from the curves and the incident line.
+        ax.set_rlabel_position(-90 + 4)
+        if log:
+            ax.set_yticks(range(1, LOG_DECADES + 1))
+            ax.set_yticklabels([f"{floor * 10 ** e:.1g}" for e in range(1, LOG_DECADES + 1)])
+        else:
+            ax.yaxis.set_major_locator(MaxNLocator(3))
+            ax.yaxis.set_major_formatter(matplotlib_formatter())
+        ax.set_xticks(np.radians([-90, -45, 0, 45, 90]))
+        ax.tick_params(labelsize=6.5, pad=1)
+        ax.set_title(f"θi = {theta_i:g}°", fontsize=9, pad=-2)
+        if k == 0:
+            ax.text(0.5, -0.04, "ωi side  ←  θo  →  mirror side", transform=ax.transAxes, ha="center",
+                    va="top", fontsize=7, color="0.35")
+    sub.suptitle(f"polar: f·cos θo in the plane of incidence ({'log, ' + str(LOG_DECADES) + ' decades' if log else 'linear'}"
+                 f"; grey: ωi; each panel scaled to its own peak, overall peak {peak_all:.3g})", fontsize=9)
+    if compare:
+        reference = d["curves"][labels[0]]
+        for k, theta_i in enumerate(thetas):
+            # Each panel its own labelled scale: the grazing angles' differences would flatten the others.
+            span = max(float(np.abs(d["curves"][lb][k] - reference[k]).max()) for lb in labels[1:]) or 1.0
+            ax = sub.add_subplot(gs[1, k])
+            ax.axhline(0, color="0.6", lw=0.7)
+            for j, label in enumerate(labels[1:], start=1):
+                ax.plot(d["theta_o_deg"], d["curves"][label][k] - reference[k], **_style(j))
+            ax.set_xlim(-90, 90)
+            ax.set_ylim(-1.1 * span, 1.1 * span)
+            ax.set_xticks([-90, -45, 0, 45, 90])
+            ax.yaxis.set_major_locator(MaxNLocator(4))
+            ax.tick_params(labelsize=6.5)
+            ax.set_xlabel("θo (°)", fontsize=7, labelpad=1)
+            if k == 0:
+                ax.set_ylabel("f·cos − reference", fontsize=7)
+            ax.grid(alpha=0.3)
+
+
+def matplotlib_formatter():
+    from matplotlib.ticker import FuncFormatter
+
+    return FuncFormatter(lambda v, _: f"{v:.2g}")
+
+
+def _plot_3d(sub, data, labels, log):
+    d = data["3d"]
+    t, p = np.meshgrid(np.radians(d["theta_o_deg"]), np.radians(d["phi_o_deg"]), indexing="ij")
+    peak = max(float(s.max()) for s in d["surfaces"].values()) or 1.0
+    n = len(labels)
+    from matplotlib import cm
+
+    for j, label in enumerate(labels):
+        ax = sub.add_subplot(1, n, j + 1, projection="3d")
+        r = d["surfaces"][label]
+        x, y, z = r * np.sin(t) * np.cos(p), r * np.sin(t) * np.sin(p), r * np.cos(t)
+        ax.plot_surface(x, y, z, facecolors=cm.viridis(r / peak), rstride=1, cstride=1, linewidth=0,
+                        antialiased=False, shade=False)
+        wi = np.array([np.sin(np.radians(d["theta_i_deg"])), 0, np.cos(np.radians(d["theta_i_deg"]))]) * peak
+        ax.plot([0, wi[0]], [0, 0], [0, wi[2]], color="0.3", lw=1.2)
+        ax.set_xlim(-peak, peak)
+        ax.set_ylim(-peak, peak)
+        ax.set_zlim(0, peak)
+        ax.set_box_aspect((2, 2, 1))
+        ax.view_init(elev=22, azim=-70)
+        ax.tick_params(labelsize=5.5, pad=0)
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_major_locator(matplotlib_locator(3))
+        ax.set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
+    sub.suptitle(f"3d: f·cos θo over the hemisphere at θi = {d['theta_i_deg']:g}° (dark line: ωi; "
+                 f"same axes and colour scale in every panel, peak {peak:.3g})", fontsize=9)
+
+
+def matplotlib_locator(n):
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(n)
+
+
+def _panel_name(j, labels):
+    if len(labels) < 2:
+        return labels[j]
+    return "reference" if j == 0 else chr(ord("A") + j - 1)
+
+
+def _plot_slice(sub, data, labels, log):
+    from matplotlib.colors import LogNorm, TwoSlopeNorm
+
+    d = data["slice"]
+    compare = len(labels) >= 2
+    images = d["images"]
+    finite = np.concatenate([im[np.isfinite(im) & (im > 0)] for im in images.values()] + [np.array([1.0])])
+    vmax = float(finite.max())
+    vmin = max(vmax * 10.0 ** -LOG_DECADES, float(finite.min()))
+    panels = len(labels) + (len(labels) - 1 if compare else 0)
+    extent = (0, 90, 0, 90)
+    axes = sub.subplots(1, panels, squeeze=False)[0]
+    sub.subplots_adjust(left=0.05, right=0.93, top=0.80, bottom=0.17, wspace=0.35)
+    mappable = None
+    for j, label in enumerate(labels):
+        ax = axes[j]
+        image = np.where(images[label] > 0, images[label], vmin)
+        mappable = ax.imshow(image, origin="lower", extent=extent, norm=LogNorm(vmin, vmax), cmap="magma",
+                             aspect="equal")
+        ax.set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
+    sub.colorbar(mappable, ax=list(axes[:len(labels)]), fraction=0.025, pad=0.02).set_label("f (log)", fontsize=7)
+    if compare:
+        reference = images[labels[0]]
+        ratios = []
+        for label in labels[1:]:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratios.append(np.log10(np.maximum(images[label], vmin) / np.maximum(reference, vmin)))
+        span = max(float(np.nanmax(np.abs(r))) if np.isfinite(r).any() else 0.0 for r in ratios) or 1.0
+        for j, ratio in enumerate(ratios, start=1):
+            ax = axes[len(labels) + j - 1]
+            m = ax.imshow(ratio, origin="lower", extent=extent, cmap="RdBu_r",
+                          norm=TwoSlopeNorm(0.0, -span, span), aspect="equal")
+            ax.set_title(f"log10({_panel_name(j, labels)} / reference)", fontsize=8)
+        sub.colorbar(m, ax=list(axes[len(labels):]), fraction=0.025, pad=0.02).set_label("decades", fontsize=7)
+    for k, ax in enumerate(axes):
+        ax.set_xticks([0, 30, 60, 90])
+        ax.set_yticks([0, 30, 60, 90])
+        ax.tick_params(labelsize=6.5)
+        ax.set_xlabel("θh (°)", fontsize=7, labelpad=1)
+        if k == 0:
+            ax.set_ylabel("θd (°)", fontsize=7)
+        ax.set_facecolor("0.85")
+    sub.suptitle("slice: f over half angle θh × difference angle θd at φd = 90° "
+                 "(Rusinkiewicz; grey: below the surface)", fontsize=9)
+
+
+def _plot_albedo(sub, data, labels, log):
+    d = data["albedo"]
+    compare = len(labels) >= 2
+    axes = sub.subplots(1, 2 if compare else 1, squeeze=False)[0]
+    sub.subplots_adjust(left=0.07, right=0.98, top=0.82, bottom=0.2, wspace=0.25)
+    for j, label in enumerate(labels):
+        axes[0].plot(d["theta_i_deg"], d["curves"][label], **_style(j))
+    axes[0].set_ylim(bottom=0)
+    axes[0].set_ylabel("albedo ∫ f cos dωo", fontsize=7)
+    if compare:
+        reference = d["curves"][labels[0]]
+        axes[1].axhline(0, color="0.6", lw=0.7)
+        for j, label in enumerate(labels[1:], start=1):
+            axes[1].plot(d["theta_i_deg"], d["curves"][label] - reference, **_style(j))
+        axes[1].set_ylabel("albedo − reference", fontsize=7)
+    for ax in axes:
+        ax.set_xlim(0, 90)
+        ax.set_xticks([0, 15, 30, 45, 60, 75, 90])
+        ax.set_xlabel("incident angle θi (°)", fontsize=7, labelpad=1)
+        ax.tick_params(labelsize=6.5)
+        ax.grid(alpha=0.3)
+    sub.suptitle("albedo: directional albedo against the incident angle (quadrature, 64 × 128 nodes)", fontsize=9)
+
+
+def _srgb(linear):
+    linear = np.clip(linear, 0.0, 1.0)
+    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+
+
+def _plot_sphere(sub, data, labels, log):
+    images = data["sphere"]["images"]
+    compare = len(labels) >= 2
+    panels = len(labels) + (len(labels) - 1 if compare else 0)
+    axes = sub.subplots(1, panels, squeeze=False)[0]
+    sub.subplots_adjust(left=0.02, right=0.98, top=0.80, bottom=0.04, wspace=0.08)
+    for j, label in enumerate(labels):
+        axes[j].imshow(_srgb(images[label]))
+        axes[j].set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
+    if compare:
+        reference = images[labels[0]]
+        diffs = [np.abs(images[label] - reference).mean(axis=2) for label in labels[1:]]
+        top = max(float(x.max()) for x in diffs) or 1.0
+        for j, diff in enumerate(diffs, start=1):
+            axes[len(labels) + j - 1].imshow(diff, cmap="inferno", vmin=0, vmax=top)
+            axes[len(labels) + j - 1].set_title(f"|{_panel_name(j, labels)} − reference| (max {top:.2g})",
+                                                fontsize=8)
+    for ax in axes:
+        ax.set_axis_off()
+    sub.suptitle("sphere: rasterized, bsdf model per fragment, one directional light from the upper left "
+                 "(sRGB, clipped at 1)", fontsize=9)
+
+
+def _plot_metric(sub, data, labels, log):
+    ax = sub.subplots(1, 1)
+    sub.subplots_adjust(left=0.07, right=0.98, top=0.80, bottom=0.2)
+    for j, (pair, values) in enumerate(data["metrics"].items(), start=1):
+        x, y = list(values), list(values.values())
+        ax.plot(x, y, marker="o", **_style(j))
+        for xi, yi in zip(x, y):  # labels of alternate curves above and below their points: no overlap
+            ax.annotate(f"{yi:.2g}", (xi, yi), textcoords="offset points", xytext=(0, 6 if j % 2 else -11),
+                        ha="center",
+                        fontsize=7, color=COLOURS[j % len(COLOURS)])
+    ax.set_xlim(-3, 92)
+    ax.set_ylim(bottom=0, top=max([1e-3] + [1.25 * v for vs in data["metrics"].values()
+                                                for v in vs.values() if math.isfinite(v)]))
+    ax.set_xlabel("incident angle θi (°)", fontsize=7, labelpad=1)
+    ax.set_ylabel("relative L2", fontsize=7)
+    ax.tick_params(labelsize=6.5)
+    ax.grid(alpha=0.3)
+    sub.suptitle("metric: √(∫(f − f_ref)² cos θo dωo / ∫ f_ref² cos θo dωo) over the hemisphere, per θi",
+                 fontsize=9)
+
+
+# ---------------------------------------------------------------------------
+# the whole comparison
+
+
+@dataclass
+class Comparison:
+    """One comparison written to disk.
+
+    ``metrics``: ``{"label vs reference_label": {theta_i_deg: relative L2}}``
+    (:func:`relative_l2`); ``data``: the numbers behind every view
+    (:func:`compute_views`).
+    """
+
+    name: str
+    title: str
+    figure: Path
+    csv: Path | None
+    metrics: dict
+    metrics_json: Path | None = None
+    data: dict = field(default_factory=dict, repr=False)
+
+
+def metrics_path(figure) -> Path:
+    """Where the metrics of a figure are written: ``FIGURE.metrics.json`` beside it."""
+    figure = Path(figure)
+    return figure.with_name(figure.stem + ".metrics.json")
+
+
+def check_outputs(out, csv=None, force: bool = False, with_metrics: bool = True) -> list[Path]:
+    """Refuse (before any work) existing outputs without ``force``, unwritable folders, bad extensions."""
+    from mitsuba_shade import io
+
+    paths = [io.check_output(out, force, extensions=(".png", ".pdf", ".svg"))]
+    if with_metrics:
+        paths.append(io.check_output(metrics_path(out), force, extensions=(".json",)))
+    if csv is not None:
+        paths.append(io.check_output(csv, force, extensions=(".csv",)))
+    if len({p.resolve() for p in paths}) != len(paths):
+        raise InputError(f"the outputs {', '.join(map(str, paths))} must be different files")
+    return paths
+
+
+def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), log=False,
+            csv: Path | None = None, title: str = "", force: bool = False, name: str | None = None,
+            echo=None) -> Comparison:
+    """Compute every view of ``bsdfs`` ({label: loaded BSDF}; the first is the reference), write the figure
+    ``out``, with two or more BSDFs the metrics beside it (:func:`metrics_path`), and ``csv`` if given.
+
+    ``echo``: a ``print``-like callable for the metric lines (None: silent).
+    """
+    from mitsuba_shade import io
+
+    out = Path(out)
+    csv = Path(csv) if csv is not None else None
+    with_metrics = len(bsdfs) >= 2
+    check_outputs(out, csv, force, with_metrics)
+    data = compute_views(bsdfs, views, theta_i_deg)
+    with io.atomic_output(out, force) as tmp:
+        plot(data, tmp, log=log, title=title)
+    json_path = None
+    if with_metrics:
+        json_path = metrics_path(out)
+        with io.atomic_output(json_path, force) as tmp:
+            tmp.write_text(json.dumps({"definition": "relative L2 = sqrt(int (f - f_ref)^2 cos dw / "
+                                                     "int f_ref^2 cos dw) over the hemisphere of wo, per theta_i "
+                                                     "(degrees)",
+                                       "reference": next(iter(bsdfs)), "metrics": data["metrics"]}, indent=2))
+    if csv is not None:
+        with io.atomic_output(csv, force) as tmp:
+            write_csv(data, tmp)
+    if echo is not None:
+        for pair, values in data["metrics"].items():
+            echo(f"relative L2, {pair}: " + ", ".join(f"θi={t:g}°: {v:.4g}" for t, v in values.items()))
+    return Comparison(name or out.stem, title, out, csv, data["metrics"], json_path, data)
+
+
+# ---------------------------------------------------------------------------
+# the demo's comparisons, materials read from the scenes
+
+#: Each demo comparison: (name, title, scene file, [(label, selector)], reference first). A selector picks
+#: a shape's BSDF in the scene: the plugin/class name (as :func:`describe` spells it) and attribute values;
+#: among several matches the leftmost shape (smallest bounding-box centre x) is taken.
+DEMO_COMPARISONS = (
+    ("phong_vs_roughplastic", "phong (Blinn and mirror lobes) against roughplastic at the equivalent roughness",
+     "phong_vs_roughplastic.xml",
+     [("roughplastic", ("roughplastic", {})),
+      ("phong, Blinn lobe", ("phong", {"m_lobe": "blinn"})),
+      ("phong, mirror lobe", ("phong", {"m_lobe": "blinn"}, "mirror"))]),
+    ("cooktorrance_vs_roughconductor", "cooktorrance (Smith, V-cavity) against roughconductor",
+     "cooktorrance_vs_roughconductor.xml",
+     [("roughconductor", ("roughconductor", {})),
+      ("cooktorrance, Smith", ("cooktorrance", {"m_shadowing": "smith"})),
+      ("cooktorrance, V-cavity", ("cooktorrance", {"m_shadowing": "vcavity"}))]),
+    ("toon_vs_diffuse", "toon bands against diffuse", "toon_bands.xml",
+     [("diffuse", ("smoothdiffuse", {})),
+      ("toon, 4 hard bands", ("toon", {"m_bands": 4})),
+      ("toon, 3 smooth bands", ("toon", {"m_bands": 3}))]),
+)
+
+
+def _scene_bsdfs(scene):
+    """``[(centre_x, type_name, bsdf)]`` of the scene's shapes, type names as :func:`describe` spells them."""
+    out = []
+    for shape in scene.shapes():
+        extent = np.asarray(shape.bbox().extents(), dtype=np.float64)
+        if extent.min() <= 1e-6:  # a flat shape: the stage's floor, not one of the material samples
+            continue
+        bsdf = shape.bsdf()
+        name = type(bsdf).__name__
+        name = (bsdf.class_name() if name == "BSDF" else name).removesuffix("BSDF").lower()
+        out.append((float(shape.bbox().center().x), name, bsdf))
+    return sorted(out, key=lambda item: item[0])
+
+
+def find_bsdf(scene, kind: str, attributes: dict, scene_path=""):
+    """The BSDF of the leftmost shape whose BSDF is ``kind`` with these plugin attributes.
+
+    The scenes' shapes carry no ids, so the BSDF is recognised by its type and
+    its parameters; the leftmost (smallest bounding-box centre x) among equal
+    matches. Flat shapes (the floor the samples stand on) are not considered.
+    """
+    for _, name, bsdf in _scene_bsdfs(scene):
+        if name == kind and all(getattr(bsdf, a, None) == v for a, v in attributes.items()):
+            return bsdf
+    wanted = kind + "".join(f", {a[2:]}={v}" for a, v in attributes.items())
+    raise InputError(f"scene '{scene_path}' has no shape with a {wanted} BSDF; "
+                     "add one or choose another scene folder")
+
+
+def _with_lobe(bsdf, lobe: str):
+    """A phong BSDF with every parameter of ``bsdf`` (read from the scene), only its lobe changed."""
+    import mitsuba as mi
+
+    params = mi.traverse(bsdf)
+    spec = {"type": "phong", "lobe": lobe}
+    for key in ("diffuse_reflectance", "specular_reflectance", "exponent"):
+        value = np.asarray(params[f"{key}.value"], dtype=np.float64).ravel()
+        spec[key] = {"type": "rgb", "value": value.tolist()} if value.size == 3 else float(value[0])
+    return mi.load_dict(spec)
+
+
+def demo_comparison_materials(scenes_dir) -> list:
+    """``[(name, title, {label: bsdf})]`` of :data:`DEMO_COMPARISONS`, each BSDF loaded from its scene file.
+
+    The mirror-lobe phong is the scene's Blinn phong with only its lobe
+    switched (same reflectances and exponent), as the scene shows one lobe.
+    Labels end with the parameters the scene gave (:func:`describe`).
+    """
+    from mitsuba_shade import io
+
+    scenes_dir = Path(scenes_dir)
+    out = []
+    for name, title, scene_file, selectors in DEMO_COMPARISONS:
+        path = io.check_scene_path(scenes_dir / scene_file)
+        scene = io.load_scene(path)
+        bsdfs = {}
+        for label, selector in selectors:
+            bsdf = find_bsdf(scene, selector[0], selector[1], path)
+            if len(selector) > 2:
+                bsdf = _with_lobe(bsdf, selector[2])
+            bsdfs[f"{label}: {describe(bsdf)}"] = bsdf
+        out.append((name, f"{title} ({scene_file})", bsdfs))
+    return out
+
+
+#: The demo's views and incident angles.
+DEMO_VIEWS = ("polar", "slice", "albedo", "sphere")
+DEMO_THETAS = (0, 30, 60, 80)
+
+
+def demo_comparisons(scenes_dir: Path, out_dir: Path, force: bool = False, echo=None) -> list[Comparison]:
+    """The ready-made comparisons (:data:`DEMO_COMPARISONS`) from the scene files in ``scenes_dir``.
+
+    Writes ``out_dir/lobes_NAME.png``, ``.metrics.json`` beside it and
+    ``lobes_NAME.csv``; every output is checked before anything is computed.
+    """
+    out_dir = Path(out_dir)
+    targets = [(out_dir / f"lobes_{name}.png", out_dir / f"lobes_{name}.csv") for name, *_ in DEMO_COMPARISONS]
+    for figure, csv in targets:
+        check_outputs(figure, csv, force)
+    materials = demo_comparison_materials(scenes_dir)
+    results = []
+    for (name, title, bsdfs), (figure, csv) in zip(materials, targets):
+        results.append(compare(bsdfs, figure, DEMO_VIEWS, DEMO_THETAS, csv=csv, title=title, force=force,
+                               name=name, echo=echo))
+    return results
