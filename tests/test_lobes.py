@@ -1,25 +1,32 @@
-"""BRDF lobe plots (`mitsuba-shade lobes`)."""
+"""BRDF lobe comparisons (`mitsuba-shade lobes`, `compare.lobes`): views, metric, CSV, demo, bad input."""
 
+import json
+import shutil
+from pathlib import Path
+
+import matplotlib.image
 import mitsuba as mi
 import numpy as np
 import pytest
 
 from mitsuba_shade import io
 from mitsuba_shade.cli import main
+from mitsuba_shade.compare import bsdf_checks as bc
 from mitsuba_shade.compare import lobes
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_parse_bsdf_spec():
     assert lobes.parse_bsdf_spec("phong:exponent=30,lobe=mirror,sample_visible=false,bands=4") == {
         "type": "phong", "exponent": 30.0, "lobe": "mirror", "sample_visible": False, "bands": 4}
     assert lobes.parse_bsdf_spec("diffuse") == {"type": "diffuse"}
-    for bad in ["", ":alpha=1", "phong:exponent"]:
+    for bad in ["", ":alpha=1", "phong:exponent", "phong:exponent="]:
         with pytest.raises(io.InputError):
             lobes.parse_bsdf_spec(bad)
 
 
 def test_curves_follow_the_formulas():
-    mi.set_variant("llvm_ad_rgb")
     bsdfs = {"lambert": mi.load_dict({"type": "phong", "specular_reflectance": 0.0, "diffuse_reflectance": 0.5}),
              "mirror": mi.load_dict({"type": "phong", "lobe": "mirror", "exponent": 10.0,
                                      "diffuse_reflectance": 0.0, "specular_reflectance": 1.0})}
@@ -35,23 +42,288 @@ def test_curves_follow_the_formulas():
     assert np.allclose(curves["mirror"][0], curves["mirror"][0][::-1], atol=1e-5)  # symmetric at normal incidence
 
 
-def test_cli_writes_a_figure_and_refuses_to_overwrite(tmp_path, capsys):
+# --- the metric ---------------------------------------------------------------
+
+def test_quadrature_integrates_the_hemisphere_exactly():
+    """Catches wrong Gauss-Legendre mapping to [0, 1] or phi weights: sum w = 2 pi, sum w mu = pi, sum w mu^2 = 2pi/3."""
+    wo, mu, weight = lobes.hemisphere_quadrature()
+    assert np.allclose(np.linalg.norm(wo, axis=1), 1) and (wo[:, 2] > 0).all()
+    assert weight.sum() == pytest.approx(2 * np.pi, rel=1e-12)
+    assert np.sum(weight * mu) == pytest.approx(np.pi, rel=1e-12)
+    assert np.sum(weight * mu ** 2) == pytest.approx(2 * np.pi / 3, rel=1e-12)
+    assert np.sum(weight * wo[:, 0] ** 2) == pytest.approx(2 * np.pi / 3, rel=1e-12)
+
+
+def test_relative_l2_has_the_hand_computed_values():
+    """f = c f_ref gives |c - 1| exactly; the same BSDF in two guises gives 0.
+
+    Catches a metric normalised by the wrong BSDF (0.5 instead of 1 for the
+    first pair), a missing square root (3 instead of 2 for the third), or a
+    cos weight applied twice (it cancels only for a constant ratio, so the
+    phong/diffuse pair would still be 0: the V-cavity control checks shape).
+    """
+    angles = (0, 45, 80)
+    half, quarter = (mi.load_dict({"type": "diffuse", "reflectance": r}) for r in (0.5, 0.25))
+    assert all(v == pytest.approx(1.0, abs=1e-6) for v in lobes.relative_l2(half, quarter, angles).values())
+    assert all(v == pytest.approx(0.5, abs=1e-6) for v in lobes.relative_l2(quarter, half, angles).values())
+    tripled = mi.load_dict({"type": "diffuse", "reflectance": 0.75})
+    assert all(v == pytest.approx(2.0, abs=1e-6) for v in lobes.relative_l2(tripled, quarter, angles).values())
+    phong = mi.load_dict({"type": "phong", "specular_reflectance": 0.0, "diffuse_reflectance": 0.5})
+    assert max(lobes.relative_l2(phong, half, angles).values()) < 1e-6
+
+
+def test_relative_l2_of_cooktorrance_and_roughconductor():
+    """Identical models give ~0 (float noise); V-cavity shadowing differs, most at grazing incidence."""
+    params = {"distribution": "ggx", "alpha": 0.2, "material": "Cu"}
+    reference = mi.load_dict({"type": "roughconductor", **params})
+    smith = mi.load_dict({"type": "cooktorrance", **params})
+    vcavity = mi.load_dict({"type": "cooktorrance", "shadowing": "vcavity", **params})
+    angles = (0, 30, 60, 80)
+    assert max(lobes.relative_l2(smith, reference, angles).values()) < 1e-5
+    difference = lobes.relative_l2(vcavity, reference, angles)
+    assert difference[0] > 1e-3 and difference[80] > 10 * difference[0]  # negative control: a real difference
+
+
+# --- the slice ----------------------------------------------------------------
+
+def test_rusinkiewicz_directions_have_their_angles():
+    """Catches a rotation by -theta_h or a swapped theta_h/theta_d: h = (wi + wo)/|.| has polar angle theta_h
+    and angle theta_d to wi; at phi_d = 90 degrees wi - wo is perpendicular to the plane of n and h."""
+    th, td = np.meshgrid(np.radians([5, 30, 60]), np.radians([10, 45, 80]))
+    wi, wo = lobes.rusinkiewicz_directions(th, td)
+    h = wi + wo
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    assert np.allclose(np.arccos(h[..., 2]), th)
+    assert np.allclose(np.arccos(np.sum(wi * h, axis=-1)), td)
+    assert np.allclose((wi - wo)[..., [0, 2]], 0, atol=1e-12)
+    assert np.allclose(np.linalg.norm(wo, axis=-1), 1)
+
+
+def test_slice_of_a_blinn_lobe_is_constant_along_theta_d():
+    """The Blinn lobe depends on n.h only: each column (fixed theta_h) of the slice is one value,
+    rho_s N (cos theta_h)^n. Catches transposed image axes (rows would then be constant) and a slice of
+    f cos instead of f. Control: roughplastic's Fresnel term varies along theta_d."""
+    n = 30.0
+    blinn = mi.load_dict({"type": "phong", "exponent": n, "diffuse_reflectance": 0.0, "specular_reflectance": 0.5})
+    theta_h, theta_d, image = lobes.slice_image(blinn, res=30)
+    columns = [np.isfinite(image[:, i]) for i in range(len(theta_h))]
+    norm = (n + 2) * (n + 4) / (8 * np.pi * (2 ** (-n / 2) + n))
+    for i, defined in enumerate(columns):
+        values = image[defined, i]
+        assert len(values) >= 2
+        assert np.allclose(values, 0.5 * norm * np.cos(np.radians(theta_h[i])) ** n, rtol=2e-4, atol=1e-7)
+    # At phi_d = 90 degrees cos theta_i = cos theta_o = cos theta_h cos theta_d > 0: every cell is defined.
+    assert np.isfinite(image).all()
+    plastic = lobes.slice_image(mi.load_dict({"type": "roughplastic", "alpha": 0.25, "diffuse_reflectance": 0.0}),
+                                res=30)[2]
+    assert np.nanmax(plastic[:, 0]) > 2 * np.nanmin(plastic[:, 0])
+
+
+# --- albedo and sphere ---------------------------------------------------------
+
+def test_albedo_view_agrees_with_sampled_albedo():
+    """The quadrature albedo against bsdf_checks.directional_albedo (BSDF sampling, another method).
+    Catches wrong quadrature weights or a missing cos in the albedo curve."""
+    bsdf = mi.load_dict({"type": "roughplastic", "alpha": 0.25, "diffuse_reflectance": 0.3})
+    angles = [0.0, 45.0, 75.0]
+    curve = lobes.albedo_curve(bsdf, angles)
+    for theta, value in zip(angles, curve):
+        sampled, error = bc.directional_albedo(bsdf, np.radians(theta), n=200_000)
+        assert value == pytest.approx(sampled.mean(), abs=5 * error.mean() + 2e-3)
+
+
+def test_sphere_view_shows_the_lambert_radiance():
+    """Irradiance pi: a diffuse sphere's brightest point, the normal facing the light, shows radiance rho.
+    Catches a wrong light direction (the peak would fall on the hidden side) or irradiance scale."""
+    image = lobes.sphere_image(mi.load_dict({"type": "diffuse", "reflectance": 0.5}), res=64)
+    assert image.shape == (64, 64, 3) and np.isfinite(image).all()
+    assert image.max() == pytest.approx(0.5, rel=0.03)
+    assert np.isclose(image[0, 0], lobes.SPHERE_BACKGROUND).all()  # the corner: background
+    brightest = np.unravel_index(np.argmax(image.mean(axis=2)), image.shape[:2])
+    assert brightest[0] < 32 < brightest[1]  # lit from the upper right
+
+
+# --- figures and CSV -------------------------------------------------------------
+
+def _coloured_fraction(path):
+    """Fraction of pixels with colour (channel spread > 0.15): curves, surfaces, colour maps; not text, axes, grids."""
+    image = matplotlib.image.imread(path)[..., :3]
+    return float(np.mean(np.ptp(image, axis=-1) > 0.15))
+
+
+PAIR = {"phong:exponent=30": {"type": "phong", "exponent": 30.0},
+        "roughplastic:alpha=0.25": {"type": "roughplastic", "alpha": 0.25}}
+
+
+@pytest.mark.parametrize("view", lobes.VIEWS)
+def test_every_view_draws_a_figure(view, tmp_path):
+    """Each view alone: a PNG with drawn content (curves, surfaces, images), finite numbers behind it.
+    Catches a view whose panel stays empty (axes and titles only: the negative control below, a polar
+    view whose only curve is zero, has 0.0002 of its pixels coloured; the views measured 0.004 to 0.01)."""
+    bsdfs = {label: mi.load_dict(spec) for label, spec in PAIR.items()}
+    result = lobes.compare(bsdfs, tmp_path / f"{view}.png", views=[view], theta_i_deg=(0, 60))
+    assert result.figure.read_bytes()[:4] == b"\x89PNG"
+    arrays = [np.asarray(v) for d in result.data[view].values() if isinstance(d, dict) for v in d.values()]
+    assert arrays and all(np.isfinite(a[~np.isnan(a)]).all() and np.nanmax(a) > 0 for a in arrays)
+    assert _coloured_fraction(result.figure) > 0.002, view
+    metrics = json.loads(result.metrics_json.read_text())
+    assert set(metrics["metrics"]) == {"roughplastic:alpha=0.25 vs phong:exponent=30"}
+
+
+def test_a_figure_with_nothing_drawn_has_no_colour(tmp_path):
+    """The negative control of the non-blank check above: axes, ticks, titles and a legend, a zero curve."""
+    path = tmp_path / "zero.png"
+    lobes.plot({"polar": {"theta_i_deg": [0.0], "theta_o_deg": np.linspace(-90, 90, 5),
+                          "curves": {"zero": np.zeros((1, 5))}}}, path)
+    assert _coloured_fraction(path) < 0.001
+
+
+def test_csv_holds_the_plotted_numbers(tmp_path):
+    """Every view's arrays (the ones the figure is drawn from) and the metrics come back from the CSV.
+    Catches a transposed slice (theta_h/theta_d swapped), shifted angles or a missing view."""
+    bsdfs = {label: mi.load_dict(spec) for label, spec in PAIR.items()}
+    result = lobes.compare(bsdfs, tmp_path / "l.png", views=lobes.VIEWS, theta_i_deg=(20, 60),
+                           csv=tmp_path / "l.csv")
+    rows = lobes.read_csv(result.csv)
+    by_view = {}
+    for row in rows:
+        by_view.setdefault(row["view"], []).append(row)
+    assert set(by_view) == set(lobes.VIEWS) | {"metric"}
+    data, ref = result.data, "phong:exponent=30"
+    polar = [r for r in by_view["polar"] if r["bsdf"] == ref and r["theta_i_deg"] == 60]
+    assert np.allclose([r["u"] for r in polar], data["polar"]["theta_o_deg"])
+    assert np.allclose([r["value"] for r in polar], data["polar"]["curves"][ref][1], rtol=1e-7, atol=1e-12)
+    image = data["slice"]["images"][ref]
+    cells = {(r["u"], r["v"]): r["value"] for r in by_view["slice"] if r["bsdf"] == ref}
+    j, i = 3, 17  # row theta_d[3], column theta_h[17]
+    key = (round(data["slice"]["theta_h_deg"][i], 6), round(data["slice"]["theta_d_deg"][j], 6))
+    assert cells[next(k for k in cells if np.allclose(k, key))] == pytest.approx(image[j, i], rel=1e-7)
+    surface = data["3d"]["surfaces"][ref]
+    assert np.allclose([r["value"] for r in by_view["3d"] if r["bsdf"] == ref], surface.ravel(), rtol=1e-7,
+                       atol=1e-12)
+    albedo = [r["value"] for r in by_view["albedo"] if r["bsdf"] == ref]
+    assert np.allclose(albedo, data["albedo"]["curves"][ref], rtol=1e-7)
+    sphere = [r["value"] for r in by_view["sphere"] if r["bsdf"] == ref]
+    assert np.allclose(sphere, data["sphere"]["images"][ref].mean(axis=2).ravel(), rtol=1e-6, atol=1e-9)
+    metric = {r["theta_i_deg"]: r["value"] for r in by_view["metric"]}
+    assert metric == pytest.approx(next(iter(result.metrics.values())), rel=1e-7)
+
+
+# --- spec files and the command line ------------------------------------------------
+
+def test_xml_and_json_spec_files_load_the_same_bsdf(tmp_path, capsys):
+    """An XML snippet, a JSON dict and a TYPE:name=value spec of one BSDF: metric 0 between them, and the
+    labels name the parameters. Catches a file whose parameters are dropped (it would load phong's defaults)."""
+    xml = tmp_path / "phong.xml"
+    xml.write_text('<bsdf type="phong"><float name="exponent" value="80"/>'
+                   '<float name="specular_reflectance" value="0.3"/></bsdf>')
+    spec = tmp_path / "phong.json"
+    spec.write_text(json.dumps({"type": "phong", "exponent": 80, "specular_reflectance": 0.3}))
+    sources = [lobes.read_bsdf_argument(str(p)) for p in (xml, spec)]
+    assert "exponent=80" in sources[0].label and "exponent=80" in sources[1].label
+    out = tmp_path / "l.png"
+    assert main(["lobes", "phong:exponent=80,specular_reflectance=0.3", str(xml), str(spec), "phong",
+                 "-o", str(out), "--view", "polar", "--theta", "0,60"]) == 0
+    metrics = json.loads(lobes.metrics_path(out).read_text())["metrics"]
+    values = list(metrics.values())
+    assert max(values[0].values()) < 1e-6 and max(values[1].values()) < 1e-6
+    assert min(values[2].values()) > 0.1  # control: phong's default exponent 30 is another lobe
+    printed = capsys.readouterr().out
+    assert "relative L2" in printed and str(out) in printed
+
+
+def _bad_input_cases(tmp):
+    (tmp / "corrupt.xml").write_text('<bsdf type="phong"><float name="exponent" value="30"></bsdf>')
+    (tmp / "corrupt.json").write_text('{"type": "phong", "exponent": }')
+    (tmp / "list.json").write_text('[1, 2]')
+    (tmp / "scene.xml").write_text('<scene version="3.0.0"/>')
+    (tmp / "exists.png").write_bytes(b"keep")
+    (tmp / "exists.csv").write_text("keep")
+    out = ["-o", str(tmp / "new.png")]
+    return [
+        (["lobes", "nosuchbsdf"] + out, "could not load BSDF 'nosuchbsdf'"),
+        (["lobes", "phong:exponent"] + out, "'exponent' is not name=value"),
+        (["lobes", "phong:exponent=-1"] + out, "exponent"),
+        (["lobes", "phong:nosuchparameter=1"] + out, "nosuchparameter"),
+        (["lobes", "phong", "--view", "polar,radar"] + out, "unknown view 'radar'; choose from polar, 3d"),
+        (["lobes", str(tmp / "missing.json")] + out, "does not exist"),
+        (["lobes", str(tmp / "corrupt.xml")] + out, "is not valid XML"),
+        (["lobes", str(tmp / "corrupt.json")] + out, "is not valid JSON"),
+        (["lobes", str(tmp / "list.json")] + out, "must hold a JSON object"),
+        (["lobes", str(tmp / "scene.xml")] + out, "expected <bsdf"),
+        (["lobes", "phong", "--theta", "0,95"] + out, "[0, 90)"),
+        (["lobes", "phong", "--theta", "a"] + out, "comma-separated"),
+        (["lobes", "phong", "-o", str(tmp / "exists.png")], "exists; pass --force"),
+        (["lobes", "phong", "--csv", str(tmp / "exists.csv")] + out, "exists; pass --force"),
+        (["lobes", "phong", "--csv", str(tmp / "x.txt")] + out, "must end in one of .csv"),
+        (["lobes", "phong", "-o", "/sys/lobes.png"], "cannot write in '/sys'"),
+    ]
+
+
+def test_cli_bad_input(tmp_path, capsys):
+    """One line `mitsuba-shade: error: ...`, exit 2, no new output, existing files untouched."""
+    for args, message in _bad_input_cases(tmp_path):
+        assert main(args) == 2, args
+        err = capsys.readouterr().err
+        assert err.startswith("mitsuba-shade: error: ") and err.count("\n") == 1, err
+        assert message in err, (args, err)
+        assert not (tmp_path / "new.png").exists() and not lobes.metrics_path(tmp_path / "new.png").exists()
+        assert (tmp_path / "exists.png").read_bytes() == b"keep" and (tmp_path / "exists.csv").read_text() == "keep"
+
+
+def test_cli_refuses_to_overwrite_and_force_replaces(tmp_path, capsys):
     out = tmp_path / "lobes.png"
-    args = ["lobes", "phong:exponent=30", "roughplastic:alpha=0.25", "-o", str(out), "--theta", "0,45"]
+    args = ["lobes", "phong:exponent=30", "-o", str(out), "--theta", "45", "--view", "polar", "--log"]
     assert main(args) == 0
-    assert out.stat().st_size > 10_000 and out.read_bytes()[:4] == b"\x89PNG"
     before = out.read_bytes()
     assert main(args) == 2
     assert "exists" in capsys.readouterr().err and out.read_bytes() == before
+    assert main(args + ["--force"]) == 0
 
 
-@pytest.mark.parametrize("args, message", [
-    (["lobes", "phong:exponent=-1"], "exponent"),
-    (["lobes", "nosuchbsdf"], "could not load BSDF"),
-    (["lobes", "phong", "--theta", "0,95"], "[0, 90)"),
-    (["lobes", "phong", "--theta", "a"], "comma-separated"),
-])
-def test_cli_bad_input(args, message, tmp_path, capsys):
-    assert main(args + ["-o", str(tmp_path / "x.png")]) == 2
-    assert message in capsys.readouterr().err
-    assert not (tmp_path / "x.png").exists()
+# --- the demo's comparisons ---------------------------------------------------------
+
+def _scene_copy(tmp_path):
+    folder = tmp_path / "scenes"
+    shutil.copytree(ROOT / "scenes", folder)
+    return folder
+
+
+def test_demo_materials_come_from_the_scene_files(tmp_path):
+    """Change the roughconductor's alpha in a copy of its scene: cooktorrance vs roughconductor, identical
+    before, now differs; the labels show the scene's values. Catches materials written as constants."""
+    folder = _scene_copy(tmp_path)
+    materials = {name: bsdfs for name, _, bsdfs in lobes.demo_comparison_materials(folder)}
+    assert set(materials) == {"phong_vs_roughplastic", "cooktorrance_vs_roughconductor", "toon_vs_diffuse"}
+    ct = materials["cooktorrance_vs_roughconductor"]
+    labels = list(ct)
+    assert "alpha=0.2" in labels[0] and "shadowing=vcavity" in labels[2]
+    assert max(lobes.relative_l2(ct[labels[1]], ct[labels[0]], (0, 60)).values()) < 1e-5
+    phong = list(materials["phong_vs_roughplastic"])
+    assert "lobe=blinn" in phong[1] and "lobe=mirror" in phong[2] and "exponent=30" in phong[2]
+    toon = list(materials["toon_vs_diffuse"])
+    assert "smoothdiffuse(reflectance=(0.2, 0.45, 0.8))" in toon[0]  # the sphere's, not the floor's
+
+    path = folder / "cooktorrance_vs_roughconductor.xml"
+    text = path.read_text()
+    start = text.index('<bsdf type="roughconductor">')
+    changed = text[:start] + text[start:].replace('value="0.2"', 'value="0.3"', 1)
+    path.write_text(changed)
+    ct = dict(lobes.demo_comparison_materials(folder)[1][2])
+    labels = list(ct)
+    assert "alpha=0.3" in labels[0]
+    assert min(lobes.relative_l2(ct[labels[1]], ct[labels[0]], (0, 60)).values()) > 0.05
+
+
+def test_demo_names_a_missing_material(tmp_path):
+    folder = _scene_copy(tmp_path)
+    path = folder / "cooktorrance_vs_roughconductor.xml"
+    path.write_text(path.read_text().replace('<string name="shadowing" value="vcavity"/>', ""))
+    with pytest.raises(io.InputError, match="no shape with a cooktorrance, shadowing=vcavity BSDF"):
+        lobes.demo_comparison_materials(folder)
+    with pytest.raises(io.InputError, match="exists; pass --force"):
+        out = tmp_path / "out"
+        out.mkdir()
+        (out / "lobes_toon_vs_diffuse.csv").write_text("keep")
+        lobes.demo_comparisons(ROOT / "scenes", out)
+    assert not (out / "lobes_phong_vs_roughplastic.png").exists()  # refused before writing anything

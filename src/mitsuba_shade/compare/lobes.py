@@ -20,7 +20,8 @@ built-in BSDFs and the plugins alike. The views (:data:`VIEWS`):
     ``f`` (no cosine) as an image over ``theta_h`` in [0, 90] degrees
     (horizontal) and ``theta_d`` in [0, 90] degrees (vertical) at
     ``phi_d = 90`` degrees, on one logarithmic colour scale shared by the
-    panels; pairs where ``wi`` or ``wo`` lies below the surface are blank.
+    panels (at ``phi_d = 90`` degrees both directions are above the surface
+    for every cell: ``cos theta_i = cos theta_o = cos theta_h cos theta_d``).
     With two or more BSDFs: ``log10(f / f_reference)`` on a diverging scale.
 ``albedo``
     the directional albedo ``integral f cos dwo`` against the incident angle,
@@ -278,9 +279,13 @@ def relative_l2(bsdf, reference, theta_i_deg, n_mu: int = QUADRATURE_MU, n_phi: 
     for identical BSDFs, and ``|c - 1|`` for ``f = c f_ref``; 1 means a
     difference as large as the reference itself. Integrated with
     :func:`hemisphere_quadrature` (128 x 256 nodes), not sampled, so it is
-    deterministic: for the demo's lobes (Blinn n = 30, GGX alpha = 0.2)
-    doubling both node counts changes it by less than 1e-3 relative; a much
-    sharper lobe (alpha < 0.05, n > 1000) needs more nodes.
+    deterministic. Accuracy, measured by doubling both node counts: for the
+    demo's smooth lobes (Blinn and mirror phong n = 30, roughplastic alpha =
+    0.25, GGX alpha = 0.2 with Smith or V-cavity shadowing) it changes by less
+    than 1e-3 relative; for toon's hard band edges (a discontinuous
+    integrand) by up to 5% at theta_i = 80 degrees, 0.7% below; a much sharper
+    lobe (alpha < 0.05, n > 1000) needs more nodes. Values below ~1e-6 are
+    float32 noise of ``eval`` (identical BSDFs give ~2e-7).
 
     Returns ``{theta_i_deg: e}`` (floats); ``nan`` where the reference is 0 everywhere.
     """
@@ -327,7 +332,7 @@ def slice_image(bsdf, res: int = SLICE_RES) -> tuple[np.ndarray, np.ndarray, np.
 
     Returns ``(theta_h_deg (res,), theta_d_deg (res,), f (res_d, res_h))``:
     row ``j`` is ``theta_d[j]``, column ``i`` is ``theta_h[i]`` (cell centres);
-    NaN where ``wi`` or ``wo`` is below the surface.
+    NaN where ``wi`` or ``wo`` is below the surface (no cell at ``phi_d = 90`` degrees).
     """
     centres = (np.arange(res) + 0.5) * (90.0 / res)
     th, td = np.meshgrid(np.radians(centres), np.radians(centres), indexing="xy")  # rows: theta_d
@@ -360,7 +365,7 @@ def lobe_surface(bsdf, theta_i_deg: float, res=LOBE3D_RES):
     return theta_o, phi_o, _eval(bsdf, _incident(theta_i_deg), wo).reshape(t.shape)
 
 
-#: The sphere view's light: it travels along this direction (from upper left, in front), irradiance pi
+#: The sphere view's light: it travels along this direction (it comes from the upper right, in front), irradiance pi
 #: so that a white Lambertian surface facing it shows radiance 1.
 SPHERE_LIGHT_DIRECTION = (-1.0, -1.0, -1.5)
 SPHERE_LIGHT_IRRADIANCE = math.pi
@@ -708,7 +713,7 @@ def _plot_slice(sub, data, labels, log):
             ax.set_ylabel("θd (°)", fontsize=7)
         ax.set_facecolor("0.85")
     sub.suptitle("slice: f over half angle θh × difference angle θd at φd = 90° "
-                 "(Rusinkiewicz; grey: below the surface)", fontsize=9)
+                 "(Rusinkiewicz coordinates; shared log scale)", fontsize=9)
 
 
 def _plot_albedo(sub, data, labels, log):
@@ -759,7 +764,7 @@ def _plot_sphere(sub, data, labels, log):
                                                 fontsize=8)
     for ax in axes:
         ax.set_axis_off()
-    sub.suptitle("sphere: rasterized, bsdf model per fragment, one directional light from the upper left "
+    sub.suptitle("sphere: rasterized, bsdf model per fragment, one directional light from the upper right "
                  "(sRGB, clipped at 1)", fontsize=9)
 
 
