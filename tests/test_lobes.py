@@ -188,22 +188,26 @@ def test_csv_holds_the_plotted_numbers(tmp_path):
     by_view = {}
     for row in rows:
         by_view.setdefault(row["view"], []).append(row)
-    assert set(by_view) == set(lobes.VIEWS) | {"metric"}
+    assert set(by_view) == set(lobes.VIEWS) | {"metric", "legend"}
+    assert {r["bsdf"]: r["value"] for r in by_view["legend"]} == {"reference": "phong:exponent=30",
+                                                                  "A": "roughplastic:alpha=0.25"}
     data, ref = result.data, "phong:exponent=30"
-    polar = [r for r in by_view["polar"] if r["bsdf"] == ref and r["theta_i_deg"] == 60]
+    polar = [r for r in by_view["polar"] if r["bsdf"] == "reference" and r["theta_i_deg"] == 60]
     assert np.allclose([r["u"] for r in polar], data["polar"]["theta_o_deg"])
     assert np.allclose([r["value"] for r in polar], data["polar"]["curves"][ref][1], rtol=1e-7, atol=1e-12)
+    other = [r["value"] for r in by_view["polar"] if r["bsdf"] == "A" and r["theta_i_deg"] == 20]
+    assert np.allclose(other, data["polar"]["curves"]["roughplastic:alpha=0.25"][0], rtol=1e-7, atol=1e-12)
     image = data["slice"]["images"][ref]
-    cells = {(r["u"], r["v"]): r["value"] for r in by_view["slice"] if r["bsdf"] == ref}
+    cells = {(r["u"], r["v"]): r["value"] for r in by_view["slice"] if r["bsdf"] == "reference"}
     j, i = 3, 17  # row theta_d[3], column theta_h[17]
     key = (round(data["slice"]["theta_h_deg"][i], 6), round(data["slice"]["theta_d_deg"][j], 6))
     assert cells[next(k for k in cells if np.allclose(k, key))] == pytest.approx(image[j, i], rel=1e-7)
     surface = data["3d"]["surfaces"][ref]
-    assert np.allclose([r["value"] for r in by_view["3d"] if r["bsdf"] == ref], surface.ravel(), rtol=1e-7,
+    assert np.allclose([r["value"] for r in by_view["3d"] if r["bsdf"] == "reference"], surface.ravel(), rtol=1e-7,
                        atol=1e-12)
-    albedo = [r["value"] for r in by_view["albedo"] if r["bsdf"] == ref]
+    albedo = [r["value"] for r in by_view["albedo"] if r["bsdf"] == "reference"]
     assert np.allclose(albedo, data["albedo"]["curves"][ref], rtol=1e-7)
-    sphere = [r["value"] for r in by_view["sphere"] if r["bsdf"] == ref]
+    sphere = [r["value"] for r in by_view["sphere"] if r["bsdf"] == "reference"]
     assert np.allclose(sphere, data["sphere"]["images"][ref].mean(axis=2).ravel(), rtol=1e-6, atol=1e-9)
     metric = {r["theta_i_deg"]: r["value"] for r in by_view["metric"]}
     assert metric == pytest.approx(next(iter(result.metrics.values())), rel=1e-7)

@@ -449,7 +449,25 @@ CSV_COLUMNS = ("view", "bsdf", "theta_i_deg", "u_name", "u", "v_name", "v", "qua
 
 
 def csv_rows(data: dict):
-    """One row per number behind the figure, in :data:`CSV_COLUMNS` (long format)."""
+    """One row per number behind the figure, in :data:`CSV_COLUMNS` (long format).
+
+    The ``bsdf`` column holds the panel names of the figure (``reference``,
+    ``A``, ``B``...; the label itself for one BSDF); the first rows, view
+    ``legend``, give each name's full label in ``value``. Metric rows name the
+    pair as ``A vs reference``.
+    """
+    labels = _labels(data)
+    names = {label: _panel_name(j, labels) for j, label in enumerate(labels)}
+    for label in labels:
+        yield ("legend", names[label], "", "", "", "", "", "label", label)
+    for row in _csv_number_rows(data):
+        yield (row[0], names.get(row[1], row[1])) + tuple(row[2:])
+    for j, values in enumerate(data.get("metrics", {}).values(), start=1):
+        for theta_i, value in values.items():
+            yield ("metric", f"{_panel_name(j, labels)} vs reference", theta_i, "", "", "", "", "relative_l2", value)
+
+
+def _csv_number_rows(data: dict):
     if "polar" in data:
         d = data["polar"]
         for label, curves in d["curves"].items():
@@ -480,9 +498,6 @@ def csv_rows(data: dict):
             for y in range(luminance.shape[0]):
                 for x in range(luminance.shape[1]):
                     yield ("sphere", label, "", "x", x, "y", y, "radiance_mean_rgb", luminance[y, x])
-    for pair, values in data.get("metrics", {}).items():
-        for theta_i, value in values.items():
-            yield ("metric", pair, theta_i, "", "", "", "", "relative_l2", value)
 
 
 def write_csv(data: dict, path: Path) -> None:
@@ -494,11 +509,13 @@ def write_csv(data: dict, path: Path) -> None:
 
 
 def read_csv(path) -> list[dict]:
-    """The rows of a CSV written by :func:`write_csv`, numbers as floats (NaN for blank slice cells)."""
+    """The rows of a CSV written by :func:`write_csv`, numbers as floats (None where blank; legend labels stay text)."""
     with open(path, newline="") as handle:
         rows = list(csv_module.DictReader(handle))
     for row in rows:
         for key in ("theta_i_deg", "u", "v", "value"):
+            if key == "value" and row["view"] == "legend":
+                continue
             row[key] = float(row[key]) if row[key] != "" else None
     return rows
 
@@ -521,7 +538,7 @@ def plot(data: dict, path, log: bool = False, title: str = "") -> None:
     labels = _labels(data)
     n_bsdf = len(labels)
     compare = n_bsdf >= 2
-    heights = {"polar": 2.3 + (1.8 if compare else 0), "3d": 3.0, "slice": 3.0, "albedo": 2.8, "sphere": 2.6}
+    heights = {"polar": 2.3 + (1.8 if compare else 0), "3d": 3.6, "slice": 3.0, "albedo": 2.8, "sphere": 2.6}
     rows = views + (["metric"] if compare else [])
     heights["metric"] = 2.4
     width = 12.0
@@ -591,19 +608,18 @@ def _plot_polar(sub, data, labels, log):
         # Radial labels along the horizon on the wi side, away from the curves and the incident line.
         ax.set_rlabel_position(-90 + 4)
         if log:
-            ax.set_yticks(range(1, LOG_DECADES + 1))
-            ax.set_yticklabels([f"{floor * 10 ** e:.1g}" for e in range(1, LOG_DECADES + 1)])
+            ticks = list(range(LOG_DECADES, 0, -2))  # every other decade: labels do not crowd at the centre
+            ax.set_yticks(ticks)
+            ax.set_yticklabels([f"{floor * 10 ** e:.2g}" for e in ticks])
         else:
             ax.yaxis.set_major_locator(MaxNLocator(3))
             ax.yaxis.set_major_formatter(matplotlib_formatter())
         ax.set_xticks(np.radians([-90, -45, 0, 45, 90]))
         ax.tick_params(labelsize=6.5, pad=1)
         ax.set_title(f"θi = {theta_i:g}°", fontsize=9, pad=-2)
-        if k == 0:
-            ax.text(0.5, -0.04, "ωi side  ←  θo  →  mirror side", transform=ax.transAxes, ha="center",
-                    va="top", fontsize=7, color="0.35")
     sub.suptitle(f"polar: f·cos θo in the plane of incidence ({'log, ' + str(LOG_DECADES) + ' decades' if log else 'linear'}"
-                 f"; grey: ωi; each panel scaled to its own peak, overall peak {peak_all:.3g})", fontsize=9)
+                 f"; grey: ωi; θo < 0 on the side of ωi, > 0 on the mirror side; "
+                 f"each panel scaled to its own peak, overall peak {peak_all:.3g})", fontsize=9)
     if compare:
         reference = d["curves"][labels[0]]
         for k, theta_i in enumerate(thetas):
