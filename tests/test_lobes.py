@@ -119,6 +119,19 @@ def test_slice_of_a_blinn_lobe_is_constant_along_theta_d():
     assert np.nanmax(plastic[:, 0]) > 2 * np.nanmin(plastic[:, 0])
 
 
+def test_lobe_surface_puts_the_mirror_lobe_opposite_wi():
+    """The 3D view's grid: phi_o = 0 on the side of wi (drawn at +x), the mirror lobe around phi_o = 180 degrees.
+    Catches a flipped azimuth (the lobe drawn on the side of the light) or theta/phi swapped in the grid."""
+    mirror = mi.load_dict({"type": "phong", "lobe": "mirror", "exponent": 50.0, "diffuse_reflectance": 0.0,
+                           "specular_reflectance": 1.0})
+    theta_o, phi_o, surface = lobes.lobe_surface(mirror, 45.0, res=(46, 73))
+    i, k = np.unravel_index(np.argmax(surface), surface.shape)
+    assert phi_o[k] == pytest.approx(180.0, abs=5.0) and 35 <= theta_o[i] <= 45
+    assert surface[:, 0].max() < 1e-3 * surface.max()  # nothing on the side of wi
+    theta, curves = lobes.lobe_curves({"m": mirror}, [45.0], samples=181)
+    assert surface.max() == pytest.approx(curves["m"].max(), rel=0.05)  # the same lobe as the polar view
+
+
 # --- albedo and sphere ---------------------------------------------------------
 
 def test_albedo_view_agrees_with_sampled_albedo():

@@ -647,31 +647,40 @@ def matplotlib_formatter():
 
 
 def _plot_3d(sub, data, labels, log):
+    from matplotlib import cm
+
     d = data["3d"]
     t, p = np.meshgrid(np.radians(d["theta_o_deg"]), np.radians(d["phi_o_deg"]), indexing="ij")
     peak = max(float(s.max()) for s in d["surfaces"].values()) or 1.0
-    n = len(labels)
-    from matplotlib import cm
-
-    for j, label in enumerate(labels):
-        ax = sub.add_subplot(1, n, j + 1, projection="3d")
-        r = d["surfaces"][label]
+    reference = d["surfaces"][labels[0]]
+    differences = [d["surfaces"][label] - reference for label in labels[1:]]
+    span = max([float(np.abs(x).max()) for x in differences] + [0.0]) or 1.0
+    panels = [(j, d["surfaces"][label], cm.viridis(d["surfaces"][label] / peak), peak)
+              for j, label in enumerate(labels)]
+    # The differences: radius |f cos - reference|, red where larger, blue where smaller, own (labelled) scale.
+    panels += [(-j, np.abs(x), cm.RdBu_r(0.5 + 0.5 * x / span), span) for j, x in enumerate(differences, start=1)]
+    wi = np.array([np.sin(np.radians(d["theta_i_deg"])), 0, np.cos(np.radians(d["theta_i_deg"]))])
+    for k, (j, r, colours, top) in enumerate(panels):
+        ax = sub.add_subplot(1, len(panels), k + 1, projection="3d")
         x, y, z = r * np.sin(t) * np.cos(p), r * np.sin(t) * np.sin(p), r * np.cos(t)
-        ax.plot_surface(x, y, z, facecolors=cm.viridis(r / peak), rstride=1, cstride=1, linewidth=0,
-                        antialiased=False, shade=False)
-        wi = np.array([np.sin(np.radians(d["theta_i_deg"])), 0, np.cos(np.radians(d["theta_i_deg"]))]) * peak
-        ax.plot([0, wi[0]], [0, 0], [0, wi[2]], color="0.3", lw=1.2)
-        ax.set_xlim(-peak, peak)
-        ax.set_ylim(-peak, peak)
-        ax.set_zlim(0, peak)
+        ax.plot_surface(x, y, z, facecolors=colours, rstride=1, cstride=1, linewidth=0, antialiased=False,
+                        shade=False)
+        ax.plot([0, top * wi[0]], [0, 0], [0, top * wi[2]], color="0.3", lw=1.2)
+        ax.set_xlim(-top, top)
+        ax.set_ylim(-top, top)
+        ax.set_zlim(0, top)
         ax.set_box_aspect((2, 2, 1))
         ax.view_init(elev=22, azim=-70)
         ax.tick_params(labelsize=5.5, pad=0)
         for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
             axis.set_major_locator(matplotlib_locator(3))
-        ax.set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
+        if j >= 0:
+            ax.set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
+        else:
+            ax.set_title(f"|{_panel_name(-j, labels)} − reference| (red: larger)", fontsize=8)
+    note = "; differences on their own axes" if differences else ""
     sub.suptitle(f"3d: f·cos θo over the hemisphere at θi = {d['theta_i_deg']:g}° (dark line: ωi; "
-                 f"same axes and colour scale in every panel, peak {peak:.3g})", fontsize=9)
+                 f"same axes and colour scale for the BSDFs, peak {peak:.3g}{note})", fontsize=9)
 
 
 def matplotlib_locator(n):
