@@ -274,6 +274,8 @@ def _bad_input_cases(tmp):
         (["lobes", "phong", "--csv", str(tmp / "exists.csv")] + out, "exists; pass --force"),
         (["lobes", "phong", "--csv", str(tmp / "x.txt")] + out, "must end in one of .csv"),
         (["lobes", "phong", "-o", "/sys/lobes.png"], "cannot write in '/sys'"),
+        (["lobes", "phong", "--variant", "scalar_rgb"] + out, "--view sphere rasterizes with Dr.Jit"),
+        (["lobes", "phong", "--view", "polar", "--variant", "nosuch"] + out, "--variant 'nosuch' is not a variant"),
     ]
 
 
@@ -344,3 +346,15 @@ def test_demo_names_a_missing_material(tmp_path):
         (out / "lobes_toon_vs_diffuse.csv").write_text("keep")
         lobes.demo_comparisons(ROOT / "scenes", out)
     assert not (out / "lobes_phong_vs_roughplastic.png").exists()  # refused before writing anything
+
+
+def test_demo_refuses_a_scene_without_a_compared_material_before_rendering(tmp_path, capsys):
+    """The demo checks the lobe comparisons' materials before its first render: no picture written."""
+    folder = _scene_copy(tmp_path)
+    path = folder / "toon_bands.xml"
+    path.write_text(path.read_text().replace('<integer name="bands" value="3"/>', ""))
+    out = tmp_path / "demo"
+    assert main(["demo", "--scenes", str(folder), "-o", str(out), "--spp", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mitsuba-shade: error: ") and "toon, bands=3" in err and err.count("\n") == 1
+    assert not out.exists() or not any(out.iterdir())

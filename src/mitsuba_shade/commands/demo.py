@@ -62,6 +62,10 @@ def run(args) -> int:
     for path in lobe_outputs:
         io.check_output(path, args.force, extensions=(path.suffix,))
     use_variant(args.variant)
+    if lobe_outputs:  # a scene without a material the lobe comparisons need: refused before rendering
+        from mitsuba_shade.compare import lobes
+
+        lobes.demo_comparison_materials(folder)
     loaded = [(io.load_scene(scene_path), scene_path, *outputs) for scene_path, *outputs in targets]
     for scene, *_ in loaded:  # every memory estimate before the first render
         io.pass_size(scene, args.spp)

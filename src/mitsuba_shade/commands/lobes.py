@@ -91,6 +91,9 @@ def run(args) -> int:
         import matplotlib  # noqa: F401  (optional: the `plot` extra)
     except ImportError:
         raise io.InputError("lobes needs matplotlib: pip install 'mitsuba-shade[plot]'") from None
+    if "sphere" in views and not (args.variant.startswith(("llvm_", "cuda_")) and args.variant.endswith("_rgb")):
+        raise io.InputError(f"--view sphere rasterizes with Dr.Jit and needs an RGB JIT variant, not "
+                            f"'{args.variant}': use --variant llvm_ad_rgb, or leave sphere out of --view")
     use_variant(args.variant, jit_only="rgb" if "sphere" in views else False)  # the rasterizer is Dr.Jit
     bsdfs = {}
     for source in sources:

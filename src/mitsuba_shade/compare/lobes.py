@@ -856,12 +856,28 @@ def check_outputs(out, csv=None, force: bool = False, with_metrics: bool = True)
     return paths
 
 
+def _as_bsdf(label, value):
+    """A loaded BSDF as is; a ``mi.load_dict`` dictionary or a spec string / file name (:func:`read_bsdf_argument`) loaded."""
+    import mitsuba as mi
+
+    if isinstance(value, mi.BSDF):
+        return value
+    if isinstance(value, dict):
+        return BSDFSource(label, "json", value).load()
+    if isinstance(value, (str, Path)):
+        return read_bsdf_argument(str(value)).load()
+    raise InputError(f"BSDF '{label}' must be a loaded mi.BSDF, a load_dict dictionary or a spec, "
+                     f"not {type(value).__name__}")
+
+
 def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), log=False,
             csv: Path | None = None, title: str = "", force: bool = False, name: str | None = None,
             echo=None) -> Comparison:
-    """Compute every view of ``bsdfs`` ({label: loaded BSDF}; the first is the reference), write the figure
+    """Compute every view of ``bsdfs`` ({label: BSDF}; the first is the reference), write the figure
     ``out``, with two or more BSDFs the metrics beside it (:func:`metrics_path`), and ``csv`` if given.
 
+    ``bsdfs`` values: loaded ``mi.BSDF`` objects, ``mi.load_dict`` dictionaries
+    or spec strings / file names as on the command line.
     ``echo``: a ``print``-like callable for the metric lines (None: silent).
     """
     from mitsuba_shade import io
@@ -870,6 +886,7 @@ def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), lo
     csv = Path(csv) if csv is not None else None
     with_metrics = len(bsdfs) >= 2
     check_outputs(out, csv, force, with_metrics)
+    bsdfs = {label: _as_bsdf(label, value) for label, value in bsdfs.items()}
     data = compute_views(bsdfs, views, theta_i_deg)
     with io.atomic_output(out, force) as tmp:
         plot(data, tmp, log=log, title=title)
