@@ -358,3 +358,47 @@ def test_demo_refuses_a_scene_without_a_compared_material_before_rendering(tmp_p
     err = capsys.readouterr().err
     assert err.startswith("mitsuba-shade: error: ") and "toon, bands=3" in err and err.count("\n") == 1
     assert not out.exists() or not any(out.iterdir())
+
+
+def _overlapping_tick_labels(fig):
+    """Pairs of drawn tick labels (in one axes, or of different axes) whose boxes overlap.
+
+    Axes switched off (the sphere images) draw no labels. 3D axes are left out: their labels are placed
+    at draw time by the projection and ``get_window_extent`` does not report where they were drawn.
+    """
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = []
+    for ax in fig.axes:
+        if not ax.axison or hasattr(ax, "zaxis"):
+            continue
+        for axis in (ax.xaxis, ax.yaxis):
+            for label in axis.get_ticklabels():
+                if label.get_visible() and label.get_text():
+                    boxes.append((label.get_text(), label.get_window_extent(renderer)))
+    return [(a, b) for i, (a, box_a) in enumerate(boxes) for b, box_b in boxes[i + 1:] if box_a.overlaps(box_b)]
+
+
+def test_no_tick_labels_overlap_in_any_view():
+    """Catches crowded or colliding tick labels, as the radial labels of the old polar plot at theta_i = 60
+    were. Control: the same check finds the overlaps of an axis with 60 ticks."""
+    import matplotlib.pyplot as plt
+
+    bsdfs = {label: mi.load_dict(spec) for label, spec in PAIR.items()}
+    bsdfs["cooktorrance"] = mi.load_dict({"type": "cooktorrance", "alpha": 0.3})
+    data = lobes.compute_views(bsdfs, ("polar", "slice", "albedo"), (0, 30, 60, 80))  # the views with axes
+    for log in (False, True):
+        fig = lobes.figure(data if not log else {"polar": data["polar"], "metrics": data["metrics"]}, log=log)
+        assert _overlapping_tick_labels(fig) == []
+        plt.close(fig)
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.set_yticks(np.linspace(0, 1, 60))
+    assert _overlapping_tick_labels(fig)
+    plt.close(fig)
+
+
+def test_command_views_match_the_library():
+    """The command lists the views without importing the library (a light --help): the two lists must agree."""
+    from mitsuba_shade.commands import lobes as command
+
+    assert command.VIEW_NAMES == lobes.VIEWS

@@ -529,9 +529,22 @@ COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 
 def plot(data: dict, path, log: bool = False, title: str = "") -> None:
     """Write the figure of :func:`compute_views`'s ``data`` (PNG/PDF/SVG by extension): one row per view."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(data, log, title)
+    fig.savefig(path, dpi=FIGURE_DPI)
+    plt.close(fig)
+
+
+FIGURE_DPI = 110
+
+
+def figure(data: dict, log: bool = False, title: str = ""):
+    """The matplotlib figure of :func:`compute_views`'s ``data``: a legend, then one row per view (and the metric)."""
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.lines
     import matplotlib.pyplot as plt
 
     views = [v for v in VIEWS if v in data]
@@ -543,7 +556,7 @@ def plot(data: dict, path, log: bool = False, title: str = "") -> None:
     heights["metric"] = 2.4
     width = 12.0
     legend_height = 0.3 + 0.22 * n_bsdf
-    fig = plt.figure(figsize=(width, legend_height + sum(heights[r] for r in rows) + 0.4))
+    fig = plt.figure(figsize=(width, legend_height + sum(heights[r] for r in rows) + 0.4), dpi=FIGURE_DPI)
     subfigs = fig.subfigures(len(rows) + 1, 1, height_ratios=[legend_height] + [heights[r] for r in rows])
     handles = [matplotlib.lines.Line2D([], [], color=COLOURS[j % len(COLOURS)], ls=STYLES[j % len(STYLES)], lw=1.8)
                for j in range(n_bsdf)]
@@ -554,8 +567,7 @@ def plot(data: dict, path, log: bool = False, title: str = "") -> None:
     for sub, row in zip(subfigs[1:], rows):
         {"polar": _plot_polar, "3d": _plot_3d, "slice": _plot_slice, "albedo": _plot_albedo,
          "sphere": _plot_sphere, "metric": _plot_metric}[row](sub, data, labels, log)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def plot_lobes(theta_o_deg, curves, theta_i_deg, path, title: str = "", log: bool = False) -> None:
