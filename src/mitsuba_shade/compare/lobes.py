@@ -551,7 +551,7 @@ def figure(data: dict, log: bool = False, title: str = ""):
     labels = _labels(data)
     n_bsdf = len(labels)
     compare = n_bsdf >= 2
-    heights = {"polar": 2.3 + (1.8 if compare else 0), "3d": 3.6, "slice": 3.0, "albedo": 2.8, "sphere": 2.6}
+    heights = {"polar": 2.2 + (1.8 if compare else 0), "3d": 3.6, "slice": 3.0, "albedo": 2.8, "sphere": 2.6}
     rows = views + (["metric"] if compare else [])
     heights["metric"] = 2.4
     width = 12.0
@@ -600,11 +600,12 @@ def _plot_polar(sub, data, labels, log):
     thetas, theta_o = d["theta_i_deg"], np.radians(d["theta_o_deg"])
     compare = len(labels) >= 2
     n = len(thetas)
-    gs = sub.add_gridspec(2 if compare else 1, n, height_ratios=[2.3, 1.8] if compare else [1],
-                          hspace=0.28, wspace=0.32, left=0.06, right=0.98, top=0.88, bottom=0.09)
+    gs = sub.add_gridspec(2 if compare else 1, n, height_ratios=[2.2, 1.8] if compare else [1],
+                          hspace=0.22, wspace=0.32, left=0.06, right=0.98, top=0.88, bottom=0.09)
     peak_all = max(float(c.max()) for c in d["curves"].values()) or 1.0
     for k, theta_i in enumerate(thetas):
         ax = sub.add_subplot(gs[0, k], projection="polar")
+        ax.set_anchor("S")  # the half-disc sits on the difference plot below it, not in the middle of its cell
         peak = max(float(c[k].max()) for c in d["curves"].values()) or 1.0
         floor = peak * 10.0 ** -LOG_DECADES
         for j, label in enumerate(labels):
