@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, use_variant
+from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, check_variant, use_variant
 
 HELP = "compare BRDF lobes of BSDFs: polar, 3D, θh/θd slice, albedo, lit sphere"
 VIEW_NAMES = ("polar", "3d", "slice", "albedo", "sphere")  # compare.lobes.VIEWS (not imported: --help stays light)
@@ -91,6 +91,7 @@ def run(args) -> int:
         import matplotlib  # noqa: F401  (optional: the `plot` extra)
     except ImportError:
         raise io.InputError("lobes needs matplotlib: pip install 'mitsuba-shade[plot]'") from None
+    check_variant(args.variant)  # an unknown name first: the sphere's need below assumes a real variant
     if "sphere" in views and not (args.variant.startswith(("llvm_", "cuda_")) and args.variant.endswith("_rgb")):
         raise io.InputError(f"--view sphere rasterizes with Dr.Jit and needs an RGB JIT variant, not "
                             f"'{args.variant}': use --variant llvm_ad_rgb, or leave sphere out of --view")
