@@ -64,22 +64,26 @@ INDEX = "index.json"
 INDEX_VERSION = 1
 #: The film is scaled to this width (height keeps the aspect ratio).
 WIDTH = 64
-#: Samples per pixel of the test render and of the reference (16x: its noise adds 1/16 to the variance).
-TEST_SPP = 64
-REFERENCE_SPP = 1024
-#: Different seeds: the test and the reference must be independent samples.
+#: Samples per pixel of the test render and of the reference (16x: its noise adds 1/16 to the variance),
+#: each rendered as independent batches (own seeds) whose spread estimates the noise.
+TEST_SPP = 256
+TEST_BATCHES = 16
+REFERENCE_SPP = 4096
+REFERENCE_BATCHES = 32
+#: Batch b renders with seed SEED + b * SEED_STRIDE. The reference's seeds never
+#: meet the test's (0..15 strides from 0 or from a small --seed): independent samples.
 TEST_SEED = 0
 REFERENCE_SEED = 1_000_003
+SEED_STRIDE = 104729
 SIGNIFICANCE = 0.01
 RASTER_TOLERANCE = 2e-3
 #: Added to the relative error's denominator: black pixels compare absolutely.
 RASTER_ABS = 1e-3
-#: Per-sample variance floor: pixels whose samples are all equal (black
-#: background) still get a finite z; far below any real pixel's variance.
-VARIANCE_FLOOR = 1e-10
+
 FREQUENCIES = ("flat", "gouraud", "phong")
 MODELS = ("classic", "toon", "bsdf")
-PATH_CHANNELS = ["R", "G", "B", "X", "Y", "Z", "var.X", "var.Y", "var.Z"]
+#: The stored path-traced reference: the mean and the variance of one batch mean, per channel.
+PATH_CHANNELS = ["R", "G", "B", "batchvar.R", "batchvar.G", "batchvar.B"]
 
 
 @dataclass
@@ -127,19 +131,27 @@ def render_scene(job: dict) -> dict:
 
     scene = io.load_scene(job["path"], job.get("defines"))
     io.set_film_size(scene, job["size"])
-    spp = job["spp"]
-    moment = mi.load_dict({"type": "moment", "nested": scene.integrator()})
-    _, per_pass = io.pass_size(scene, spp)
-    total = None
-    for i, n in enumerate(io.render_passes(spp, per_pass)):
-        image = np.asarray(mi.render(scene, integrator=moment, spp=n, seed=job["seed"] + i * 7919), np.float64)
-        total = image * n if total is None else total + image * n
-    moments = total / spp
-    moments[..., 6:9] = np.maximum(moments[..., 6:9] - moments[..., 3:6] ** 2, 0.0)  # second moment -> variance
+    batches, per_batch = job["batches"], job["spp"] // job["batches"]
+    _, per_pass = io.pass_size(scene, per_batch)
+    total = total_sq = None
+    for b in range(batches):  # independent batches (own seeds): their spread is the noise, whatever the pixel filter
+        image = np.asarray(io.render(scene, spp=per_batch, seed=job["seed"] + b * SEED_STRIDE), np.float64)[..., :3]
+        if total is None:
+            total, total_sq = np.zeros_like(image), np.zeros_like(image)
+        total += image
+        total_sq += image ** 2
+    path = _batch_stats(total, total_sq, batches)
     renderer = Renderer(from_mitsuba(scene))
     # Copies: Renderer.render may return a view of Dr.Jit memory that the next frame reuses.
     raster = {f"{f} x {m}": np.array(renderer.render(f, m), np.float32, copy=True) for f, m in raster_modes()}
-    return {"path": moments.astype(np.float32), "raster": raster}
+    return {"path": path.astype(np.float32), "raster": raster}
+
+
+def _batch_stats(total, total_sq, batches):
+    """Sums over batches -> (mean, unbiased variance of one batch's mean), channels side by side."""
+    mean = total / batches
+    batch_var = np.maximum(total_sq - batches * mean ** 2, 0.0) / (batches - 1)
+    return np.concatenate([mean, batch_var], axis=-1)
 
 
 def _run_jobs(jobs, workers=None, scheduler=None, progress=None):
@@ -196,26 +208,75 @@ def connect(address: str):
 
 # --------------------------------------------------------------------------- statistics
 
-def welch_p_values(test_mean, test_var, test_spp, ref_mean, ref_var, ref_spp) -> np.ndarray:
-    """Two-sided p-value of each pixel-channel: are the two means equal? (see the module docstring)."""
-    test_var = np.maximum(np.maximum(test_var, ref_var), VARIANCE_FLOOR)
-    ref_var = np.maximum(ref_var, VARIANCE_FLOOR)
-    z = np.abs(np.asarray(test_mean, np.float64) - ref_mean) / np.sqrt(test_var / test_spp + ref_var / ref_spp)
-    return np.vectorize(math.erfc, otypes=[np.float64])(z / math.sqrt(2.0))
+def _log_beta(a, b):
+    lgamma = np.vectorize(math.lgamma, otypes=[np.float64])
+    return lgamma(a) + lgamma(b) - lgamma(a + b)
+
+
+def betainc(a, b, x, iterations: int = 300) -> np.ndarray:
+    """The regularized incomplete beta function I_x(a, b), elementwise (numpy arrays).
+
+    Its continued fraction (evaluated by the modified Lentz method, as in
+    Numerical Recipes' ``betacf``), on the side of ``x`` where it converges
+    fast, ``I_x(a, b) = 1 - I_{1-x}(b, a)`` on the other. The tests check it
+    against SciPy's ``betainc``; it is here so that ``regress`` needs no SciPy.
+    """
+    a, b, x = np.broadcast_arrays(*(np.asarray(v, np.float64) for v in (a, b, x)))
+    flip = x > (a + 1) / (a + b + 2)
+    a, b, x = np.where(flip, b, a), np.where(flip, a, b), np.where(flip, 1 - x, x)
+    tiny = 1e-300
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        c = np.ones_like(x)
+        d = 1 - (a + b) * x / (a + 1)
+        d = 1 / np.where(np.abs(d) < tiny, tiny, d)
+        h = d.copy()
+        for m in range(1, iterations + 1):
+            for num in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                        -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+                d = 1 + num * d
+                d = 1 / np.where(np.abs(d) < tiny, tiny, d)
+                c = 1 + num / c
+                c = np.where(np.abs(c) < tiny, tiny, c)
+                h = h * d * c
+        front = np.exp(a * np.log(x) + b * np.log1p(-x) - _log_beta(a, b)) / a
+        result = np.where(x <= 0, 0.0, front * h)
+    result = np.clip(np.nan_to_num(result, nan=0.0), 0.0, 1.0)
+    return np.where(flip, 1 - result, result)
+
+
+def welch_p_values(test_mean, test_var, test_batches, ref_mean, ref_var, ref_batches) -> np.ndarray:
+    """Welch's t-test per pixel-channel: two-sided p-value that the two means are equal.
+
+    ``*_var`` is the variance of one batch's mean (estimated from ``*_batches``
+    independent batches), so the variance of each image's mean is
+    ``var / batches``; the degrees of freedom are Welch and Satterthwaite's.
+    Pixels where both variances vanish (all samples equal, e.g. the black
+    background) get a floor of float32 rounding: equal means pass, others fail.
+    """
+    test_mean, ref_mean = np.asarray(test_mean, np.float64), np.asarray(ref_mean, np.float64)
+    floor = (1e-6 * np.maximum(np.abs(test_mean), np.abs(ref_mean))) ** 2 + 1e-30
+    a = np.maximum(np.asarray(test_var, np.float64) / test_batches, floor)
+    b = np.maximum(np.asarray(ref_var, np.float64) / ref_batches, floor)
+    t2 = (test_mean - ref_mean) ** 2 / (a + b)
+    dof = (a + b) ** 2 / (a ** 2 / (test_batches - 1) + b ** 2 / (ref_batches - 1))
+    return betainc(dof / 2, 0.5, dof / (dof + t2))
 
 
 def sidak(p_values) -> float:
-    """The Šidák-corrected combined p-value: 1 - (1 - min p)^M, computed without cancellation."""
+    """The Šidák-corrected combined p-value: 1 - (1 - min p)^M, computed without cancellation.
+
+    The probability that, with no real change, at least one of M independent
+    tests gives a p-value as small as the smallest one seen.
+    """
     p = np.asarray(p_values, np.float64).ravel()
     if p.size == 0:
         return 1.0
     return float(-math.expm1(p.size * math.log1p(-min(float(p.min()), 1.0 - 1e-16))))
 
 
-def compare_path(test: np.ndarray, test_spp: int, ref: np.ndarray, ref_spp: int) -> float:
-    """Combined p-value of a test render's moments against the reference's (both PATH_CHANNELS layout)."""
-    p = welch_p_values(test[..., 3:6], test[..., 6:9], test_spp, ref[..., 3:6], ref[..., 6:9], ref_spp)
-    return sidak(p)
+def path_p_values(test: np.ndarray, test_batches: int, ref: np.ndarray, ref_batches: int) -> np.ndarray:
+    """Per pixel-channel p-values of a test render against the reference (both PATH_CHANNELS layout)."""
+    return welch_p_values(test[..., :3], test[..., 3:6], test_batches, ref[..., :3], ref[..., 3:6], ref_batches)
 
 
 def raster_error(image: np.ndarray, ref: np.ndarray) -> float:
@@ -259,7 +320,7 @@ def check_reference(references: Path, index: dict, stem: str) -> dict:
         checksums = entry["sha256"]
         for key in ("width", "height", "variant"):
             entry[key]
-        for key in ("spp", "seed"):
+        for key in ("spp", "seed", "batches"):
             int(entry["path"][key]), int(entry["test"][key])
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"reference entry of scene '{stem}' in '{references / INDEX}' is incomplete ({exc}); "
@@ -303,11 +364,11 @@ def write_reference(references: Path, index: dict, stem: str, scene_file: str, r
     verb = "replaced" if stem in index["scenes"] else "created"
     entry = {"scene": scene_file, **settings,
              "path": {"file": f"{stem}/path.exr", "spp": settings["reference_spp"], "seed": settings["reference_seed"],
-                      "channels": PATH_CHANNELS},
-             "test": {"spp": settings["test_spp"], "seed": settings["test_seed"]},
+                      "batches": settings["reference_batches"], "seed_stride": SEED_STRIDE, "channels": PATH_CHANNELS},
+             "test": {"spp": settings["test_spp"], "seed": settings["test_seed"], "batches": settings["test_batches"]},
              "raster": {mode: f"{stem}/raster_{mode.replace(' x ', '_')}.exr" for mode in result["raster"]},
              "sha256": {}}
-    for key in ("reference_spp", "reference_seed", "test_spp", "test_seed"):
+    for key in ("reference_spp", "reference_seed", "reference_batches", "test_spp", "test_seed", "test_batches"):
         entry.pop(key)
     _write_exr(Path(references) / entry["path"]["file"], result["path"], PATH_CHANNELS)
     for mode, image in result["raster"].items():
@@ -344,13 +405,6 @@ def false_colour(difference: np.ndarray) -> np.ndarray:
     f = (x - i)[..., None]
     srgb = stops[i] * (1 - f) + stops[i + 1] * f
     return (srgb ** 2.2).astype(np.float32)  # linear, so the sRGB PNG shows the stops as given
-
-
-def _xyz_to_rgb(xyz: np.ndarray) -> np.ndarray:
-    import mitsuba as mi
-
-    bitmap = mi.Bitmap(np.ascontiguousarray(xyz, np.float32), mi.Bitmap.PixelFormat.XYZ)
-    return np.array(bitmap.convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32, False), np.float32)
 
 
 def _write_pictures(out: Path, row: RegressionRow, image: np.ndarray, ref: np.ndarray, diff: np.ndarray) -> None:
@@ -404,6 +458,8 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be at least 1, got {workers}")
     scenes = [io.check_scene_path(s) for s in scenes]
+    if scheduler is not None:
+        connect(scheduler).close()  # unreachable: one line now, before rendering
     if not scenes:
         raise InputError("no scenes to run")
     stems = [s.stem for s in scenes]
@@ -420,19 +476,17 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
         stem = path.stem
         if update:
             size = film_size(scene, width)
-            job_spp, job_seed = reference_spp, REFERENCE_SEED
+            job_spp, job_seed, batches = reference_spp, REFERENCE_SEED, REFERENCE_BATCHES
         else:
             entry = entries[stem]
             if entry["variant"] != variant:
                 raise InputError(f"the references of '{stem}' were rendered with --variant {entry['variant']}, "
                                  f"not {variant}; use that variant or --update")
             size = (int(entry["width"]), int(entry["height"]))
-            job_spp = spp or int(entry["test"]["spp"])
+            job_spp, batches = spp or int(entry["test"]["spp"]), int(entry["test"]["batches"])
             job_seed = int(entry["test"]["seed"]) if seed is None else seed
-        jobs.append({"path": str(path), "variant": variant, "size": size, "spp": job_spp, "seed": job_seed,
+        jobs.append({"path": str(path), "variant": variant, "size": size, "spp": -(-job_spp // batches) * batches, "seed": job_seed, "batches": batches,
                      "defines": defines})
-    if scheduler is not None:
-        connect(scheduler).close()  # unreachable: one line now, before rendering
     if out is not None:
         io.check_output_folder(out)
     results = _run_jobs(jobs, workers, scheduler, progress)
@@ -443,7 +497,8 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
         for path, job, result in zip(scenes, jobs, results):
             settings = {"width": job["size"][0], "height": job["size"][1], "variant": variant,
                         "reference_spp": job["spp"], "reference_seed": job["seed"],
-                        "test_spp": spp or TEST_SPP, "test_seed": TEST_SEED}
+                        "reference_batches": job["batches"],
+                        "test_spp": spp or TEST_SPP, "test_seed": TEST_SEED, "test_batches": TEST_BATCHES}
             verb = write_reference(references, index, path.stem, path.name, result, settings)
             log(f"{verb} the references of '{path.stem}' in {references / path.stem} "
                 f"({job['size'][0]}x{job['size'][1]}, path {job['spp']} spp seed {job['seed']}, 9 raster images)")
@@ -459,14 +514,16 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
             raise InputError(f"reference '{references / entry['path']['file']}' is {ref.shape[1]}x{ref.shape[0]}"
                              f"x{ref.shape[2]}, not the {result['path'].shape[1]}x{result['path'].shape[0]}x9 "
                              "the index records; replace it with --update")
-        p = compare_path(result["path"], job["spp"], ref, int(entry["path"]["spp"]))
+        p_values = path_p_values(result["path"], job["batches"], ref, int(entry["path"]["batches"]))
+        p = sidak(p_values)
         row = RegressionRow(stem, "path", "path", "p-value (Welch, Šidák)", p, SIGNIFICANCE, p > SIGNIFICANCE,
-                            f"{job['spp']} vs {entry['path']['spp']} spp")
+                            f"{job['spp']} spp seed {job['seed']} vs {entry['path']['spp']} spp; "
+                            f"smallest pixel p {p_values.min():.2g} of {p_values.size}")
         rows.append(row)
         if out is not None and (keep_images or not row.passed):
-            z = np.abs(result["path"][..., 4] - ref[..., 4]) / np.sqrt(
-                np.maximum(ref[..., 7], VARIANCE_FLOOR) / job["spp"])
-            _write_pictures(out, row, _xyz_to_rgb(result["path"][..., 3:6]), _xyz_to_rgb(ref[..., 3:6]), z)
+            # -log10 p of each pixel's most significant channel: where the change is
+            _write_pictures(out, row, result["path"][..., :3], ref[..., :3],
+                            -np.log10(np.maximum(p_values.min(axis=-1), 1e-300)))
         for mode, image in result["raster"].items():
             ref_image = _read(references / entry["raster"][mode])
             if ref_image.shape != image.shape:
