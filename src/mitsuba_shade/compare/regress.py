@@ -309,9 +309,9 @@ def _entry_files(entry: dict) -> dict:
     return {"path": entry["path"]["file"], **{mode: f for mode, f in entry["raster"].items()}}
 
 
-def check_reference(references: Path, index: dict, stem: str) -> dict:
+def check_reference(references: Path, index: dict, stem: str, scene_path=None) -> dict:
     """The index entry of scene ``stem`` after checking every file it names exists and is intact."""
-    fix = f"run 'mitsuba-shade regress scenes/{stem}.xml --update' to create it"
+    fix = f"run 'mitsuba-shade regress {scene_path or f'scenes/{stem}.xml'} --update' to create it"
     entry = index["scenes"].get(stem)
     if entry is None:
         raise InputError(f"no reference for scene '{stem}' in '{references}'; {fix}")
@@ -468,11 +468,11 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
         raise InputError(f"two scenes share the name '{dupes[0]}'; references are stored by file name")
     references = Path(references)
     index = read_index(references)
-    entries = {} if update else {stem: check_reference(references, index, stem) for stem in stems}
     mitsuba_shade.set_variant(variant)
+    loaded = [io.load_scene(path, defines) for path in scenes]  # a scene that does not parse fails here
+    entries = {} if update else {p.stem: check_reference(references, index, p.stem, p) for p in scenes}
     jobs = []
-    for path in scenes:
-        scene = io.load_scene(path, defines)  # a scene that does not parse fails here, before any render
+    for path, scene in zip(scenes, loaded):
         stem = path.stem
         if update:
             size = film_size(scene, width)
