@@ -77,7 +77,7 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise io.InputError(f"--out '{out}' is a file; give a folder")
     if not args.force and not args.update:
-        clash = next((p for p in regress.picture_names(out, scenes, False) if p.exists()), None)
+        clash = next((p for p in regress.picture_names(out, scenes) if p.exists()), None)
         if clash is not None:
             raise io.InputError(f"'{clash}' exists (from an earlier run); pass --force to overwrite it, "
                                 "or choose another --out")

@@ -10,27 +10,24 @@ with its reference in :data:`REFERENCES` (``scenes/references/``: one folder
 per scene plus ``index.json`` recording size, spp, seeds, variant and a
 SHA-256 of every file, so that a damaged reference is named, not trusted).
 
-**Path tracing is noisy, so it gets a statistical test**, the method of
-Mitsuba's own render tests (``src/render/tests/test_renders.py``): the
-reference is rendered with many samples through Mitsuba's ``moment``
-integrator, which also records each pixel's second moment, so the reference
-stores the per-sample variance beside the mean. A test render (fewer samples,
-another seed) gets, per pixel and channel (CIE XYZ, the channels the moment
-integrator records), Welch's statistic::
-
-    z = (mean_test - mean_ref) / sqrt(var_test / n_test + var_ref / n_ref)
-
-(Mitsuba's test uses the reference variance alone, a z-test; here the
-reference's own noise is counted too, and ``var_test`` is taken as at least
-``var_ref``: a low-spp variance estimate misses rare bright paths and would
-otherwise flag them.) With thousands of samples per pixel the t distribution
-is the normal one, so the two-sided p-value is ``erfc(|z| / sqrt 2)``. Testing
-M pixel-channels at once, the smallest p-value is Šidák-corrected:
-``p = 1 - (1 - p_min)^M`` is the probability that noise alone makes at least
-one of M independent tests that extreme. The image passes when ``p >``
-:data:`SIGNIFICANCE` (0.01): noise fails 1 run in 100 at most (the pixel
-filter correlates neighbours, which makes the correction conservative), while
-a real change moves many pixels by many standard errors and drives ``p`` to 0.
+**Path tracing is noisy, so it gets a statistical test**, after Mitsuba's own
+render tests (``src/render/tests/test_renders.py``: a reference of many
+samples with a stored variance image, a per-pixel test of the new render's
+mean against it, a Šidák correction for the number of pixels). Here each
+image is rendered as independent batches (own seeds, :data:`SEED_STRIDE`
+apart); the spread of the batch means estimates the variance of each pixel's
+mean directly, so neighbouring pixels that share samples through the pixel
+filter do not make it wrong (Mitsuba's ``moment`` integrator, which Mitsuba's
+tests use, records the per-sample second moment after the filter and, on these
+scenes, overestimates the noise several times over). The reference stores its
+mean and batch variance; a test render's mean is compared pixel by pixel and
+channel by channel with Welch's t-test (unequal variances, Welch-Satterthwaite
+degrees of freedom, the t distribution through :func:`betainc`). With M
+pixel-channels, the smallest p-value is Šidák-corrected,
+``p = 1 - (1 - p_min)^M``, the probability that noise alone makes at least one
+of M independent tests that extreme. The image passes when ``p >``
+:data:`SIGNIFICANCE` (0.01): noise fails about 1 run in 100, a real change
+well above the noise drives ``p`` to 0.
 
 **Rasterized images are deterministic** and are compared to a stated
 tolerance: the references are float16 EXR (small), whose rounding is a
@@ -114,7 +111,7 @@ def film_size(scene, width: int = WIDTH) -> tuple[int, int]:
 # --------------------------------------------------------------------------- rendering (any process)
 
 def render_scene(job: dict) -> dict:
-    """Render one scene: the path-traced moments and the 9 raster images, as numpy arrays.
+    """Render one scene: the path tracer's mean and batch variance and the 9 raster images, as numpy arrays.
 
     A module-level function of plain data so that it runs in a local worker
     process or on a Dask worker alike: it imports ``mitsuba_shade`` first (it
@@ -360,7 +357,6 @@ def _write_exr(path: Path, array: np.ndarray, channels=None) -> None:
 
 def write_reference(references: Path, index: dict, stem: str, scene_file: str, result: dict, settings: dict) -> str:
     """Store one scene's reference images and its index entry; returns 'created' or 'replaced'."""
-    folder = Path(references) / stem
     verb = "replaced" if stem in index["scenes"] else "created"
     entry = {"scene": scene_file, **settings,
              "path": {"file": f"{stem}/path.exr", "spp": settings["reference_spp"], "seed": settings["reference_seed"],
@@ -376,7 +372,6 @@ def write_reference(references: Path, index: dict, stem: str, scene_file: str, r
     for name in _entry_files(entry).values():
         entry["sha256"][name] = _sha256(Path(references) / name)
     index["scenes"][stem] = entry
-    folder.mkdir(parents=True, exist_ok=True)
     return verb
 
 
@@ -418,7 +413,7 @@ def _write_pictures(out: Path, row: RegressionRow, image: np.ndarray, ref: np.nd
     row.image, row.reference, row.difference = (str(names[k]) for k in ("image", "reference", "difference"))
 
 
-def picture_names(out: Path, scenes, keep_images: bool) -> list[Path]:
+def picture_names(out: Path, scenes) -> list[Path]:
     """Every PNG that a run might write into ``out`` (for the no-overwrite check before any work)."""
     names = []
     for scene in scenes:
