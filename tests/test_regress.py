@@ -133,12 +133,14 @@ def test_local_cluster_gives_the_serial_table(small_set):
     serial = regress.run_regression(scenes, refs)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         clustered = regress.run_regression(scenes, refs, scheduler=cluster.scheduler_address)
-    assert regress.format_table(clustered) == regress.format_table(serial)
-    # Raster rows bit for bit; the path p-value to 1e-3 (its smallest pixel p-value amplifies the rounding): Mitsuba accumulates the film in an order that
-    # depends on its thread pool, so a worker process may round the last float32 bit differently.
+    # Row for row: the raster values bit for bit, the path p-values to 1e-3 relative. Mitsuba's film adds
+    # samples with atomic float32 adds in a thread-dependent order, so two runs of the same render (in one
+    # process or two) differ by ~1e-6 relative: the printed 3 digits of a p-value such as 0.5925 may flip.
+    assert len(clustered) == len(serial) == 20
     for a, b in zip(clustered, serial):
-        assert (a.scene, a.mode, a.passed) == (b.scene, b.mode, b.passed)
-        assert a.value == (b.value if a.renderer == "raster" else pytest.approx(b.value, rel=1e-3, abs=1e-12))
+        assert (a.scene, a.renderer, a.mode, a.metric, a.passed) == (b.scene, b.renderer, b.mode, b.metric, b.passed)
+        assert a.value == (b.value if a.renderer == "raster" else pytest.approx(b.value, rel=1e-3, abs=1e-12)), \
+            f"{a.scene} {a.mode}: {a.value} ({a.note}) != {b.value} ({b.note})"
     print("serial | LocalCluster(2)\n" + "\n".join(
         f"{a}  |  {b}" for a, b in zip(regress.format_table(serial).splitlines(),
                                       regress.format_table(clustered).splitlines())))
@@ -256,3 +258,22 @@ def test_cli_unreachable_scheduler(monkeypatch, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_raster_reference_beyond_float16_is_kept_finite(tmp_path):
+    """A pixel brighter than float16's 65504 (a lamp seen directly) must not be stored as Inf (it would never match)."""
+    image = np.full((2, 3, 3), 0.25, np.float32)
+    image[0, 0] = 1e5
+    regress._write_exr(tmp_path / "bright.exr", image)
+    np.testing.assert_array_equal(regress._read(tmp_path / "bright.exr"), image)
+    regress._write_exr(tmp_path / "dim.exr", image * 1e-5)  # the usual case: float16, within its rounding
+    assert regress.raster_error(regress._read(tmp_path / "dim.exr"), image * 1e-5) < regress.RASTER_TOLERANCE / 4
+
+
+def test_false_colour_runs_black_to_white():
+    """The difference image: no error is black, the largest white, brighter (luminance) means larger."""
+    colours = regress.false_colour(np.array([[0.0, 0.25, 0.5, 0.75, 1.0]]) * 3)
+    np.testing.assert_allclose(colours[0, 0], 0)
+    np.testing.assert_allclose(colours[0, -1], 1)
+    luminance = colours[0] @ np.array([0.2126, 0.7152, 0.0722])  # blue < red < yellow < white
+    assert np.all(np.diff(luminance) > 0)

@@ -247,11 +247,14 @@ def welch_p_values(test_mean, test_var, test_batches, ref_mean, ref_var, ref_bat
     ``*_var`` is the variance of one batch's mean (estimated from ``*_batches``
     independent batches), so the variance of each image's mean is
     ``var / batches``; the degrees of freedom are Welch and Satterthwaite's.
-    Pixels where both variances vanish (all samples equal, e.g. the black
-    background) get a floor of float32 rounding: equal means pass, others fail.
+    Each variance is floored at float32 rounding, ``(1e-5 * |mean|)^2``: Mitsuba's
+    film adds samples with atomic float32 adds in a thread-dependent order, so
+    a pixel's mean differs by ~1e-6 relative between runs and processes; pixels
+    with (almost) no noise, e.g. the black background or an evenly lit wall,
+    would otherwise turn that rounding into a significant difference.
     """
     test_mean, ref_mean = np.asarray(test_mean, np.float64), np.asarray(ref_mean, np.float64)
-    floor = (1e-6 * np.maximum(np.abs(test_mean), np.abs(ref_mean))) ** 2 + 1e-30
+    floor = (1e-5 * np.maximum(np.abs(test_mean), np.abs(ref_mean))) ** 2 + 1e-30
     a = np.maximum(np.asarray(test_var, np.float64) / test_batches, floor)
     b = np.maximum(np.asarray(ref_var, np.float64) / ref_batches, floor)
     t2 = (test_mean - ref_mean) ** 2 / (a + b)
@@ -348,7 +351,9 @@ def _write_exr(path: Path, array: np.ndarray, channels=None) -> None:
     from mitsuba_shade.io import atomic_output
 
     if channels is None:
-        bitmap = mi.Bitmap(np.ascontiguousarray(array, np.float16))
+        # float16 (small) unless a pixel is beyond its range (65504), which would be stored as Inf
+        small = np.all(np.abs(array) < 6e4)
+        bitmap = mi.Bitmap(np.ascontiguousarray(array, np.float16 if small else np.float32))
     else:
         bitmap = mi.Bitmap(np.ascontiguousarray(array, np.float32), mi.Bitmap.PixelFormat.MultiChannel, channels)
     with atomic_output(path, force=True) as tmp:
