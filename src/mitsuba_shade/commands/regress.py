@@ -26,8 +26,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("scenes", nargs="*", metavar="SCENE.xml | GLOB",
                         help="scene files or glob patterns (default: every scenes/*.xml)")
     parser.add_argument("--references", metavar="DIR", help="reference folder (default: scenes/references)")
-    parser.add_argument("--out", metavar="DIR", default="regress-out",
-                        help="where failures' image, reference and difference PNGs go (default: regress-out)")
+    parser.add_argument("--out", metavar="DIR", default="out/regress",
+                        help="where failures' image, reference and difference PNGs go (default: out/regress)")
     parser.add_argument("--update", action="store_true",
                         help="render and store new references (creates missing ones, replaces existing ones)")
     add_variant_argument(parser)
