@@ -93,9 +93,9 @@ def test_small_set_passes_and_reseeded_noise_passes(small_set, capsys):
     for seed in (5,):
         reseeded = regress.run_regression(scenes, refs, seed=seed)
         assert all(r.passed for r in reseeded), regress.format_table(reseeded)
-        noise[seed] = {r.scene: r.value for r in reseeded if r.renderer == "path"}
-    noise[0] = {r.scene: r.value for r in rows if r.renderer == "path"}
-    print("noise p-values (Welch, Šidák) by seed:", noise)
+        noise[seed] = {r.scene: (r.p_value, r.value) for r in reseeded if r.renderer == "path"}
+    noise[0] = {r.scene: (r.p_value, r.value) for r in rows if r.renderer == "path"}
+    print("noise (Šidák p-value, pixel-channels off) by seed:", noise)
     # the raster rows are deterministic: another seed changes nothing there
     assert [r.value for r in rows if r.renderer == "raster"] == [r.value for r in reseeded if r.renderer == "raster"]
 
@@ -113,12 +113,14 @@ def test_perturbed_parameter_fails(small_set, tmp_path, capsys):
         by_mode = {r.mode: r for r in rows}
         assert not by_mode["phong x bsdf"].passed and not by_mode["flat x bsdf"].passed
         assert by_mode["phong x bsdf"].value > 10 * regress.RASTER_TOLERANCE
-        p[alpha] = by_mode["path"].value
+        p[alpha] = (by_mode["path"].p_value, by_mode["path"].value)
+        if alpha == "0.3":
+            assert not by_mode["path"].passed and by_mode["path"].value > by_mode["path"].threshold
         failed = [r for r in rows if not r.passed]
         for r in failed:  # the pictures of each failure are written and named
             assert Path(r.image).is_file() and Path(r.reference).is_file() and Path(r.difference).is_file()
-    print("perturbation p-values (Welch, Šidák):", p)
-    assert p["0.3"] < regress.SIGNIFICANCE
+    print("perturbation (Šidák p-value, pixel-channels off):", p)
+    assert p["0.3"][0] < regress.SIGNIFICANCE
     control = regress.run_regression(scenes[:1], refs, defines={"alpha": "0.2"})  # negative control
     assert all(r.passed for r in control)
 
@@ -139,7 +141,7 @@ def test_local_cluster_gives_the_serial_table(small_set):
     assert len(clustered) == len(serial) == 20
     for a, b in zip(clustered, serial):
         assert (a.scene, a.renderer, a.mode, a.metric, a.passed) == (b.scene, b.renderer, b.mode, b.metric, b.passed)
-        assert a.value == (b.value if a.renderer == "raster" else pytest.approx(b.value, rel=1e-3, abs=1e-12)), \
+        assert a.value == b.value or (a.renderer == "path" and abs(a.value - b.value) <= 1), \
             f"{a.scene} {a.mode}: {a.value} ({a.note}) != {b.value} ({b.note})"
     print("serial | LocalCluster(2)\n" + "\n".join(
         f"{a}  |  {b}" for a, b in zip(regress.format_table(serial).splitlines(),
@@ -214,7 +216,7 @@ def test_cli_failure_writes_pictures_and_exits_1(small_set, tmp_path, capsys):
     out, report = tmp_path / "out", tmp_path / "rows.json"
     assert main(["regress", str(edited), "--references", str(refs), "--out", str(out), "--json", str(report)]) == 1
     text = capsys.readouterr().out
-    assert "FAIL" in text and "p-value (Welch, Šidák)" in text
+    assert "FAIL" in text and "pixels off (Welch, Šidák)" in text
     rows = json.loads(report.read_text())
     failed = [r for r in rows if not r["passed"]]
     assert failed and any(r["renderer"] == "path" for r in failed)
@@ -277,3 +279,21 @@ def test_false_colour_runs_black_to_white():
     np.testing.assert_allclose(colours[0, -1], 1)
     luminance = colours[0] @ np.array([0.2126, 0.7152, 0.0722])  # blue < red < yellow < white
     assert np.all(np.diff(luminance) > 0)
+
+
+def test_a_few_outlier_pixels_do_not_fail_an_image_but_many_do():
+    """The allowance of MAX_OFF_FRACTION: heavy-tailed noise leaves a few pixels far out, a change moves many.
+
+    Catches a rule that fails on any single pixel (noise of scenes with rare bright paths would fail) and one
+    that ignores the count (a real change would pass).
+    """
+    m = 10_000
+    p = np.full(m, 0.5)
+    level = regress.pixel_level(m)
+    assert level == pytest.approx(1 - (1 - regress.SIGNIFICANCE) ** (1 / m), rel=1e-9)
+    p[:3] = level / 10  # three outliers
+    off, allowed = regress.pixels_off(p)
+    assert (off, allowed) == (3, 25) and off <= allowed
+    p[:200] = level / 10  # a change: 2% of the pixel-channels
+    off, _ = regress.pixels_off(p)
+    assert off == 200 > allowed

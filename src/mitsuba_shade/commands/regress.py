@@ -13,7 +13,8 @@ HELP = "regression renders: path tracer and rasterizer against stored references
 DESCRIPTION = ("Render each scene (default: every scenes/*.xml) with the path tracer (fixed seed and spp, "
                "the film scaled to 64 px wide) and the rasterizer's 3 frequencies x 3 models, and compare "
                "each image with its reference in scenes/references/: the path-traced image by a per-pixel "
-               "Welch t-test against the reference's noise (Šidák-combined p-value, fails below 0.01), the "
+               "Welch t-test against the reference's noise (fails when more than 0.25% of its pixel-channels "
+               "fail their Šidák-corrected level of 0.01), the "
                "rasterized ones to a float tolerance. Prints one table; exit status 1 on any failure, with "
                "the image, the reference and a false-colour difference written into --out. --update "
                "(re)creates the references and says which it created or replaced; nothing else writes them.")

@@ -23,11 +23,20 @@ scenes, overestimates the noise several times over). The reference stores its
 mean and batch variance; a test render's mean is compared pixel by pixel and
 channel by channel with Welch's t-test (unequal variances, Welch-Satterthwaite
 degrees of freedom, the t distribution through :func:`betainc`). With M
-pixel-channels, the smallest p-value is Šidák-corrected,
-``p = 1 - (1 - p_min)^M``, the probability that noise alone makes at least one
-of M independent tests that extreme. The image passes when ``p >``
-:data:`SIGNIFICANCE` (0.01): noise fails about 1 run in 100, a real change
-well above the noise drives ``p`` to 0.
+pixel-channels, each is tested at the Šidák-corrected level
+``1 - (1 - 0.01)^(1/M)`` (:data:`SIGNIFICANCE` for the whole image), and, as
+Mitsuba's render tests do, the image passes when at most
+:data:`MAX_OFF_FRACTION` (0.25%) of its pixel-channels fail that test. The
+allowance is what makes the test robust: Monte Carlo noise is heavy-tailed
+(a pixel whose rare bright paths, e.g. light reflected by a glossy sphere
+onto a wall, are missed by one render has a batch variance that understates
+its noise), and a strict "no pixel may fail" rule then fails the noise of such
+scenes several times in ten (seen: the Cornell box, 3 of 8 seeds), while a
+real change moves hundreds of pixel-channels at once (alpha 0.2 -> 0.25: about
+250 of 9216). The row reports the number of failing pixel-channels and, in
+its ``p_value``, the Šidák-combined p-value of the smallest one,
+``1 - (1 - p_min)^M`` (the probability that noise alone makes at least one of
+M independent tests that extreme).
 
 **Rasterized images are deterministic** and are compared to a stated
 tolerance: the references are float16 EXR (small), whose rounding is a
@@ -73,6 +82,9 @@ TEST_SEED = 0
 REFERENCE_SEED = 1_000_003
 SEED_STRIDE = 104729
 SIGNIFICANCE = 0.01
+#: Fraction of an image's pixel-channels that may fail their Šidák-corrected
+#: test before the image fails (Mitsuba's render tests allow the same 0.25%).
+MAX_OFF_FRACTION = 0.0025
 RASTER_TOLERANCE = 2e-3
 #: Added to the relative error's denominator: black pixels compare absolutely.
 RASTER_ABS = 1e-3
@@ -96,6 +108,7 @@ class RegressionRow:
     image: str | None = None
     reference: str | None = None
     difference: str | None = None
+    p_value: float | None = None  # path rows: the Šidák-combined p-value of the smallest pixel p-value
 
 
 def raster_modes():
@@ -272,6 +285,17 @@ def sidak(p_values) -> float:
     if p.size == 0:
         return 1.0
     return float(-math.expm1(p.size * math.log1p(-min(float(p.min()), 1.0 - 1e-16))))
+
+
+def pixel_level(m: int) -> float:
+    """The per-test level that keeps the chance of any of ``m`` independent tests failing at :data:`SIGNIFICANCE`."""
+    return -math.expm1(math.log1p(-SIGNIFICANCE) / m)
+
+
+def pixels_off(p_values) -> tuple[int, int]:
+    """``(failing, allowed)``: pixel-channels below :func:`pixel_level`, and :data:`MAX_OFF_FRACTION` of them."""
+    p = np.asarray(p_values, np.float64).ravel()
+    return int((p < pixel_level(p.size)).sum()), int(MAX_OFF_FRACTION * p.size)
 
 
 def path_p_values(test: np.ndarray, test_batches: int, ref: np.ndarray, ref_batches: int) -> np.ndarray:
@@ -516,9 +540,11 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
                              "the index records; replace it with --update")
         p_values = path_p_values(result["path"], job["batches"], ref, int(entry["path"]["batches"]))
         p = sidak(p_values)
-        row = RegressionRow(stem, "path", "path", "p-value (Welch, Šidák)", p, SIGNIFICANCE, p > SIGNIFICANCE,
-                            f"{job['spp']} spp seed {job['seed']} vs {entry['path']['spp']} spp; "
-                            f"smallest pixel p {p_values.min():.2g} of {p_values.size}")
+        off, allowed = pixels_off(p_values)
+        row = RegressionRow(stem, "path", "path", "pixels off (Welch, Šidák)", off, allowed, off <= allowed,
+                            f"{off} of {p_values.size} pixel-channels below p {pixel_level(p_values.size):.1e}; "
+                            f"Šidák p {p:.3g}; {job['spp']} spp seed {job['seed']} vs {entry['path']['spp']} spp",
+                            p_value=p)
         rows.append(row)
         if out is not None and (keep_images or not row.passed):
             # -log10 p of each pixel's most significant channel: where the change is
