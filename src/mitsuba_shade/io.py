@@ -29,7 +29,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.meshcheck import check_scene_meshes
+from mitsuba_shade.meshcheck import SCENE_PARAMETER, check_scene_meshes, scene_parameters, substitute
 
 #: Output formats by extension: EXR keeps linear float data, PNG is sRGB 8-bit.
 IMAGE_EXTENSIONS = (".exr", ".png")
@@ -105,16 +105,15 @@ def check_film_xml(path, defines=None) -> None:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError):
         return  # Mitsuba's loader reports it, with line and column
-    values = {d.get("name"): d.get("value") for d in root.iter("default")}
-    values.update(defines or {})
+    values = scene_parameters(root, defines)
     for film in root.iter("film"):
         for child in film:
             name, raw = child.get("name"), child.get("value", "")
             if child.tag != "integer" or name not in ("width", "height"):
                 continue
-            used = re.findall(r"\$(\w+)", raw)
+            used = SCENE_PARAMETER.findall(raw)
             try:
-                value = int(re.sub(r"\$(\w+)", lambda m: str(values.get(m.group(1), m.group(0))), raw))
+                value = int(substitute(raw, values))
             except ValueError:
                 continue
             if value < 1:

@@ -51,7 +51,7 @@ _PLY_FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian":
 #: Upper bound on the header's size: a PLY header is a few hundred bytes; a
 #: file without ``end_header`` in its first 64 KiB is not a PLY file.
 _PLY_MAX_HEADER = 1 << 16
-_DEFINE = re.compile(r"\$(\w+)")
+SCENE_PARAMETER = re.compile(r"\$(\w+)")
 
 
 class MeshError(ValueError):
@@ -66,8 +66,16 @@ def _input_error(message):
 
 # --- the scene XML --------------------------------------------------------------
 
-def _substitute(text: str, values: dict) -> str:
-    return _DEFINE.sub(lambda m: values.get(m.group(1), m.group(0)), text)
+def substitute(text: str, values: dict) -> str:
+    """``text`` with each ``$name`` of a scene file replaced by ``values[name]`` (unknown names kept)."""
+    return SCENE_PARAMETER.sub(lambda m: str(values.get(m.group(1), m.group(0))), text)
+
+
+def scene_parameters(root, defines=None) -> dict:
+    """The ``$name`` values of a parsed scene file: its ``<default>`` elements, overridden by ``defines`` (``-D``)."""
+    values = {d.get("name"): d.get("value") for d in root.iter("default") if d.get("name")}
+    values.update({k: str(v) for k, v in (defines or {}).items()})
+    return values
 
 
 def scene_mesh_files(path, defines=None) -> list[tuple[str, Path]]:
@@ -97,19 +105,19 @@ def _collect(path: Path, defines, defaults, search, found, depth):
     for element in root.iter("path"):
         value = element.get("value")
         if value:
-            folder = Path(_substitute(value, values))
+            folder = Path(substitute(value, values))
             folders.append(folder if folder.is_absolute() else path.parent / folder)
     folders.append(path.parent)
     for element in root.iter():
         if element.tag == "include" and element.get("filename") and depth < 8:
-            included = _resolve(_substitute(element.get("filename"), values), folders)
+            included = _resolve(substitute(element.get("filename"), values), folders)
             _collect(included, defines, defaults, folders, found, depth + 1)
-        elif element.tag == "shape" and _substitute(element.get("type", ""), values) in MESH_TYPES:
-            kind = _substitute(element.get("type"), values)
+        elif element.tag == "shape" and substitute(element.get("type", ""), values) in MESH_TYPES:
+            kind = substitute(element.get("type"), values)
             for child in element:
                 if child.tag == "string" and child.get("name") == "filename" and child.get("value") is not None:
-                    value = _substitute(child.get("value"), values)
-                    if not _DEFINE.search(value):
+                    value = substitute(child.get("value"), values)
+                    if not SCENE_PARAMETER.search(value):
                         found.append((kind, _resolve(value, folders)))
 
 

@@ -79,7 +79,7 @@ def parse_views(values) -> list[str]:
 
 def run(args) -> int:
     from mitsuba_shade import io
-    from mitsuba_shade.compare import lobes
+    from mitsuba_shade.compare import lobes, plotting
 
     views = parse_views(args.view)
     thetas = parse_angles(args.theta)
@@ -87,10 +87,7 @@ def run(args) -> int:
         raise io.InputError(f"at most {MAX_BSDFS} BSDFs (one panel each), got {len(args.bsdfs)}")
     sources = [lobes.read_bsdf_argument(text) for text in args.bsdfs]
     lobes.check_outputs(args.output, args.csv, args.force, with_metrics=len(sources) >= 2)
-    try:
-        import matplotlib  # noqa: F401  (optional: the `plot` extra)
-    except ImportError:
-        raise io.InputError("lobes needs matplotlib: pip install 'mitsuba-shade[plot]'") from None
+    plotting.pyplot("lobe plots")  # a missing `plot` extra is refused before any work
     check_variant(args.variant)  # an unknown name first: the sphere's need below assumes a real variant
     if "sphere" in views and not (args.variant.startswith(("llvm_", "cuda_")) and args.variant.endswith("_rgb")):
         raise io.InputError(f"--view sphere rasterizes with Dr.Jit and needs an RGB JIT variant, not "

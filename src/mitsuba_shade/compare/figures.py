@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mitsuba_shade import io
+from mitsuba_shade.compare import plotting
 from mitsuba_shade.io import InputError
 
 #: The files :func:`make_figures` writes, in order.
@@ -63,19 +65,6 @@ class Figure:
     title: str
     caption: str
     numbers: dict
-
-
-def _pyplot():
-    """matplotlib.pyplot on the Agg backend, or an InputError naming the extra to install."""
-    try:
-        import matplotlib
-    except ImportError:
-        raise InputError("the teaching figures need matplotlib, which is not installed; "
-                         "install it with pip install 'mitsuba-shade[plot]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _ensure_variant() -> None:
@@ -209,7 +198,7 @@ def steps(profile: np.ndarray, covered: np.ndarray, tolerance: float = 1e-6):
 
 
 def mach_band_figure(path: Path, force: bool = False) -> Figure:
-    plt = _pyplot()
+    plt = plotting.pyplot("teaching figures")
     data = mach_profiles()
     covered = data["covered"]
     runs = steps(data["flat"], covered)
@@ -232,7 +221,7 @@ def mach_band_figure(path: Path, force: bool = False) -> Figure:
     ax.legend(loc="upper left", fontsize=8, frameon=False)
     ax.grid(alpha=0.25)
     jumps = np.abs(np.diff([r[2] for r in runs]))
-    with _atomic_output(path, force) as tmp:
+    with io.atomic_output(path, force) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     numbers = {"steps": len(runs), "row": data["row"], "subdivisions": MACH_SUBDIVISION,
@@ -300,7 +289,7 @@ def highlight_peaks(subdivisions=HIGHLIGHT_SUBDIVISIONS, exponent: float = HIGHL
 
 
 def highlight_figure(path: Path, force: bool = False) -> Figure:
-    plt = _pyplot()
+    plt = plotting.pyplot("teaching figures")
     peaks = highlight_peaks()
     levels = peaks["subdivisions"]
     vertices = [len(icosphere(level).vertices) for level in levels]
@@ -316,7 +305,7 @@ def highlight_figure(path: Path, force: bool = False) -> Figure:
     ax.set_title(f"The Gouraud highlight miss (Blinn exponent {HIGHLIGHT_EXPONENT:g}, highlight between vertices)")
     ax.legend(loc="lower right", fontsize=9, frameon=False)
     ax.grid(alpha=0.25)
-    with _atomic_output(path, force) as tmp:
+    with io.atomic_output(path, force) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     numbers = {freq: [round(v, 4) for v in peaks[freq]] for freq in ("flat", "gouraud", "phong")}
@@ -353,7 +342,7 @@ def toon_curves(bands=TOON_BANDS, samples: int = 1001) -> dict:
 def toon_figure(path: Path, force: bool = False) -> Figure:
     from mitsuba_shade.brdf import toon
 
-    plt = _pyplot()
+    plt = plotting.pyplot("teaching figures")
     curves = toon_curves()
     c = curves["cos"]
     fig, axes = plt.subplots(1, len(TOON_BANDS), figsize=(11, 3.4), sharey=True, constrained_layout=True)
@@ -368,7 +357,7 @@ def toon_figure(path: Path, force: bool = False) -> Figure:
         ax.grid(alpha=0.25)
         ax.legend(loc="upper left", fontsize=7, frameon=False)
     axes[0].set_ylabel("Q(cos), the banded cosine")
-    with _atomic_output(path, force) as tmp:
+    with io.atomic_output(path, force) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     numbers = {"bands": list(TOON_BANDS),
@@ -408,16 +397,10 @@ def grid_images(size: int = GRID_SIZE) -> dict:
     return {(f, m): renderer.render(f, m) for f in raster.FREQUENCIES for m in raster.MODELS}
 
 
-def _display(image: np.ndarray) -> np.ndarray:
-    """Linear radiance to sRGB for display, clipped to [0, 1]."""
-    x = np.clip(image, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
 def grid_figure(path: Path, force: bool = False) -> Figure:
     from mitsuba_shade import raster
 
-    plt = _pyplot()
+    plt = plotting.pyplot("teaching figures")
     images = grid_images()
     freqs, models = raster.FREQUENCIES, raster.MODELS
     fig, axes = plt.subplots(len(models), len(freqs), figsize=(7.2, 7.4), constrained_layout=True)
@@ -427,7 +410,7 @@ def grid_figure(path: Path, force: bool = False) -> Figure:
             ax = axes[i, j]
             image = images[(freq, model)]
             peaks[f"{freq} x {model}"] = round(float(image.max()), 4)
-            ax.imshow(_display(image), interpolation="nearest")
+            ax.imshow(plotting.srgb(image), interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
             if i == 0:
@@ -436,7 +419,7 @@ def grid_figure(path: Path, force: bool = False) -> Figure:
                 ax.set_ylabel(model, fontsize=11)
     fig.suptitle(f"Shading frequency (columns) x model (rows): phong plugin, icosphere subdivision {GRID_SUBDIVISION}",
                  fontsize=10)
-    with _atomic_output(path, force) as tmp:
+    with io.atomic_output(path, force) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     numbers = {"peak": peaks, "frequencies": list(freqs), "models": list(models), "subdivisions": GRID_SUBDIVISION}
@@ -450,12 +433,6 @@ def grid_figure(path: Path, force: bool = False) -> Figure:
 # --- the set -----------------------------------------------------------------
 
 FIGURE_MAKERS = dict(zip(FIGURE_FILES, (mach_band_figure, highlight_figure, toon_figure, grid_figure)))
-
-
-def _atomic_output(path, force):
-    from mitsuba_shade import io
-
-    return io.atomic_output(path, force)
 
 
 def check_outputs(out_dir: Path, force: bool = False) -> list[Path]:
@@ -480,7 +457,7 @@ def make_figures(out_dir: Path, force: bool = False, progress=None) -> list[Figu
     The rasterizer needs a JIT RGB variant: the current one is kept if it is
     one, else ``llvm_ad_rgb`` is set (and stays set).
     """
-    _pyplot()
+    plotting.pyplot("teaching figures")
     paths = check_outputs(out_dir, force)
     _ensure_variant()
     figures = []

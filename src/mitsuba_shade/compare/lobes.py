@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mitsuba_shade.compare import plotting
 from mitsuba_shade.io import InputError
 
 VIEWS = ("polar", "3d", "slice", "albedo", "sphere")
@@ -213,7 +214,7 @@ def describe(bsdf) -> str:
 
 
 def _eval(bsdf, wi, wo) -> np.ndarray:
-    """Channel-averaged ``f cos(theta_o)`` for direction arrays (n, 3) (float64)."""
+    """Channel-averaged ``f cos(theta_o)`` for direction arrays (n, 3) (float64); one ``wi`` (3,) is broadcast."""
     from mitsuba_shade.compare import bsdf_checks as bc
 
     wi = np.ascontiguousarray(np.broadcast_to(wi, wo.shape), dtype=np.float32)
@@ -341,15 +342,8 @@ def slice_image(bsdf, res: int = SLICE_RES) -> tuple[np.ndarray, np.ndarray, np.
     above = (wi[:, 2] > 1e-6) & (wo[:, 2] > 1e-6)
     f = np.full(len(wi), np.nan)
     if above.any():
-        f[above] = _eval_pairs(bsdf, wi[above], wo[above]) / wo[above, 2]
+        f[above] = _eval(bsdf, wi[above], wo[above]) / wo[above, 2]
     return centres, centres.copy(), f.reshape(res, res)
-
-
-def _eval_pairs(bsdf, wi, wo) -> np.ndarray:
-    from mitsuba_shade.compare import bsdf_checks as bc
-
-    return bc.evaluate(bsdf, np.ascontiguousarray(wi, dtype=np.float32),
-                       np.ascontiguousarray(wo, dtype=np.float32))["eval"].mean(axis=1).astype(np.float64)
 
 
 def lobe_surface(bsdf, theta_i_deg: float, res=LOBE3D_RES):
@@ -529,8 +523,7 @@ COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 
 def plot(data: dict, path, log: bool = False, title: str = "") -> None:
     """Write the figure of :func:`compute_views`'s ``data`` (PNG/PDF/SVG by extension): one row per view."""
-    import matplotlib.pyplot as plt
-
+    plt = plotting.pyplot("lobe plots")
     fig = figure(data, log, title)
     fig.savefig(path, dpi=FIGURE_DPI)
     plt.close(fig)
@@ -541,11 +534,8 @@ FIGURE_DPI = 110
 
 def figure(data: dict, log: bool = False, title: str = ""):
     """The matplotlib figure of :func:`compute_views`'s ``data``: a legend, then one row per view (and the metric)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    plt = plotting.pyplot("lobe plots")
     import matplotlib.lines
-    import matplotlib.pyplot as plt
 
     views = [v for v in VIEWS if v in data]
     labels = _labels(data)
@@ -778,11 +768,6 @@ def _plot_albedo(sub, data, labels, log):
     sub.suptitle("albedo: directional albedo against the incident angle (quadrature, 64 × 128 nodes)", fontsize=9)
 
 
-def _srgb(linear):
-    linear = np.clip(linear, 0.0, 1.0)
-    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
-
-
 def _plot_sphere(sub, data, labels, log):
     images = data["sphere"]["images"]
     compare = len(labels) >= 2
@@ -790,7 +775,7 @@ def _plot_sphere(sub, data, labels, log):
     axes = sub.subplots(1, panels, squeeze=False)[0]
     sub.subplots_adjust(left=0.02, right=0.98, top=0.80, bottom=0.04, wspace=0.08)
     for j, label in enumerate(labels):
-        axes[j].imshow(_srgb(images[label]))
+        axes[j].imshow(plotting.srgb(images[label]))
         axes[j].set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
     if compare:
         reference = images[labels[0]]
