@@ -13,9 +13,6 @@ DESCRIPTION = ("Rasterize SCENE.xml with the Dr.Jit rasterizer: the frequency (-
                "model (--model) is evaluated. With --compare, also path-trace the scene with Mitsuba and "
                "write OUT.pt.EXT and the absolute difference OUT.diff.EXT beside OUT.")
 
-#: Dr.Jit arrays hold fewer than 2^32 entries: the supersampled frame must fit in one.
-JIT_MAX_ENTRIES = 1 << 32
-
 
 def add_arguments(parser) -> None:
     # The choices live with the rasterizer; imported only when this command's parser is built.
@@ -47,7 +44,7 @@ def sibling(output: Path, tag: str) -> Path:
 
 def run(args) -> int:
     from mitsuba_shade import io
-    from mitsuba_shade.raster.api import Renderer
+    from mitsuba_shade.raster.api import Renderer, check_frame_memory
     from mitsuba_shade.raster.scene import from_mitsuba
 
     if args.crease_angle is not None and not 0 <= args.crease_angle <= 180:
@@ -59,13 +56,9 @@ def run(args) -> int:
     args.output = str(output)
     scene, output = prepare_scene(args, jit_only="rgb")  # the rasterizer shades Color3f Dr.Jit arrays
     width, height = (int(v) for v in scene.sensors()[0].film().crop_size())
-    if width * args.ssaa * height * args.ssaa >= JIT_MAX_ENTRIES:
-        frame = f"a {width * args.ssaa}x{height * args.ssaa} frame"
-        raise io.InputError((f"--ssaa {args.ssaa} at {width}x{height} makes {frame}" if args.ssaa > 1 else frame)
-                            + ", beyond Dr.Jit's 2^32 entries per array; use a smaller "
-                            + ("--ssaa or --resolution" if args.ssaa > 1 else "--resolution"))
     if args.compare:
         io.pass_size(scene, args.spp)  # the path tracer's memory estimate, before the raster runs
+    check_frame_memory(width, height, args.ssaa)  # the sample count and memory estimate, before any upload
     start = time.perf_counter()
     renderer = Renderer(from_mitsuba(scene), args.normals, args.crease_angle)
     image = renderer.render(args.shading, args.model, args.ssaa, args.cull_backfaces)
