@@ -17,7 +17,9 @@ DESCRIPTION = (
     "metric; exports as PNG (each plot's save tool), CSV and an XML <bsdf> snippet.\n"
     "Each BSDF is TYPE:name=value,... or FILE.xml / FILE.json, as for 'lobes'.\n"
     "The server binds 127.0.0.1 unless --host says otherwise, and reads no file but those named\n"
-    "on the command line and those inside a --data folder. Ctrl-C stops it.\n"
+    "on the command line and those inside a --data folder. It answers only requests whose Host\n"
+    "(and Origin) is the bound address, localhost or 127.0.0.1 with its port, or a name given with\n"
+    "--allow-websocket-origin: another web site cannot reach it (DNS rebinding). Ctrl-C stops it.\n"
     "  mitsuba-shade view phong:exponent=30 roughplastic:alpha=0.25\n"
     "  mitsuba-shade view merl:filename=data/gold.binary cooktorrance --data data   (a MERL table;\n"
     "      the page's file menu lists every .binary file in data/)\n"
@@ -38,7 +40,24 @@ def host_address(text: str) -> str:
     if ":" in host:
         raise argparse.ArgumentTypeError(f"'{host}' is an IPv6 address, which the Bokeh server's origin check "
                                          "does not take; give an IPv4 address (127.0.0.1) or a host name")
+    from mitsuba_shade import server_guard
+
+    try:
+        server_guard.parse_host_port(host, 0)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return host
+
+
+def allowed_host(text: str) -> str:
+    """An argparse ``type`` for ``--allow-websocket-origin``: ``HOST`` or ``HOST:PORT`` (no IPv6, no ``*``)."""
+    from mitsuba_shade import server_guard
+
+    try:
+        server_guard.parse_host_port(text, 0)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text.strip()
 
 
 def add_arguments(parser) -> None:
@@ -48,6 +67,11 @@ def add_arguments(parser) -> None:
                         help=f"TCP port (default {DEFAULT_PORT}; 0: any free port)")
     parser.add_argument("--host", type=host_address, default="127.0.0.1",
                         help="address (IPv4) or host name to bind (default 127.0.0.1: this machine only)")
+    parser.add_argument("--allow-websocket-origin", action="append", default=[], type=allowed_host,
+                        metavar="HOST[:PORT]", dest="allow_hosts",
+                        help="another host name the page may be opened as (e.g. this machine's name on the "
+                             "network, with --host 0.0.0.0); repeatable. Requests naming any other host "
+                             "(Host or Origin header) are refused with 403")
     parser.add_argument("--data", action="append", default=[], metavar="DIR",
                         help="a folder whose files the page may open (e.g. measured BRDFs); repeatable")
     parser.add_argument("--no-browser", action="store_true", help="do not open a browser")
@@ -82,11 +106,12 @@ def run(args) -> int:
             raise io.InputError(f"file '{path}' does not exist")
     files = params.FileRule(named, args.data)
     state.Viewer(sources, files)  # every BSDF loads (one-line error otherwise) before the server starts
-    return serve(sources, files, args.host, args.port, not args.no_browser)
+    return serve(sources, files, args.host, args.port, not args.no_browser, extra_hosts=args.allow_hosts)
 
 
-def serve(sources, files, host: str, port: int, open_browser: bool, echo=print) -> int:
-    """Run the server until SIGINT or SIGTERM, then stop it cleanly (exit status 0)."""
+def serve(sources, files, host: str, port: int, open_browser: bool, echo=print, extra_hosts=()) -> int:
+    """Run the server until SIGINT or SIGTERM, then stop it cleanly (exit status 0). It answers only the
+    hosts of :class:`mitsuba_shade.server_guard.HostGuard` (``host``, the loopback names, ``extra_hosts``)."""
     import signal
 
     from tornado.ioloop import IOLoop
@@ -98,7 +123,7 @@ def serve(sources, files, host: str, port: int, open_browser: bool, echo=print) 
 
     loop = IOLoop.current()
     try:
-        server = app.make_server(sources, files, host, port, io_loop=loop)
+        server = app.make_server(sources, files, host, port, io_loop=loop, extra_hosts=extra_hosts)
     except socket.gaierror as exc:  # the name does not resolve: the host is wrong, not the port
         raise io.InputError(f"cannot listen on --host '{host}' ({exc.strerror or exc}); "
                             "give an address of this machine, e.g. 127.0.0.1") from None
@@ -112,6 +137,8 @@ def serve(sources, files, host: str, port: int, open_browser: bool, echo=print) 
     else:
         where = f"bound to {host}: other machines on the network CAN connect"
     echo(f"{PROG} view: serving {url} ({where}); Ctrl-C stops it", flush=True)
+    echo(f"{PROG} view: answering only requests for {', '.join(server.guard.allowed)} "
+         "(others get 403: --allow-websocket-origin adds a name)", flush=True)
 
     def stop(signum, frame):
         loop.add_callback_from_signal(loop.stop)

@@ -642,20 +642,15 @@ def make_application(sources, files: params.FileRule):
     return Application(FunctionHandler(build))
 
 
-def free_port(host: str) -> int:
-    import socket
+def make_server(sources, files: params.FileRule, host: str = "127.0.0.1", port: int = 0, io_loop=None,
+                extra_hosts=()):
+    """The Bokeh server on ``host:port`` (0: a free port), not started; BokehJS served by itself.
 
-    with socket.socket(socket.AF_INET) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
+    It answers only requests whose ``Host`` (and ``Origin``, where sent) is the bound address,
+    ``localhost``/``127.0.0.1`` with its port, or one of ``extra_hosts`` (``HOST`` or ``HOST:PORT``):
+    :mod:`mitsuba_shade.server_guard`, which every server of the package goes through.
+    """
+    from mitsuba_shade import server_guard
 
-
-def make_server(sources, files: params.FileRule, host: str = "127.0.0.1", port: int = 0, io_loop=None):
-    """The Bokeh server on ``host:port`` (0: a free port), not started; BokehJS served by itself."""
-    from bokeh.server.server import Server
-
-    port = port or free_port(host)
-    origins = [f"{host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"]
-    kwargs = {"io_loop": io_loop} if io_loop is not None else {}
-    return Server({"/": make_application(sources, files)}, address=host, port=port,
-                  allow_websocket_origin=origins, num_procs=1, **kwargs)
+    return server_guard.bokeh_server({"/": make_application(sources, files)}, host, port, extra_hosts,
+                                     io_loop=io_loop)
