@@ -548,6 +548,88 @@ def test_page_angle_change_updates_only_the_views_of_the_angles():
     assert changed["slice"] is not rotated["slice"] and changed["albedo_0"] is not rotated["albedo_0"]
 
 
+#: Values a crafted websocket message can put in a widget (any value of its Bokeh type, not only those
+#: it offers), the message each must give, and an ordinary value of the same widget with what it sets.
+#: Before the fix the first two reached "internal error: OverflowError" (10 ** 1e308 on the log slider)
+#: and "internal error: ValueError" (int("abc") on the menu); the scale fell back to linear silently and
+#: the 3D view and the light took any number.
+CRAFTED_WIDGET_VALUES = [
+    ("param_exponent_slider", 1e308, "slider of 'exponent' (log10) is 1e+308; allowed: [-0.30103, 4]",
+     2.0, lambda page: page.viewer.slots[0].spec["exponent"] == pytest.approx(100.0)),
+    ("param_exponent_slider", -1e308, "slider of 'exponent' (log10) is -1e+308; allowed:",
+     1.0, lambda page: page.viewer.slots[0].spec["exponent"] == pytest.approx(10.0)),
+    ("edit", "abc", "BSDF slot 'abc'; allowed: 0, 1", "1", lambda page: page.edited == 1),
+    ("edit", "9", "BSDF slot '9'; allowed: 0, 1", "1", lambda page: page.edited == 1),
+    ("scale", 5, "scale is 5; allowed: 0, 1", 1, lambda page: page.viewer.log),
+    ("view_elevation", 1e308, "view elevation is 1e+308; allowed: [-10, 89] degrees", 40.0,
+     lambda page: page.viewer.view[1] == 40.0),
+    ("light_azimuth", 1e308, "light azimuth is 1e+308; allowed: [-360, 360] degrees", 90.0,
+     lambda page: page.viewer.light[0] == 90.0),
+    ("theta_i", -1e308, "theta_i is -1e+308; allowed: [0, 90) degrees", 45.0,
+     lambda page: page.viewer.theta_i == 45.0),
+]
+
+
+@pytest.mark.parametrize("name, crafted, message, ordinary, applied", CRAFTED_WIDGET_VALUES,
+                         ids=[f"{c[0]}={c[1]}" for c in CRAFTED_WIDGET_VALUES])
+def test_page_crafted_widget_values_get_range_messages(name, crafted, message, ordinary, applied):
+    """A widget value no real widget sends: the range (or choice) message of the typed values, never the
+    "internal error" path, and the state and views as they were; the same widget's ordinary value then
+    applies and clears the message (the positive control: the refusal is of the value, not the widget)."""
+    page, doc = _page("phong:exponent=30", "roughplastic:alpha=0.25")
+    _run_pending(doc)
+    v = page.viewer
+    before = ([dict(s.spec) for s in v.slots], v.theta_i, v.phi_i, v.light, v.view, v.log, page.edited)
+    polar_before = _model(doc, "polar_0").data
+    widget = _model(doc, name)
+    setattr(widget, "active" if name == "scale" else "value", crafted)
+    shown = _model(doc, "message").text
+    assert "internal error" not in shown and message in shown, shown
+    assert ([dict(s.spec) for s in v.slots], v.theta_i, v.phi_i, v.light, v.view, v.log, page.edited) == before
+    assert _model(doc, "polar_0").data is polar_before
+    setattr(widget, "active" if name == "scale" else "value", ordinary)
+    assert _model(doc, "message").text == "" and applied(page)
+
+
+def test_page_crafted_sphere_click_gets_a_range_message():
+    """A click event at (1e308, 0) on a sphere: before the fix x² overflowed to inf and the light silently
+    went to the horizon (azimuth 0); now the range message and the light unchanged. A click at the
+    sphere's right edge (the positive control) puts the light there (azimuth 0, elevation 0)."""
+    from bokeh import events
+
+    page, doc = _page("phong:exponent=30")
+    figure = page.spheres[0]
+    before = page.viewer.light
+    figure._trigger_event(events.Tap(figure, x=1e308, y=0.0))
+    assert "sphere point x is 1e+308; allowed: [-1000, 1000]" in _model(doc, "message").text
+    assert page.viewer.light == before
+    figure._trigger_event(events.Tap(figure, x=data.sphere_radius_fraction(), y=0.0))
+    assert _model(doc, "message").text == ""
+    assert page.viewer.light == pytest.approx((0.0, 0.0), abs=1e-6)
+
+
+def test_viewer_takes_page_values_only_in_range():
+    """The state API the page goes through: a slider position outside its slider, a menu text that is no
+    slot, a scale index, a 3D view or sphere point out of range: InputError with the range; in range they
+    apply (a log slider position p sets 10**p)."""
+    v = viewer("phong:exponent=30", "toon")
+    for call, message in [(lambda: v.set_param_slider(0, "exponent", 400), "allowed: [-0.30103, 4]"),
+                          (lambda: v.set_param_slider(1, "bands", "1e308"), "slider of 'bands' is 1e+308"),
+                          (lambda: v.set_param_slider(0, "exponent", "abc"), "is not a number"),
+                          (lambda: v.slot_index("1.5"), "BSDF slot '1.5'; allowed: 0, 1"),
+                          (lambda: v.set_scale(True), "scale is True; allowed: 0, 1"),
+                          (lambda: v.set_view(0, 1e308), "view elevation is 1e+308"),
+                          (lambda: v.lobe(0, float("nan"), 0), "allowed: a finite number"),
+                          (lambda: v.set_light_from_point(0, -1e300), "sphere point y is -1e+300")]:
+        with pytest.raises(InputError, match=re.escape(message)):
+            call()
+    assert v.slots[0].spec["exponent"] == 30.0 and v.view == (-60.0, 25.0) and not v.log
+    v.set_param_slider(0, "exponent", 2)
+    v.set_param_slider(1, "bands", 3.2)
+    assert v.slots[0].spec["exponent"] == pytest.approx(100.0) and v.slots[1].spec["bands"] == 3
+    assert v.slot_index("1") == 1
+
+
 def test_page_exports_csv_and_xml():
     """The CSV export has the lobes command's columns and the curve's values; the XML export the snippet."""
     page, doc = _page("phong:exponent=30", "diffuse:reflectance=0.5")

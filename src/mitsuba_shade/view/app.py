@@ -92,9 +92,9 @@ class Page:
         self.edit_select.on_change("value", self._guard(lambda attr, old, new: self.on_edit(new)))
         self.param_box = column(name="params")
 
-        self.theta = Slider(title="θi (degrees)", start=0, end=89, step=0.5, value=viewer.theta_i, name="theta_i",
+        self.theta = Slider(title="θi (degrees)", start=state.THETA_I_RANGE[0], end=89, step=0.5, value=viewer.theta_i, name="theta_i",
                             width=320)
-        self.phi = Slider(title="φi (degrees)", start=0, end=360, step=1, value=viewer.phi_i, name="phi_i",
+        self.phi = Slider(title="φi (degrees)", start=state.PHI_I_RANGE[0], end=state.PHI_I_RANGE[1], step=1, value=viewer.phi_i, name="phi_i",
                           width=320)
         self.theta.on_change("value", self._guard(lambda a, o, n: self.on_angles()))
         self.phi.on_change("value", self._guard(lambda a, o, n: self.on_angles()))
@@ -106,12 +106,14 @@ class Page:
                                value=viewer.light[1], name="light_elevation", width=320)
         self.light_az.on_change("value", self._guard(lambda a, o, n: self.on_light_sliders()))
         self.light_el.on_change("value", self._guard(lambda a, o, n: self.on_light_sliders()))
-        self.view_az = Slider(title="3D view azimuth", start=-180, end=180, step=5, value=-60, name="view_azimuth",
+        self.view_az = Slider(title="3D view azimuth", start=state.VIEW_AZIMUTH_RANGE[0],
+                              end=state.VIEW_AZIMUTH_RANGE[1], step=5, value=viewer.view[0], name="view_azimuth",
                               width=250)
-        self.view_el = Slider(title="3D view elevation", start=-10, end=89, step=5, value=25, name="view_elevation",
-                              width=250)
+        self.view_el = Slider(title="3D view elevation", start=state.VIEW_ELEVATION_RANGE[0],
+                              end=state.VIEW_ELEVATION_RANGE[1], step=5, value=viewer.view[1],
+                              name="view_elevation", width=250)
         for slider in (self.view_az, self.view_el):
-            slider.on_change("value", self._guard(lambda a, o, n: self.update_lobe()))
+            slider.on_change("value", self._guard(lambda a, o, n: self.on_view()))
 
         # -- plots ---------------------------------------------------------------------------
         self.polar_sources = [ColumnDataSource({"x": [], "y": [], "theta_o": [], "fcos": []}, name=f"polar_{i}")
@@ -257,23 +259,18 @@ class Page:
             if control.kind in ("float", "int"):
                 low, high = control.slider_range()
                 number = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else low
-                log_scale = control.log and low > 0
+                start, end, step, log_scale = control.slider_scale()
                 if log_scale:
-                    start, end = math.log10(low), math.log10(high)
                     position = math.log10(min(max(number, low), high))
-                    step = (end - start) / 200
                     title = f"{control.name} (log10)"
                 else:
-                    start, end = float(low), float(high)
                     position = min(max(number, start), end)
-                    step = 1 if control.kind == "int" else (end - start) / 200
                     title = control.name
                 slider = Slider(title=title, start=start, end=end, step=step, value=position,
                                 name=f"{base}_slider", width=200, disabled=not slot.editable)
                 text = TextInput(value="" if value is None else f"{number:g}", name=f"{base}_text", width=100,
                                  disabled=not slot.editable)
-                slider.on_change("value", self._guard(
-                    lambda a, o, n, c=control, t=text, lg=log_scale: self.on_slider(c, n, t, lg)))
+                slider.on_change("value", self._guard(lambda a, o, n, c=control, t=text: self.on_slider(c, n, t)))
                 text.on_change("value", self._guard(
                     lambda a, o, n, c=control, s=slider, lg=log_scale: self.on_text(c, n, s, lg)))
                 widgets.append(row(slider, text))
@@ -328,18 +325,18 @@ class Page:
         finally:
             self._syncing = False
 
-    def on_slider(self, control, position, text, log_scale) -> None:
+    def on_slider(self, control, position, text) -> None:
+        """A slider moved: its position goes to the viewer as sent (which maps and checks it), then the
+        text field shows the value applied."""
         if self._syncing:
             return
-        value = 10.0 ** position if log_scale else position
-        if control.kind == "int":
-            value = int(round(value))
+        self.apply(control.name, position, slider=True)
+        value = self.viewer.slots[self.edited].spec[control.name]
         self._syncing = True
         try:
             text.value = f"{value:.4g}"
         finally:
             self._syncing = False
-        self.apply(control.name, value)
 
     def on_text(self, control, raw, slider, log_scale) -> None:
         if self._syncing:
@@ -363,16 +360,18 @@ class Page:
         finally:
             self._syncing = False
 
-    def apply(self, name: str, raw) -> None:
-        """One parameter of the edited BSDF from the page: validated, applied, views updated (or the message)."""
+    def apply(self, name: str, raw, slider: bool = False) -> None:
+        """One parameter of the edited BSDF from the page (``raw`` a slider position if ``slider``): validated,
+        applied, views updated (or the message)."""
         if self._syncing:
             return
         start = time.perf_counter()
-        how = self.viewer.set_param(self.edited, name, raw)
+        how = (self.viewer.set_param_slider if slider else self.viewer.set_param)(self.edited, name, raw)
         self.clear_error()
         self.update_fast(self.edited)
         self.timings.append(time.perf_counter() - start)
-        shown = f"{raw:.4g}" if isinstance(raw, float) else str(raw)
+        value = self.viewer.slots[self.edited].spec[name]
+        shown = f"{value:.4g}" if isinstance(value, float) else str(raw)
         self.status.text = html.escape(f"{name} = {shown}: {1e3 * self.timings[-1]:.0f} ms on the server "
                                        f"({'same BSDF, same kernels' if how == 'warm' else 'new BSDF'})")
         self.xml.text = self.viewer.xml(self.edited)
@@ -417,10 +416,10 @@ class Page:
         self.schedule_slow()
 
     def on_edit(self, value: str) -> None:
-        index = int(value)
+        index = self.viewer.slot_index(value)
+        self.clear_error()
         if index == self.edited:  # set by on_type, which rebuilds the controls itself
             return
-        self.viewer.slot(index)
         self.edited = index
         self.build_controls()
         self.restart_trace()
@@ -434,25 +433,31 @@ class Page:
         self.schedule_slow(("lobe", "metric") + (("albedo",) if self.viewer.phi_i != phi_before else ()))
 
     def on_scale(self, active) -> None:
-        self.viewer.log = active == 1
+        self.viewer.set_scale(active)
+        self.clear_error()
         self.update_polar()
+
+    def on_view(self) -> None:
+        self.viewer.set_view(self.view_az.value, self.view_el.value)
+        self.clear_error()
+        self.update_lobe()
 
     def on_light_sliders(self) -> None:
         if self._syncing:
             return
         self.viewer.set_light(self.light_az.value, self.light_el.value)
+        self.clear_error()
         self.update_spheres()
         self.restart_trace()
 
     def on_sphere_event(self, event) -> None:
         if event.x is None or event.y is None:
             return
-        radius = data.sphere_radius_fraction()
-        azimuth, elevation = data.light_from_point(event.x / radius, event.y / radius)
-        self.viewer.set_light(azimuth, elevation)
+        self.viewer.set_light_from_point(event.x, event.y)
+        self.clear_error()
         self._syncing = True
         try:
-            self.light_az.value, self.light_el.value = round(self.viewer.light[0]), round(elevation)
+            self.light_az.value, self.light_el.value = round(self.viewer.light[0]), round(self.viewer.light[1])
         finally:
             self._syncing = False
         self.update_spheres()
@@ -578,7 +583,7 @@ class Page:
         slot = self.viewer.slots[self.edited]
         if slot.bsdf is None:
             return
-        image, peak = self.viewer.lobe(self.edited, self.view_az.value, self.view_el.value)
+        image, peak = self.viewer.lobe(self.edited)
         self.lobe_source.data = {"image": [data.rgba_image(image)]}
         self.lobe.title.text = f"{_slot_label(self.edited)}: 3D lobe at θi = {self.viewer.theta_i:g}° (peak {peak:.3g})"
 

@@ -76,6 +76,25 @@ class ParamSpec:
             high = 16
         return low, high
 
+    def slider_scale(self) -> tuple[float, float, float, bool]:
+        """``(start, end, step, log)`` of the slider itself: in log10 units where ``log`` (and the low end
+        positive), else in the value's units. The page's slider is built from it and a position it sends is
+        mapped back by :meth:`slider_value`, so the two cannot disagree."""
+        low, high = self.slider_range()
+        if self.log and low > 0:
+            start, end = math.log10(low), math.log10(high)
+            return start, end, (end - start) / 200, True
+        return float(low), float(high), 1 if self.kind == "int" else (high - low) / 200, False
+
+    def slider_value(self, position) -> float | int:
+        """The parameter value at a slider ``position`` the page sent; :class:`InputError` unless it is a
+        finite number inside the slider (a real slider cannot leave it; a crafted message can, and
+        ``10 ** 1e308`` would overflow)."""
+        start, end, _, log = self.slider_scale()
+        where = parse_in_range(f"slider of '{self.name}'" + (" (log10)" if log else ""), position, start, end)
+        value = 10.0 ** where if log else where
+        return int(round(value)) if self.kind == "int" else value
+
 
 #: name -> (slider low, slider high, log scale): the useful range of parameters allowed far beyond it.
 SLIDER_HINTS = {
@@ -267,6 +286,24 @@ def parse_number(name: str, text) -> float:
     if not math.isfinite(value):
         raise InputError(f"parameter '{name}' is {value}; allowed: a finite number")
     return value
+
+
+def parse_in_range(name: str, raw, low: float, high: float, unit: str = "", high_open: bool = False) -> float:
+    """A finite number from the page inside ``[low, high]`` (``[low, high)`` if ``high_open``); otherwise
+    :class:`InputError` "NAME is V; allowed: [low, high] UNIT", the message of every range the page has."""
+    value = parse_number(name, raw)
+    if not low <= value or not (value < high if high_open else value <= high):
+        raise InputError(f"{name} is {value:g}; allowed: [{low:g}, {high:g}{')' if high_open else ']'}"
+                         f"{' ' + unit if unit else ''}")
+    return value
+
+
+def parse_choice(name: str, raw, choices) -> object:
+    """One of ``choices`` (compared as given: a menu's strings, a button group's integers); the page can
+    send any value of the widget's type, so a value outside the list gets the list."""
+    if isinstance(raw, bool) or raw not in list(choices):
+        raise InputError(f"{name} is {raw!r}; allowed: {', '.join(map(str, choices))}")
+    return raw
 
 
 def parse_spectrum(name: str, text) -> object:
@@ -488,5 +525,5 @@ def with_param(spec: dict, name: str, value) -> dict:
 
 __all__ = ["BUILTIN_PARAMETERS", "FILE_SUFFIXES", "FileRule", "KINDS", "ParamSpec", "SLIDER_HINTS", "check_builtin_range",
            "linear_to_srgb_hex", "load_checked", "named_files", "offered_types", "parameter_specs",
-           "parse_number", "parse_parameter_table", "parse_spectrum", "parse_value", "with_param",
+           "parse_choice", "parse_in_range", "parse_number", "parse_parameter_table", "parse_spectrum", "parse_value", "with_param",
            "xml_snippet"]

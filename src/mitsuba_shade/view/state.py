@@ -4,11 +4,20 @@ Each browser tab gets its own :class:`Viewer` (tabs are independent). A
 change from the page is a method call with the raw value; it either applies
 entirely or raises :class:`InputError` with the message the page shows, and
 leaves the state as it was.
+
+These methods are the one place where values from the page enter: the page
+(:mod:`.app`) hands each widget's value over as it came, and does no
+arithmetic on it first (a slider's position is mapped to its value by
+:meth:`Viewer.set_param_slider`, a click on a sphere to a light by
+:meth:`Viewer.set_light_from_point`). A browser can send any value of a
+widget's type, not only those the widget offers (a slider at 1e308, the
+menu entry "abc"); every such value gets a range or choice message, never an
+error from the arithmetic.
 """
 
 from __future__ import annotations
 
-import math
+import re
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 
@@ -19,6 +28,15 @@ from mitsuba_shade.view import data, params
 
 #: The page compares one to this many BSDFs.
 MAX_BSDFS = 4
+#: The ranges (degrees) of the page's angle controls, which the values it sends must keep to.
+THETA_I_RANGE, PHI_I_RANGE = (0.0, 90.0), (0.0, 360.0)
+LIGHT_AZIMUTH_RANGE, LIGHT_ELEVATION_RANGE = (-360.0, 360.0), (-90.0, 90.0)
+VIEW_AZIMUTH_RANGE, VIEW_ELEVATION_RANGE = (-180.0, 180.0), (-10.0, 89.0)
+#: A point on a sphere's picture (a click or a drag; the picture spans [-1, 1]): a drag may leave the
+#: picture, so more than 1, but bounded (x² + y² overflows past 1e154).
+SPHERE_POINT_LIMIT = 1e3
+#: The polar plot's scales, by the index of the page's button group.
+SCALES = ("linear", "log")
 #: The type a new page starts with when the command line names no BSDF.
 DEFAULT_SPECS = ({"type": "phong", "exponent": 30.0},)
 
@@ -94,6 +112,7 @@ class Viewer:
         self.files = files or params.FileRule()
         self.theta_i, self.phi_i = 30.0, 0.0
         self.light = (45.0, 35.0)  # azimuth, elevation of the sphere's light (degrees)
+        self.view = (-60.0, 25.0)  # azimuth, elevation of the 3D lobe's camera (degrees)
         self.log = False
         self.slots: list[Slot] = []
         specs = []
@@ -167,9 +186,21 @@ class Viewer:
         return spec
 
     def slot(self, index: int) -> Slot:
-        if not isinstance(index, int) or not 0 <= index < len(self.slots):
+        if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(self.slots):
             raise InputError(f"BSDF slot {index!r}; allowed: 0 to {len(self.slots) - 1}")
         return self.slots[index]
+
+    def slot_index(self, raw) -> int:
+        """The slot a menu entry names (the text "0" .. "3" of the page's "parameters of" menu)."""
+        text = "" if isinstance(raw, bool) else str(raw).strip()
+        if not re.fullmatch(r"[0-9]{1,3}", text) or not int(text) < len(self.slots):
+            raise InputError(f"BSDF slot {raw!r}; allowed: {', '.join(map(str, range(len(self.slots))))}")
+        return int(text)
+
+    def set_param_slider(self, index: int, name: str, position) -> str:
+        """:meth:`set_param` from a slider's ``position`` (log10 units on a log slider), which must lie inside
+        the slider (:meth:`params.ParamSpec.slider_value`)."""
+        return self.set_param(index, name, self.control(index, name).slider_value(position))
 
     def set_param(self, index: int, name: str, raw) -> str:
         """Set one parameter from its raw page value; returns 'warm' (same kernels) or 'new' (a new BSDF).
@@ -194,20 +225,32 @@ class Viewer:
         return how
 
     def set_angles(self, theta_i=None, phi_i=None) -> None:
-        theta = self.theta_i if theta_i is None else params.parse_number("theta_i", theta_i)
-        phi = self.phi_i if phi_i is None else params.parse_number("phi_i", phi_i)
-        if not 0 <= theta < 90:
-            raise InputError(f"theta_i is {theta:g}; allowed: [0, 90) degrees")
-        if not 0 <= phi <= 360:
-            raise InputError(f"phi_i is {phi:g}; allowed: [0, 360] degrees")
+        theta = self.theta_i if theta_i is None else params.parse_in_range("theta_i", theta_i, *THETA_I_RANGE,
+                                                                           "degrees", high_open=True)
+        phi = self.phi_i if phi_i is None else params.parse_in_range("phi_i", phi_i, *PHI_I_RANGE, "degrees")
         self.theta_i, self.phi_i = theta, phi
 
     def set_light(self, azimuth, elevation) -> None:
-        azimuth = params.parse_number("light azimuth", azimuth)
-        elevation = params.parse_number("light elevation", elevation)
-        if not -90 <= elevation <= 90:
-            raise InputError(f"light elevation is {elevation:g}; allowed: [-90, 90] degrees")
+        azimuth = params.parse_in_range("light azimuth", azimuth, *LIGHT_AZIMUTH_RANGE, "degrees")
+        elevation = params.parse_in_range("light elevation", elevation, *LIGHT_ELEVATION_RANGE, "degrees")
         self.light = (azimuth % 360.0, elevation)
+
+    def set_light_from_point(self, x, y) -> None:
+        """The light shining from the point ``(x, y)`` of a sphere's picture (which spans [-1, 1]; the
+        sphere's radius is :func:`data.sphere_radius_fraction` of it)."""
+        point = [params.parse_in_range(f"sphere point {axis}", v, -SPHERE_POINT_LIMIT, SPHERE_POINT_LIMIT)
+                 for axis, v in (("x", x), ("y", y))]
+        radius = data.sphere_radius_fraction()
+        self.set_light(*data.light_from_point(point[0] / radius, point[1] / radius))
+
+    def set_view(self, azimuth, elevation) -> None:
+        """The 3D lobe's camera: azimuth and elevation in degrees."""
+        self.view = (params.parse_in_range("view azimuth", azimuth, *VIEW_AZIMUTH_RANGE, "degrees"),
+                     params.parse_in_range("view elevation", elevation, *VIEW_ELEVATION_RANGE, "degrees"))
+
+    def set_scale(self, active) -> None:
+        """The polar plot's scale from the index of the page's button group (0 linear, 1 log)."""
+        self.log = params.parse_choice("scale", active, range(len(SCALES))) == SCALES.index("log")
 
     # -- what the page shows -----------------------------------------------------------------
 
@@ -237,11 +280,13 @@ class Viewer:
         reference = loaded[0][1].bsdf
         return {i: data.metric(s.bsdf, reference, self.theta_i, self.phi_i) for i, s in loaded[1:]}
 
-    def lobe(self, index: int, azimuth: float, elevation: float):
-        for name, value in (("view azimuth", azimuth), ("view elevation", elevation)):
-            if not math.isfinite(value):
-                raise InputError(f"{name} must be finite, got {value}")
-        return data.lobe_image(self.slot(index).bsdf, self.theta_i, self.phi_i, azimuth, elevation)
+    def lobe(self, index: int, azimuth=None, elevation=None):
+        """The 3D lobe image and peak, seen from :attr:`view` (or from ``azimuth``, ``elevation``, which
+        then become the view)."""
+        if azimuth is not None or elevation is not None:
+            self.set_view(self.view[0] if azimuth is None else azimuth,
+                          self.view[1] if elevation is None else elevation)
+        return data.lobe_image(self.slot(index).bsdf, self.theta_i, self.phi_i, *self.view)
 
     def xml(self, index: int) -> str:
         """The slot's BSDF as a ``<bsdf>`` element; a non-editable one as its file gave it (XML), or a note."""
