@@ -628,6 +628,8 @@ def test_viewer_takes_page_values_only_in_range():
     v.set_param_slider(1, "bands", 3.2)
     assert v.slots[0].spec["exponent"] == pytest.approx(100.0) and v.slots[1].spec["bands"] == 3
     assert v.slot_index("1") == 1
+    v.set_param_slider(0, "exponent", 4 + 1e-12)  # a browser's rounding a hair past the end: the end
+    assert v.slots[0].spec["exponent"] == pytest.approx(1e4)
 
 
 def test_page_exports_csv_and_xml():

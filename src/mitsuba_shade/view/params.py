@@ -91,11 +91,17 @@ class ParamSpec:
         finite number inside the slider (a real slider cannot leave it; a crafted message can, and
         ``10 ** 1e308`` would overflow)."""
         start, end, _, log = self.slider_scale()
-        where = parse_in_range(f"slider of '{self.name}'" + (" (log10)" if log else ""), position, start, end)
+        name = f"slider of '{self.name}'" + (" (log10)" if log else "")
+        where = parse_number(name, position)
+        slack = SLIDER_SLACK * (end - start)  # a step's rounding in the browser may land a hair past an end
+        where = min(max(where, start), end) if start - slack <= where <= end + slack else where
+        where = parse_in_range(name, where, start, end)
         value = 10.0 ** where if log else where
         return int(round(value)) if self.kind == "int" else value
 
 
+#: Slider positions this fraction of the slider's length past an end are taken as that end.
+SLIDER_SLACK = 1e-9
 #: name -> (slider low, slider high, log scale): the useful range of parameters allowed far beyond it.
 SLIDER_HINTS = {
     "exponent": (0.5, 10000.0, True),
