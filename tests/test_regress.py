@@ -191,7 +191,8 @@ def test_missing_and_corrupt_references_are_named(small_set, tmp_path):
     scenes, refs = small_set
     copy = tmp_path / "refs"
     shutil.copytree(refs, copy)
-    with pytest.raises(InputError, match=r"no reference for scene 'cooktorrance'.*--update' to create it"):
+    with pytest.raises(InputError, match=r"no reference for scene 'cooktorrance'.*--update --references "
+                                         r"\S*empty' to create it"):
         regress.run_regression(scenes[:1], tmp_path / "empty")
     damaged = copy / "cooktorrance" / "raster_phong_bsdf.exr"
     data = bytearray(damaged.read_bytes())
@@ -272,13 +273,24 @@ def test_raster_reference_beyond_float16_is_kept_finite(tmp_path):
     assert regress.raster_error(regress._read(tmp_path / "dim.exr"), image * 1e-5) < regress.RASTER_TOLERANCE / 4
 
 
-def test_false_colour_runs_black_to_white():
-    """The difference image: no error is black, the largest white, brighter (luminance) means larger."""
-    colours = regress.false_colour(np.array([[0.0, 0.25, 0.5, 0.75, 1.0]]) * 3)
+def test_false_colour_is_on_the_threshold_scale():
+    """The difference image: a fixed scale tied to the threshold, not the image's own maximum.
+
+    Black at 0, blue at the threshold (a passing image never shows red), white from SCALE_MAX x threshold on,
+    brighter meaning larger. Catches a scale normalised by the image's maximum (the old one): there a pass whose
+    largest error is a tenth of the threshold would show white, exactly like a failure.
+    """
+    threshold = 2e-3
+    values = np.array([[0.0, 0.5, 1.0, 1.5, 2.5, 4.0, 40.0]]) * threshold
+    colours = regress.false_colour(values, threshold)
     np.testing.assert_allclose(colours[0, 0], 0)
-    np.testing.assert_allclose(colours[0, -1], 1)
-    luminance = colours[0] @ np.array([0.2126, 0.7152, 0.0722])  # blue < red < yellow < white
+    np.testing.assert_allclose(colours[0, -2:], 1)  # 4x and beyond: white
+    assert colours[0, 1:3, 0].max() < 0.05 and colours[0, 2, 2] > 0.9  # up to the threshold: blue, no red
+    assert colours[0, 3, 0] > 0.9 and colours[0, 3, 2] < 0.05  # 1.5x: red
+    luminance = colours[0, :-1] @ np.array([0.2126, 0.7152, 0.0722])
     assert np.all(np.diff(luminance) > 0)
+    calm = regress.false_colour(np.full((2, 2), threshold / 10), threshold)  # a pass far inside its tolerance
+    assert calm.max() < 0.05  # almost black, whatever its own maximum
 
 
 def test_a_few_outlier_pixels_do_not_fail_an_image_but_many_do():
@@ -297,3 +309,234 @@ def test_a_few_outlier_pixels_do_not_fail_an_image_but_many_do():
     p[:200] = level / 10  # a change: 2% of the pixel-channels
     off, _ = regress.pixels_off(p)
     assert off == 200 > allowed
+
+
+# ----------------------------------------------------------------------------- reliability: index, staleness, hints
+
+def _copy_set(small_set, tmp_path):
+    """A private copy of the module's scenes and references (tests that edit them must not touch the shared ones)."""
+    scenes, refs = small_set
+    shutil.copytree(scenes[0].parent, tmp_path / "scenes")
+    shutil.copytree(refs, tmp_path / "refs")
+    return [tmp_path / "scenes" / s.name for s in scenes], tmp_path / "refs"
+
+
+CONCURRENT_UPDATE = r"""
+import sys, time
+from pathlib import Path
+from mitsuba_shade.compare import regress
+import mitsuba_shade; mitsuba_shade.set_variant("llvm_ad_rgb")
+import mitsuba
+scene, refs, go = sys.argv[1:4]
+while not Path(go).exists():  # both processes start their update at the same moment
+    time.sleep(0.01)
+regress.run_regression([Path(scene)], Path(refs), update=True, width=8, reference_spp=64, log=lambda line: None)
+"""
+
+
+def test_two_concurrent_updates_keep_both_scenes(small_set, tmp_path):
+    """Cause: two `--update` runs on one folder (different scenes) each wrote index.json back whole.
+
+    Two real processes, released together, update one scene each. Before, both read the index before rendering
+    and the last to finish wrote its copy back: the other's entry reverted to the old one (width 32) whose
+    checksums no longer matched its new files ("corrupt"). Now each merges its entries under the folder's lock.
+    """
+    import subprocess
+    import sys
+
+    scenes, refs = _copy_set(small_set, tmp_path)
+    go = tmp_path / "go"
+    procs = [subprocess.Popen([sys.executable, "-c", CONCURRENT_UPDATE, str(scene), str(refs), str(go)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for scene in scenes]
+    import time
+
+    time.sleep(0.5)
+    go.write_text("")
+    for proc in procs:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+    index = json.loads((refs / regress.INDEX).read_text())
+    assert {stem: index["scenes"][stem]["width"] for stem in ("cooktorrance", "toon_bands")} == \
+        {"cooktorrance": 8, "toon_bands": 8}  # both updates survive
+    for scene in scenes:  # and each entry's checksums match its files
+        regress.check_reference(refs, index, scene.stem, scene)
+    assert not list(refs.glob("**/*.tmp*"))
+
+
+def test_stale_reference_when_the_film_changes(small_set, tmp_path, capsys):
+    """Cause: regress rendered at the stored size, so a scene whose film changed (res_y 270 -> 135) could pass.
+
+    The film's height through -D and through the file's own default, the full film size recorded by new entries
+    and the aspect for old entries (no 'film' field): each is "reference is stale", a failing row, never a pass.
+    Negative control: the unchanged scene passes.
+    """
+    scenes, refs = _copy_set(small_set, tmp_path)
+    toon = scenes[1]
+    rows = regress.run_regression([toon], refs, defines={"res_y": "135"})
+    assert len(rows) == 1 and rows[0].stale and not rows[0].passed
+    assert "reference is stale: the scene's film is 480x135, the reference's was 480x270" in rows[0].note
+    same_aspect = regress.run_regression([toon], refs, defines={"res_x": "960", "res_y": "540"})
+    assert same_aspect[0].stale  # the film the reference records changed, though the aspect did not
+    index = json.loads((refs / regress.INDEX).read_text())
+    del index["scenes"]["toon_bands"]["film"]  # an entry written before the film was recorded
+    (refs / regress.INDEX).write_text(json.dumps(index))
+    toon.write_text(toon.read_text().replace('name="res_y" value="270"', 'name="res_y" value="135"'))
+    rows = regress.run_regression([toon], refs)
+    assert rows[0].stale and "another aspect" in rows[0].note
+    assert main(["regress", str(toon), "--references", str(refs), "--out", str(tmp_path / "out")]) == 1
+    text = capsys.readouterr().out
+    assert "reference is stale" in text and f"--update --references {refs}" in text
+    toon.write_text(toon.read_text().replace('name="res_y" value="135"', 'name="res_y" value="270"'))
+    assert all(r.passed and not r.stale for r in regress.run_regression([toon], refs))  # negative control
+
+
+@pytest.mark.parametrize("field, value, message", [
+    (("width",), "abc", "'width' is 'abc', not a positive integer"),
+    (("height",), 0, "'height' is 0, not a positive integer"),
+    (("test", "batches"), 1, "'test.batches' is 1, not an integer >= 2"),
+    (("path", "spp"), 1.5, "'path.spp' is 1.5, not an integer >= 1"),
+    (("path", "file"), "../../etc/passwd", "'path.file' is '../../etc/passwd', not a file name inside the folder"),
+    (("thresholds",), {"raster_tolerance": -1}, "'thresholds.raster_tolerance' is -1, not a number"),
+    (("film",), "320x240", "'film' is '320x240', not [width, height]"),
+])
+def test_wrongly_typed_index_field_is_a_damaged_reference(small_set, tmp_path, capsys, field, value, message):
+    """Cause: a wrongly typed field in index.json (width "abc") gave "unexpected ValueError" (exit 1, "a bug").
+
+    Every field is checked for type and range before use: a damaged reference, named with the field, the value,
+    and the command that rebuilds it. A file name leading out of the folder is refused, not read.
+    """
+    scenes, refs = _copy_set(small_set, tmp_path)
+    index = json.loads((refs / regress.INDEX).read_text())
+    target = index["scenes"]["toon_bands"]
+    for key in field[:-1]:
+        target = target[key]
+    target[field[-1]] = value
+    (refs / regress.INDEX).write_text(json.dumps(index))
+    assert main(["regress", str(scenes[1]), "--references", str(refs), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unexpected" not in err
+    assert f"reference entry of scene 'toon_bands' in '{refs / regress.INDEX}' is damaged: {message}" in err
+    assert f"--update --references {refs}' to rebuild it" in err
+
+
+def test_update_into_an_unusable_folder_is_refused_before_rendering(small_set, tmp_path, monkeypatch, capsys):
+    """Cause: `--update --references FILE` rendered for 13 s, then failed "File exists".
+
+    A file as the folder, a file where a scene's subfolder goes, and (not as root, who writes anyway) a read-only
+    folder: one line, exit 2, nothing rendered (the render step fails the test if reached), nothing changed.
+    """
+    scenes, _ = small_set
+
+    def no_render(*args, **kwargs):
+        raise AssertionError("rendered before refusing the references folder")
+
+    monkeypatch.setattr(regress, "_run_jobs", no_render)
+    as_file = tmp_path / "refs.txt"
+    as_file.write_text("keep")
+    assert main(["regress", str(scenes[1]), "--update", "--references", str(as_file)]) == 2
+    err = capsys.readouterr().err
+    assert "is a file, not a folder of references" in err and err.count("\n") == 1 and as_file.read_text() == "keep"
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    (blocked / "toon_bands").write_text("keep")
+    assert main(["regress", str(scenes[1]), "--update", "--references", str(blocked)]) == 2
+    assert "is a file where the references of 'toon_bands' go" in capsys.readouterr().err
+    import os
+
+    if os.geteuid() != 0:
+        locked = tmp_path / "locked"
+        locked.mkdir()
+        locked.chmod(0o555)
+        try:
+            assert main(["regress", str(scenes[1]), "--update", "--references", str(locked)]) == 2
+            assert "cannot write in" in capsys.readouterr().err
+        finally:
+            locked.chmod(0o755)
+
+
+def test_hints_repeat_the_users_references_folder(small_set, tmp_path, capsys):
+    """Cause: every fix hint dropped `--references DIR`; pasted, it would rewrite the repository's references.
+
+    The failure listing's accept command names the user's folder and -D; a hint for the default folder does not
+    add the option (negative control).
+    """
+    scenes, refs = small_set
+    out = tmp_path / "out"
+    assert main(["regress", str(scenes[0]), "--references", str(refs), "--out", str(out), "-D", "alpha=0.3"]) == 1
+    text = capsys.readouterr().out
+    assert f"accept it with: mitsuba-shade regress {scenes[0]} --update -D alpha=0.3 --references {refs}" in text
+    assert regress.update_command(["scenes/phong.xml"], regress.REFERENCES) == \
+        "mitsuba-shade regress scenes/phong.xml --update"
+    assert "'--references'" not in regress.update_command(["a b.xml"], tmp_path / "my refs")
+    assert regress.update_command(["a b.xml"], tmp_path / "my refs").endswith(f"--references '{tmp_path}/my refs'")
+
+
+def test_cli_defines_and_bad_define(small_set, tmp_path, capsys):
+    """`-D name=value` as render has: -D alpha=0.3 fails the set, -D alpha=0.2 (the reference's) passes; bad -D: 2."""
+    scenes, refs = small_set
+    assert main(["regress", str(scenes[0]), "--references", str(refs), "-D", "alpha=0.2",
+                 "--out", str(tmp_path / "a")]) == 0
+    assert main(["regress", str(scenes[0]), "--references", str(refs), "-D", "alpha=0.3",
+                 "--out", str(tmp_path / "b")]) == 1
+    capsys.readouterr()
+    assert main(["regress", str(scenes[0]), "-D", "alpha"]) == 2
+    assert "-D expects name=value" in capsys.readouterr().err
+
+
+def test_per_scene_settings_are_used_and_kept_by_update(small_set, tmp_path):
+    """Per-scene thresholds and test spp in the index: the run uses them, and --update keeps them.
+
+    A loose raster tolerance (0.5) for one scene lets alpha 0.2 -> 0.22 pass its raster rows, which fail at the
+    default 2e-3 (the perturbation test); after --update the thresholds, the test spp and the scene's recorded
+    defines are still in the entry.
+    """
+    scenes, refs = _copy_set(small_set, tmp_path)
+    index = json.loads((refs / regress.INDEX).read_text())
+    index["scenes"]["cooktorrance"]["thresholds"] = {"raster_tolerance": 0.5}
+    index["scenes"]["cooktorrance"]["test"]["spp"] = 64
+    (refs / regress.INDEX).write_text(json.dumps(index))
+    rows = regress.run_regression(scenes[:1], refs, defines={"alpha": "0.22"})
+    raster = [r for r in rows if r.renderer == "raster"]
+    assert all(r.passed and r.threshold == 0.5 for r in raster)
+    assert "64 spp" in next(r.note for r in rows if r.renderer == "path")
+    regress.run_regression(scenes[:1], refs, update=True, width=8, reference_spp=64, defines={"alpha": "0.25"})
+    entry = json.loads((refs / regress.INDEX).read_text())["scenes"]["cooktorrance"]
+    assert entry["thresholds"] == {"raster_tolerance": 0.5} and entry["test"]["spp"] == 64
+    assert entry["defines"] == {"alpha": "0.25"} and entry["width"] == 8
+    assert all(r.passed for r in regress.run_regression(scenes[:1], refs))  # the recorded -D is the baseline
+
+
+def test_moved_scene_warns_and_failures_come_first(small_set, tmp_path):
+    """References matched by name: a scene at another path gets a warning (saying whether its content is the
+    same); the scene at the stored path none. The rows list failures first.
+    """
+    scenes, refs = small_set
+    moved = tmp_path / "elsewhere"
+    moved_scenes = _copy_scenes(moved, alpha="0.3")
+    warnings = []
+    rows = regress.run_regression(scenes, refs, warn=warnings.append)
+    assert warnings == []
+    rows = regress.run_regression(moved_scenes, refs, warn=warnings.append)
+    assert len(warnings) == 2
+    assert "references of 'cooktorrance' were stored for '" in warnings[0] and "the content differs" in warnings[0]
+    assert "the content is the same" in warnings[1]
+    passed = [r.passed for r in rows]
+    assert not all(passed) and passed == sorted(passed)  # failures (False) first
+
+
+def test_flip_column_and_difference_picture(small_set, tmp_path):
+    """FLIP beside the statistical test: 0 for identical images, larger for the perturbed raster rows than for
+    the unchanged ones; the difference PNG carries the colour bar and the FLIP map (a 2-panel figure).
+    """
+    pytest.importorskip("flip_evaluator", reason="pip install 'mitsuba-shade[flip]'")
+    image = np.random.default_rng(3).uniform(0, 1, (16, 16, 3)).astype(np.float32)
+    assert regress.flip(image, image)[0] == 0
+    assert regress.flip(image, image * 0.5)[0] > 0.05
+    scenes, refs = small_set
+    rows = regress.run_regression(scenes[:1], refs, defines={"alpha": "0.3"}, out=tmp_path)
+    raster = {r.mode: r for r in rows if r.renderer == "raster"}
+    assert raster["phong x bsdf"].flip > raster["phong x classic"].flip  # classic does not use alpha: unchanged
+    assert all(r.flip is not None for r in rows)
+    assert "FLIP" in regress.format_table(rows).splitlines()[0]
+    picture = regress._read(Path(raster["phong x bsdf"].difference))
+    assert picture.shape[1] > 2 * picture.shape[0] * 0.9  # two panels side by side, with their colour bars

@@ -32,6 +32,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--update", action="store_true",
                         help="render and store new references (creates missing ones, replaces existing ones)")
     add_variant_argument(parser)
+    parser.add_argument("-D", dest="defines", action="append", default=[], metavar="name=value",
+                        help="set the scene parameter $name (repeatable), as render has; on top of the values "
+                             "recorded with the references (with --update: recorded for the next runs)")
     parser.add_argument("--spp", type=bounded_int(1, MAX_UINT32),
                         help="samples per pixel of the test render (default: the one recorded with the references)")
     where = parser.add_mutually_exclusive_group()
@@ -68,6 +71,7 @@ def run(args) -> int:
     from mitsuba_shade import io
     from mitsuba_shade.compare import regress
 
+    defines = io.parse_defines(args.defines)
     scenes = expand_scenes(args.scenes)
     for scene in scenes:
         io.check_scene_path(scene)
@@ -82,11 +86,12 @@ def run(args) -> int:
         if clash is not None:
             raise io.InputError(f"'{clash}' exists (from an earlier run); pass --force to overwrite it, "
                                 "or choose another --out")
+    regress.check_reference_folder(references, [s.stem for s in scenes], args.update)
     use_variant(args.variant, jit_only="rgb")
     with ProgressBar("regress", unit="scene") as progress:
         rows = regress.run_regression(scenes, references, out=out, update=args.update, variant=args.variant,
                                       spp=args.spp, workers=args.workers, scheduler=args.scheduler,
-                                      progress=progress)
+                                      defines=defines, progress=progress)
     print(regress.format_table(rows))
     failed = [r for r in rows if not r.passed]
     if args.json:
@@ -94,8 +99,14 @@ def run(args) -> int:
             Path(tmp).write_text(json.dumps(regress.rows_to_json(rows), indent=1) + "\n")
         print(f"wrote {args.json}")
     if failed:
-        print(f"{len(failed)} of {len(rows)} images differ from their references; wrote into {out}:")
+        print(f"{len(failed)} of {len(rows)} rows failed:")
         for r in failed:
-            print(f"  {r.scene} {r.mode}: {r.image}, {r.reference}, {r.difference}")
+            if r.stale:
+                print(f"  {r.scene}: {r.note}")
+            else:
+                print(f"  {r.scene} {r.mode}: {r.image}, {r.reference}, {r.difference}")
+        changed = [s for s in scenes if s.stem in {r.scene for r in failed if not r.stale}]
+        if changed:
+            print(f"if the change is meant, accept it with: {regress.update_command(changed, references, defines)}")
         return 1
     return 0

@@ -54,11 +54,14 @@ the calling process, so the table does not depend on where a scene ran.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
+import os
+import shlex
 from dataclasses import asdict, dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -68,6 +71,8 @@ from mitsuba_shade.io import InputError
 #: The documented folder of the stored references (EXR files and index.json).
 REFERENCES = Path(__file__).resolve().parents[3] / "scenes" / "references"
 INDEX = "index.json"
+#: The lock file that serialises index updates (:func:`index_lock`).
+LOCK = ".index.lock"
 INDEX_VERSION = 1
 #: The film is scaled to this width (height keeps the aspect ratio).
 WIDTH = 64
@@ -89,6 +94,10 @@ MAX_OFF_FRACTION = 0.0025
 RASTER_TOLERANCE = 2e-3
 #: Added to the relative error's denominator: black pixels compare absolutely.
 RASTER_ABS = 1e-3
+#: The per-scene thresholds an index entry may set (``"thresholds"``), their defaults and open ranges.
+DEFAULT_THRESHOLDS = {"significance": SIGNIFICANCE, "max_off_fraction": MAX_OFF_FRACTION,
+                      "raster_tolerance": RASTER_TOLERANCE}
+THRESHOLD_RANGES = {"significance": (0.0, 1.0), "max_off_fraction": (-1e-300, 1.0), "raster_tolerance": (0.0, 1e6)}
 
 FREQUENCIES = ("flat", "gouraud", "phong")
 MODELS = ("classic", "toon", "bsdf")
@@ -110,6 +119,8 @@ class RegressionRow:
     reference: str | None = None
     difference: str | None = None
     p_value: float | None = None  # path rows: the Šidák-combined p-value of the smallest pixel p-value
+    flip: float | None = None     # mean NVIDIA FLIP of image against reference (information; None: not installed)
+    stale: bool = False           # the reference no longer describes the scene (its film or aspect changed)
 
 
 def raster_modes():
@@ -255,15 +266,16 @@ def sidak(p_values) -> float:
     return float(-math.expm1(p.size * math.log1p(-min(float(p.min()), 1.0 - 1e-16))))
 
 
-def pixel_level(m: int) -> float:
-    """The per-test level that keeps the chance of any of ``m`` independent tests failing at :data:`SIGNIFICANCE`."""
-    return -math.expm1(math.log1p(-SIGNIFICANCE) / m)
+def pixel_level(m: int, significance: float = SIGNIFICANCE) -> float:
+    """The per-test level that keeps the chance of any of ``m`` independent tests failing at ``significance``."""
+    return -math.expm1(math.log1p(-significance) / m)
 
 
-def pixels_off(p_values) -> tuple[int, int]:
-    """``(failing, allowed)``: pixel-channels below :func:`pixel_level`, and :data:`MAX_OFF_FRACTION` of them."""
+def pixels_off(p_values, significance: float = SIGNIFICANCE,
+               max_off_fraction: float = MAX_OFF_FRACTION) -> tuple[int, int]:
+    """``(failing, allowed)``: pixel-channels below :func:`pixel_level`, and ``max_off_fraction`` of them."""
     p = np.asarray(p_values, np.float64).ravel()
-    return int((p < pixel_level(p.size)).sum()), int(MAX_OFF_FRACTION * p.size)
+    return int((p < pixel_level(p.size, significance)).sum()), int(max_off_fraction * p.size)
 
 
 def path_p_values(test: np.ndarray, test_batches: int, ref: np.ndarray, ref_batches: int) -> np.ndarray:
@@ -271,10 +283,35 @@ def path_p_values(test: np.ndarray, test_batches: int, ref: np.ndarray, ref_batc
     return welch_p_values(test[..., :3], test[..., 3:6], test_batches, ref[..., :3], ref[..., 3:6], ref_batches)
 
 
+def raster_error_map(image: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """(h, w): each pixel's largest channel of ``|image - ref| / (|ref| + RASTER_ABS)``."""
+    image, ref = np.asarray(image, np.float64), np.asarray(ref, np.float64)
+    return np.max(np.abs(image - ref) / (np.abs(ref) + RASTER_ABS), axis=-1)
+
+
 def raster_error(image: np.ndarray, ref: np.ndarray) -> float:
     """max |image - ref| / (|ref| + RASTER_ABS), see the module docstring."""
-    image, ref = np.asarray(image, np.float64), np.asarray(ref, np.float64)
-    return float(np.max(np.abs(image - ref) / (np.abs(ref) + RASTER_ABS)))
+    return float(np.max(raster_error_map(image, ref)))
+
+
+def flip(image: np.ndarray, ref: np.ndarray):
+    """NVIDIA FLIP between two linear RGB images as shown (sRGB, clipped to [0, 1]): ``(mean, (h, w) map)``.
+
+    A perceptual difference (0 = the same to the eye, 1 = the largest), from
+    the optional ``flip`` extra (``flip-evaluator``); ``(None, None)`` when it
+    is not installed. It is information beside the row's own test, which alone
+    decides pass or fail.
+    """
+    try:
+        import flip_evaluator
+    except ImportError:
+        return None, None
+    from mitsuba_shade.compare.plotting import srgb
+
+    as_shown = [np.ascontiguousarray(srgb(np.nan_to_num(np.asarray(x)[..., :3])), np.float32) for x in (ref, image)]
+    error_map, mean, _ = flip_evaluator.evaluate(as_shown[0], as_shown[1], "LDR", applyMagma=False)
+    error_map = np.asarray(error_map, np.float64)
+    return float(mean), (error_map[..., 0] if error_map.ndim == 3 else error_map)
 
 
 # --------------------------------------------------------------------------- references
@@ -283,7 +320,44 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def read_index(references: Path) -> dict:
+def update_command(scene_paths, references: Path, defines: dict | None = None) -> str:
+    """The command that (re)creates the references of ``scene_paths``, repeating ``--references`` when not the default.
+
+    A hint without the user's folder, pasted, would rewrite the repository's own
+    ``scenes/references``. ``defines`` (this run's ``-D``) are repeated too.
+    """
+    words = ["mitsuba-shade", "regress", *(str(s) for s in scene_paths), "--update"]
+    for name, value in (defines or {}).items():
+        words += ["-D", f"{name}={value}"]
+    if Path(references).resolve() != REFERENCES.resolve():
+        words += ["--references", str(references)]
+    return " ".join(shlex.quote(w) for w in words)
+
+
+@contextlib.contextmanager
+def index_lock(references: Path):
+    """Hold an exclusive lock on the references folder (``.index.lock``, ``fcntl.flock``) for a read-merge-write.
+
+    Two ``--update`` runs on one folder each render outside the lock, then,
+    under it, re-read ``index.json``, write their scenes' files and merge
+    only their own entries: neither reverts the other. The lock is released by
+    the kernel when the process ends, Ctrl-C or crash included.
+    """
+    import fcntl
+
+    path = Path(references) / LOCK
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise InputError(f"cannot lock the reference folder '{references}' ({exc.strerror or exc})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+def read_index(references: Path, scene_paths=()) -> dict:
     path = Path(references) / INDEX
     if not path.exists():
         return {"version": INDEX_VERSION, "scenes": {}}
@@ -291,9 +365,12 @@ def read_index(references: Path) -> dict:
         index = json.loads(path.read_text())
         if not isinstance(index, dict) or not isinstance(index.get("scenes"), dict):
             raise ValueError("no 'scenes' table")
+        version = index.get("version", 1)
+        if not isinstance(version, int) or isinstance(version, bool) or version > INDEX_VERSION:
+            raise ValueError(f"format version {version!r}; this mitsuba-shade reads version {INDEX_VERSION}")
     except (ValueError, OSError) as exc:
         raise InputError(f"reference index '{path}' is corrupt ({exc}); restore it from git, "
-                         "or run 'mitsuba-shade regress --update' to rebuild the references") from None
+                         f"or run '{update_command(scene_paths, references)}' to rebuild the references") from None
     return index
 
 
@@ -301,40 +378,137 @@ def _entry_files(entry: dict) -> dict:
     return {"path": entry["path"]["file"], **{mode: f for mode, f in entry["raster"].items()}}
 
 
+def _is_int(value, low=None) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and (low is None or value >= low)
+
+
+def _is_number(value, low: float, high: float) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            and low < value < high)
+
+
+def _relative_name(value) -> bool:
+    """A file name inside the references folder: relative, no '..', no backslashes."""
+    if not isinstance(value, str) or not value or "\\" in value:
+        return False
+    parts = PurePosixPath(value).parts
+    return not PurePosixPath(value).is_absolute() and ".." not in parts
+
+
+def _entry_problem(entry) -> str | None:
+    """What is wrong with an index entry's fields (a name and the value found), or None.
+
+    Old entries (written before ``film``, ``defines``, ``thresholds`` and
+    ``scene_sha256`` were recorded) are valid: those fields are optional and
+    take their defaults (:func:`entry_settings`).
+    """
+    if not isinstance(entry, dict):
+        return f"the entry is {type(entry).__name__}, not a table"
+    checks = [("width", lambda v: _is_int(v, 1), "a positive integer"),
+              ("height", lambda v: _is_int(v, 1), "a positive integer"),
+              ("variant", lambda v: isinstance(v, str) and v != "", "a variant name")]
+    for key, ok, what in checks:
+        if key not in entry:
+            return f"'{key}' is missing"
+        if not ok(entry[key]):
+            return f"'{key}' is {entry[key]!r}, not {what}"
+    for part in ("path", "test"):
+        table = entry.get(part)
+        if not isinstance(table, dict):
+            return f"'{part}' is {table!r}, not a table"
+        for key, low in (("spp", 1), ("seed", 0), ("batches", 2)):
+            if not _is_int(table.get(key), low):
+                return f"'{part}.{key}' is {table.get(key)!r}, not an integer >= {low}"
+    if not _relative_name(entry["path"].get("file")):
+        return f"'path.file' is {entry['path'].get('file')!r}, not a file name inside the folder"
+    raster = entry.get("raster")
+    if not isinstance(raster, dict) or sorted(raster) != sorted(f"{f} x {m}" for f, m in raster_modes()):
+        return f"'raster' does not name the {len(raster_modes())} raster images"
+    for mode, name in raster.items():
+        if not _relative_name(name):
+            return f"'raster.{mode}' is {name!r}, not a file name inside the folder"
+    sums = entry.get("sha256")
+    if not isinstance(sums, dict) or not all(isinstance(v, str) for v in sums.values()):
+        return "'sha256' is not a table of checksums"
+    film = entry.get("film")
+    if film is not None and not (isinstance(film, list) and len(film) == 2 and all(_is_int(v, 1) for v in film)):
+        return f"'film' is {film!r}, not [width, height]"
+    defines = entry.get("defines", {})
+    if not isinstance(defines, dict) or not all(isinstance(v, str) for v in defines.values()):
+        return f"'defines' is {defines!r}, not a table of name: value strings"
+    thresholds = entry.get("thresholds", {})
+    if not isinstance(thresholds, dict):
+        return f"'thresholds' is {thresholds!r}, not a table"
+    for key, value in thresholds.items():
+        if key not in THRESHOLD_RANGES:
+            return f"'thresholds.{key}' is not a setting (known: {', '.join(THRESHOLD_RANGES)})"
+        low, high = THRESHOLD_RANGES[key]
+        if not _is_number(value, low, high):
+            return f"'thresholds.{key}' is {value!r}, not a number in ({low:g}, {high:g})"
+    for key in ("scene", "scene_path", "scene_sha256"):
+        if key in entry and not isinstance(entry[key], str):
+            return f"'{key}' is {entry[key]!r}, not a string"
+    return None
+
+
+def entry_settings(entry: dict) -> dict:
+    """The per-scene thresholds of a (checked) entry, the defaults filled in where it records none."""
+    return {**DEFAULT_THRESHOLDS, **entry.get("thresholds", {})}
+
+
 def check_reference(references: Path, index: dict, stem: str, scene_path=None) -> dict:
-    """The index entry of scene ``stem`` after checking every file it names exists and is intact."""
-    fix = f"run 'mitsuba-shade regress {scene_path or f'scenes/{stem}.xml'} --update' to create it"
+    """The index entry of scene ``stem`` after checking its fields and that every file it names is intact.
+
+    A field of the wrong type or range (``"width": "abc"``), a file name
+    leading out of the folder, a missing or damaged file: each an
+    :class:`InputError` naming the scene, the field or file, and the command
+    that rebuilds it (with the user's ``--references``).
+    """
+    scene_path = scene_path or f"scenes/{stem}.xml"
+    fix = update_command([scene_path], references)
     entry = index["scenes"].get(stem)
     if entry is None:
-        raise InputError(f"no reference for scene '{stem}' in '{references}'; {fix}")
-    try:
-        files = _entry_files(entry)
-        checksums = entry["sha256"]
-        for key in ("width", "height", "variant"):
-            entry[key]
-        for key in ("spp", "seed", "batches"):
-            int(entry["path"][key]), int(entry["test"][key])
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise InputError(f"reference entry of scene '{stem}' in '{references / INDEX}' is incomplete ({exc}); "
-                         f"{fix.replace('create', 'rebuild')}") from None
-    for mode, name in files.items():
+        raise InputError(f"no reference for scene '{stem}' in '{references}'; run '{fix}' to create it")
+    problem = _entry_problem(entry)
+    if problem is not None:
+        raise InputError(f"reference entry of scene '{stem}' in '{Path(references) / INDEX}' is damaged: {problem}; "
+                         f"restore it from git or run '{fix}' to rebuild it")
+    for mode, name in _entry_files(entry).items():
         path = Path(references) / name
         if not path.is_file():
-            raise InputError(f"reference '{path}' of scene '{stem}' ({mode}) is missing; {fix}")
-        if _sha256(path) != checksums.get(name):
+            raise InputError(f"reference '{path}' of scene '{stem}' ({mode}) is missing; run '{fix}' to create it")
+        if _sha256(path) != entry["sha256"].get(name):
             raise InputError(f"reference '{path}' of scene '{stem}' ({mode}) is corrupt (its SHA-256 does not "
-                             f"match {INDEX}); restore it from git or {fix.replace('create', 'replace')}")
+                             f"match {INDEX}); restore it from git or run '{fix}' to replace it")
     return entry
 
 
-def _read(path: Path) -> np.ndarray:
+def stale_reason(entry: dict, scene) -> str | None:
+    """Why the reference no longer describes the scene (its film, aspect or a recorded setting), or None.
+
+    The render is made at the stored size, so without this check a scene whose
+    film went from 320x240 to 320x120 would be rendered at the old aspect and
+    could pass. Entries that record the film compare it whole; old ones
+    (without ``film``) compare the aspect: the film scaled to the stored width
+    must give the stored height.
+    """
+    own = tuple(int(v) for v in scene.sensors()[0].film().size())
+    if entry.get("film") is not None and tuple(entry["film"]) != own:
+        return f"the scene's film is {own[0]}x{own[1]}, the reference's was {entry['film'][0]}x{entry['film'][1]}"
+    scaled = film_size(scene, int(entry["width"]))
+    if scaled != (int(entry["width"]), int(entry["height"])):
+        return (f"the scene's film {own[0]}x{own[1]} scales to {scaled[0]}x{scaled[1]}, "
+                f"the reference is {entry['width']}x{entry['height']} (another aspect)")
+    return None
+
+
+def _read(path: Path, hint: str = "replace it with --update") -> np.ndarray:
     import mitsuba as mi
 
     try:
         return np.array(mi.Bitmap(str(path)), np.float32)
     except Exception as exc:  # noqa: BLE001  (Mitsuba's EXR reader raises RuntimeError subclasses)
-        raise InputError(f"reference '{path}' cannot be read ({exc}); "
-                         "restore it from git or replace it with --update") from None
+        raise InputError(f"reference '{path}' cannot be read ({exc}); restore it from git or {hint}") from None
 
 
 def _write_exr(path: Path, array: np.ndarray, channels=None) -> None:
@@ -353,16 +527,22 @@ def _write_exr(path: Path, array: np.ndarray, channels=None) -> None:
 
 
 def write_reference(references: Path, index: dict, stem: str, scene_file: str, result: dict, settings: dict) -> str:
-    """Store one scene's reference images and its index entry; returns 'created' or 'replaced'."""
+    """Store one scene's reference images and its index entry; returns 'created' or 'replaced'.
+
+    ``settings``: the entry's fields (``width``, ``height``, ``variant``,
+    ``film``, ``defines``, ``thresholds``, ``scene_path``, ``scene_sha256``)
+    and the renders' ``reference_*`` and ``test_*`` spp, seed and batches.
+    """
     verb = "replaced" if stem in index["scenes"] else "created"
+    settings = dict(settings)
+    nested = {k: settings.pop(k) for k in ("reference_spp", "reference_seed", "reference_batches",
+                                             "test_spp", "test_seed", "test_batches")}
     entry = {"scene": scene_file, **settings,
-             "path": {"file": f"{stem}/path.exr", "spp": settings["reference_spp"], "seed": settings["reference_seed"],
-                      "batches": settings["reference_batches"], "seed_stride": SEED_STRIDE, "channels": PATH_CHANNELS},
-             "test": {"spp": settings["test_spp"], "seed": settings["test_seed"], "batches": settings["test_batches"]},
+             "path": {"file": f"{stem}/path.exr", "spp": nested["reference_spp"], "seed": nested["reference_seed"],
+                      "batches": nested["reference_batches"], "seed_stride": SEED_STRIDE, "channels": PATH_CHANNELS},
+             "test": {"spp": nested["test_spp"], "seed": nested["test_seed"], "batches": nested["test_batches"]},
              "raster": {mode: f"{stem}/raster_{mode.replace(' x ', '_')}.exr" for mode in result["raster"]},
              "sha256": {}}
-    for key in ("reference_spp", "reference_seed", "reference_batches", "test_spp", "test_seed", "test_batches"):
-        entry.pop(key)
     _write_exr(Path(references) / entry["path"]["file"], result["path"], PATH_CHANNELS)
     for mode, image in result["raster"].items():
         _write_exr(Path(references) / entry["raster"][mode], image)
@@ -381,32 +561,111 @@ def save_index(references: Path, index: dict) -> None:
         tmp.write_text(json.dumps(index, indent=1) + "\n")
 
 
+def check_reference_folder(references: Path, stems, update: bool) -> None:
+    """Refuse, before any work, a references folder that cannot serve: a file, or (for ``update``) unwritable.
+
+    With ``update`` every place a file goes is checked: the folder (or the
+    nearest existing parent) takes a probe file, ``index.json`` is not a
+    folder, and each scene's subfolder is a folder and writable.
+    """
+    from mitsuba_shade import io
+
+    references = Path(references)
+    if references.exists() and not references.is_dir():
+        raise InputError(f"--references '{references}' is a file, not a folder of references; give a folder")
+    if not update:
+        return
+    io.check_output_folder(references, f"--references '{references}'")
+    if (references / INDEX).is_dir():
+        raise InputError(f"'{references / INDEX}' is a folder; remove it or choose another --references")
+    for stem in stems:
+        sub = references / stem
+        if sub.exists() or sub.is_symlink():
+            if not sub.is_dir():
+                raise InputError(f"'{sub}' is a file where the references of '{stem}' go; "
+                                 "remove it or choose another --references")
+            io.check_output_folder(sub, f"--references '{references}'")
+
+
 # --------------------------------------------------------------------------- pictures
 
-def false_colour(difference: np.ndarray) -> np.ndarray:
-    """A (h, w) non-negative error -> (h, w, 3) linear RGB: black (0) -> blue -> red -> yellow -> white (max).
+#: The difference pictures' scale, in multiples of the row's threshold: 0 .. SCALE_MAX x threshold.
+SCALE_MAX = 4.0
+#: Colour stops of the difference scale at these multiples of the threshold: black (0) -> blue (the
+#: threshold: everything of a passing row is at most this) -> red -> yellow -> white (4x and beyond).
+SCALE_STOPS = (0.0, 1.0, 1.5, 2.5, SCALE_MAX)
+SCALE_COLOURS = ((0, 0, 0), (0.15, 0.3, 1.0), (1, 0, 0), (1, 1, 0), (1, 1, 1))
 
-    Scaled to the image's own largest error (stated in the table), so the
-    pattern of a change shows whatever its size.
+
+def false_colour(difference: np.ndarray, threshold: float) -> np.ndarray:
+    """A (h, w) non-negative error -> (h, w, 3) linear RGB on a fixed scale tied to ``threshold``.
+
+    Black (0) -> blue (the threshold) -> red -> yellow -> white (``SCALE_MAX``
+    x threshold and beyond). The scale is the row's, not the image's own
+    maximum: a passing row stays black and blue (calm), a failing one shows red
+    to white where it fails, and two images on one scale can be compared.
     """
-    d = np.asarray(difference, np.float64)
-    t = d / d.max() if d.max() > 0 else d
-    stops = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0], [1, 1, 0], [1, 1, 1]], np.float64)
-    x = np.clip(t, 0, 1) * (len(stops) - 1)
-    i = np.minimum(x.astype(int), len(stops) - 2)
-    f = (x - i)[..., None]
-    srgb = stops[i] * (1 - f) + stops[i + 1] * f
+    t = np.clip(np.nan_to_num(np.asarray(difference, np.float64), nan=SCALE_MAX * threshold) / threshold, 0, SCALE_MAX)
+    colours = np.array(SCALE_COLOURS, np.float64)
+    srgb = np.stack([np.interp(t, SCALE_STOPS, colours[:, c]) for c in range(3)], axis=-1)
     return (srgb ** 2.2).astype(np.float32)  # linear, so the sRGB PNG shows the stops as given
 
 
-def _write_pictures(out: Path, row: RegressionRow, image: np.ndarray, ref: np.ndarray, diff: np.ndarray) -> None:
+def _colormap():
+    from matplotlib.colors import LinearSegmentedColormap
+
+    return LinearSegmentedColormap.from_list(
+        "regress", [(x / SCALE_MAX, c) for x, c in zip(SCALE_STOPS, SCALE_COLOURS)])
+
+
+def _difference_figure(path: Path, row: "RegressionRow", difference: np.ndarray, threshold: float, label: str,
+                       flip_map: np.ndarray | None) -> None:
+    """The difference PNG: the row's error on its fixed scale with a colour bar; beside it the FLIP heat map."""
+    from mitsuba_shade.compare.plotting import pyplot
+    from mitsuba_shade.io import atomic_output
+
+    plt = pyplot("difference images")
+    h, w = difference.shape
+    panels = 2 if flip_map is not None else 1
+    fig, axes = plt.subplots(1, panels, figsize=(3.6 * panels, 3.6 * h / w + 1.0), squeeze=False)
+    verdict = "pass" if row.passed else "FAIL"
+    ax = axes[0, 0]
+    shown = ax.imshow(np.clip(np.nan_to_num(difference, nan=SCALE_MAX * threshold), 0, None),
+                      cmap=_colormap(), vmin=0, vmax=SCALE_MAX * threshold, interpolation="nearest")
+    ax.set_title(f"{label}\n{row.metric} {row.value:.3g} / {row.threshold:.3g}: {verdict}", fontsize=8)
+    bar = fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04)
+    bar.set_ticks([x * threshold for x in (0, 1, 2, SCALE_MAX)])
+    bar.set_ticklabels(["0", f"{threshold:.2g} threshold", "2x", f"\u2265{SCALE_MAX:g}x"], fontsize=7)
+    if flip_map is not None:
+        ax = axes[0, 1]
+        shown = ax.imshow(flip_map, cmap="magma", vmin=0, vmax=1, interpolation="nearest")
+        ax.set_title(f"FLIP (perceptual), mean {row.flip:.3g}\ninformation, not the test", fontsize=8)
+        fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04).ax.tick_params(labelsize=7)
+    for ax in axes.ravel():
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(f"{row.scene}: {row.renderer} {row.mode}", fontsize=9)
+    fig.tight_layout()
+    try:
+        with atomic_output(path, force=True) as tmp:
+            fig.savefig(tmp, format="png", dpi=100)
+    finally:
+        plt.close(fig)
+
+
+def _write_pictures(out: Path, row: RegressionRow, image: np.ndarray, ref: np.ndarray, diff: np.ndarray,
+                    threshold: float, label: str, flip_map: np.ndarray | None) -> None:
+    """The row's image, reference and difference PNGs; ``diff`` (h, w) is drawn on the scale of ``threshold``."""
     from mitsuba_shade.io import write_image
 
     base = f"{row.scene}.{row.renderer}" + ("" if row.renderer == "path" else "." + row.mode.replace(" x ", "_"))
     names = {k: Path(out) / f"{base}.{k}.png" for k in ("image", "reference", "difference")}
     write_image(names["image"], np.clip(np.nan_to_num(image), 0, None), force=True)
     write_image(names["reference"], np.clip(np.nan_to_num(ref), 0, None), force=True)
-    write_image(names["difference"], false_colour(diff), force=True)
+    try:
+        _difference_figure(names["difference"], row, diff, threshold, label, flip_map)
+    except InputError:  # no matplotlib: the same fixed scale, without the colour bar's labels
+        write_image(names["difference"], false_colour(diff, threshold), force=True)
     row.image, row.reference, row.difference = (str(names[k]) for k in ("image", "reference", "difference"))
 
 
@@ -422,24 +681,66 @@ def picture_names(out: Path, scenes) -> list[Path]:
 
 # --------------------------------------------------------------------------- the run
 
+def _warn_stderr(line: str) -> None:
+    import sys
+
+    print(f"mitsuba-shade: warning: {line}", file=sys.stderr)
+
+
+def _scene_record(path: Path, references: Path) -> dict:
+    """Where the scene is, relative to the references folder, and a SHA-256 of its content."""
+    return {"scene_path": Path(os.path.relpath(Path(path).resolve(), Path(references).resolve())).as_posix(),
+            "scene_sha256": _sha256(Path(path))}
+
+
+def moved_scene(entry: dict, path: Path, references: Path) -> str | None:
+    """A warning when the reference was stored for a scene at another path (the match is by file name)."""
+    stored = entry.get("scene_path")
+    if stored is not None:
+        if (Path(references) / stored).resolve() == Path(path).resolve():
+            return None
+        where = f"'{stored}' (relative to '{references}')"
+    elif entry.get("scene") in (None, Path(path).name):
+        return None
+    else:
+        where = f"a scene file named '{entry['scene']}'"
+    same = entry.get("scene_sha256")
+    content = ("" if same is None else
+               "; the content is the same" if same == _sha256(Path(path)) else "; the content differs")
+    return f"the references of '{Path(path).stem}' were stored for {where}, this run uses '{path}'{content}"
+
+
 def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path | None = None,
                    update: bool = False, variant: str = "llvm_ad_rgb", spp: int | None = None,
                    workers: int | None = None, scheduler: str | None = None,
-                   keep_images: bool = False, progress=None, width: int = WIDTH,
-                   reference_spp: int = REFERENCE_SPP, defines: dict | None = None,
-                   seed: int | None = None, log=print) -> list[RegressionRow]:
+                   keep_images: bool = False, progress=None, width: int | None = None,
+                   reference_spp: int | None = None, defines: dict | None = None,
+                   seed: int | None = None, log=print, warn=_warn_stderr) -> list[RegressionRow]:
     """Render ``scenes`` and compare each with its reference (or, with ``update``, store new references).
 
-    Every check runs before any rendering: the scenes load, the references
-    exist and are intact (unless ``update``), the scheduler answers.
-    ``spp`` overrides the test render's samples (default: the index's, set at
-    ``--update`` to :data:`TEST_SPP`), ``seed`` the test render's seed; with ``update`` ``width`` and
-    ``reference_spp`` set the stored size and samples. ``defines`` fills
-    the scenes' ``$`` parameters (a perturbation, in the tests). ``log``
-    receives the lines saying which references were created or replaced.
+    Every check runs before any rendering: the references folder (a folder,
+    writable for ``update``), the scenes load, the references exist, their
+    index entries are well formed and their files intact (unless
+    ``update``), the scheduler answers.
 
-    Returns one :class:`RegressionRow` per image (10 per scene); with ``update``,
-    one row per scene saying what was written.
+    Per-scene settings live in the index entry and ``update`` keeps them when
+    it replaces an entry: the test render's spp and batches, the
+    ``thresholds`` (``significance``, ``max_off_fraction``,
+    ``raster_tolerance``), the width and the reference's spp, and the scene's
+    ``defines``. Arguments override them for this run: ``spp`` the test
+    render's samples, ``seed`` its seed, ``defines`` (``-D``) the scene's
+    ``$`` parameters on top of the recorded ones (a perturbation, in the
+    tests); with ``update`` ``width`` and ``reference_spp`` set the stored size
+    and samples (default: the entry's, else :data:`WIDTH`,
+    :data:`REFERENCE_SPP`). ``log`` receives the lines saying which references
+    were created or replaced, ``warn`` the warnings (a reference stored for a
+    scene at another path).
+
+    A scene whose film or aspect no longer matches its reference is not
+    rendered: its row says "reference is stale" and fails.
+
+    Returns one :class:`RegressionRow` per image (10 per scene), failures
+    first; with ``update``, one row per scene saying what was written.
     """
     import mitsuba_shade
 
@@ -450,8 +751,6 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be at least 1, got {workers}")
     scenes = [io.check_scene_path(s) for s in scenes]
-    if scheduler is not None:
-        connect(scheduler).close()  # unreachable: one line now, before rendering
     if not scenes:
         raise InputError("no scenes to run")
     stems = [s.stem for s in scenes]
@@ -459,88 +758,132 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     if dupes:
         raise InputError(f"two scenes share the name '{dupes[0]}'; references are stored by file name")
     references = Path(references)
-    index = read_index(references)
+    check_reference_folder(references, stems, update)
+    if scheduler is not None:
+        connect(scheduler).close()  # unreachable: one line now, before rendering
+    index = read_index(references, scenes)
+    defines = dict(defines or {})
+    if update:  # the settings an existing, well-formed entry records are kept
+        entries = {p.stem: index["scenes"].get(p.stem) for p in scenes}
+        entries = {k: (e if e is not None and _entry_problem(e) is None else {}) for k, e in entries.items()}
+    else:
+        entries = {p.stem: check_reference(references, index, p.stem, p) for p in scenes}
     mitsuba_shade.set_variant(variant)
-    loaded = [io.load_scene(path, defines) for path in scenes]  # a scene that does not parse fails here
-    entries = {} if update else {p.stem: check_reference(references, index, p.stem, p) for p in scenes}
-    jobs = []
-    for path, scene in zip(scenes, loaded):
-        stem = path.stem
+    jobs, stale_rows = [], {}
+    for path in scenes:
+        stem, entry = path.stem, entries[path.stem]
+        scene_defines = {**entry.get("defines", {}), **defines}
+        scene = io.load_scene(path, scene_defines)  # a scene that does not parse fails here
+        own_film = [int(v) for v in scene.sensors()[0].film().size()]
+        job = {"path": str(path), "variant": variant, "defines": scene_defines, "stem": stem, "film": own_film}
         if update:
-            size = film_size(scene, width)
-            job_spp, job_seed, batches = reference_spp, REFERENCE_SEED, REFERENCE_BATCHES
+            size = film_size(scene, width or entry.get("width") or WIDTH)
+            job_spp = reference_spp or entry.get("path", {}).get("spp") or REFERENCE_SPP
+            job_seed, batches = REFERENCE_SEED, REFERENCE_BATCHES
         else:
-            entry = entries[stem]
             if entry["variant"] != variant:
                 raise InputError(f"the references of '{stem}' were rendered with --variant {entry['variant']}, "
-                                 f"not {variant}; use that variant or --update")
+                                 f"not {variant}; use that variant or run "
+                                 f"'{update_command([path], references)} --variant {variant}'")
+            moved = moved_scene(entry, path, references)
+            if moved is not None and warn is not None:
+                warn(moved)
+            reason = stale_reason(entry, scene)
+            if reason is not None:
+                stale_rows[stem] = RegressionRow(
+                    stem, "all", "path + 9 raster", "reference is stale", 0.0, 0.0, False,
+                    f"reference is stale: {reason}; nothing was compared. If the change is meant, "
+                    f"run '{update_command([path], references)}'", stale=True)
+                continue
             size = (int(entry["width"]), int(entry["height"]))
             job_spp, batches = spp or int(entry["test"]["spp"]), int(entry["test"]["batches"])
             job_seed = int(entry["test"]["seed"]) if seed is None else seed
-        jobs.append({"path": str(path), "variant": variant, "size": size, "spp": -(-job_spp // batches) * batches, "seed": job_seed, "batches": batches,
-                     "defines": defines})
+        job.update(size=size, spp=-(-job_spp // batches) * batches, seed=job_seed, batches=batches)
+        jobs.append(job)
     if out is not None:
         io.check_output_folder(out)
-    results = _run_jobs(jobs, workers, scheduler, progress)
+    results = _run_jobs([{k: v for k, v in j.items() if k not in ("stem", "film")} for j in jobs],
+                        workers, scheduler, progress) if jobs else []
 
     rows = []
     if update:
         references.mkdir(parents=True, exist_ok=True)
-        for path, job, result in zip(scenes, jobs, results):
-            settings = {"width": job["size"][0], "height": job["size"][1], "variant": variant,
-                        "reference_spp": job["spp"], "reference_seed": job["seed"],
-                        "reference_batches": job["batches"],
-                        "test_spp": spp or TEST_SPP, "test_seed": TEST_SEED, "test_batches": TEST_BATCHES}
-            verb = write_reference(references, index, path.stem, path.name, result, settings)
-            log(f"{verb} the references of '{path.stem}' in {references / path.stem} "
-                f"({job['size'][0]}x{job['size'][1]}, path {job['spp']} spp seed {job['seed']}, 9 raster images)")
-            rows.append(RegressionRow(path.stem, "all", "path + 9 raster", "reference", 0.0, 0.0, True, verb))
-        save_index(references, index)
+        with index_lock(references):  # re-read: another run may have stored its scenes meanwhile
+            index = read_index(references, scenes)
+            for path, job, result in zip(scenes, jobs, results):
+                old = entries[path.stem]
+                test = old.get("test", {})
+                settings = {"width": job["size"][0], "height": job["size"][1], "variant": variant,
+                            "film": job["film"], "defines": job["defines"],
+                            **({"thresholds": old["thresholds"]} if "thresholds" in old else {}),
+                            **_scene_record(path, references),
+                            "reference_spp": job["spp"], "reference_seed": job["seed"],
+                            "reference_batches": job["batches"],
+                            "test_spp": spp or test.get("spp") or TEST_SPP, "test_seed": test.get("seed", TEST_SEED),
+                            "test_batches": test.get("batches") or TEST_BATCHES}
+                verb = write_reference(references, index, path.stem, path.name, result, settings)
+                log(f"{verb} the references of '{path.stem}' in {references / path.stem} "
+                    f"({job['size'][0]}x{job['size'][1]}, path {job['spp']} spp seed {job['seed']}, 9 raster images)")
+                rows.append(RegressionRow(path.stem, "all", "path + 9 raster", "reference", 0.0, 0.0, True, verb))
+            save_index(references, index)
         return rows
 
-    for path, job, result in zip(scenes, jobs, results):
+    by_stem = dict(zip((j["stem"] for j in jobs), zip(jobs, results)))
+    for path in scenes:
         stem = path.stem
+        if stem in stale_rows:
+            rows.append(stale_rows[stem])
+            continue
+        job, result = by_stem[stem]
         entry = entries[stem]
-        ref = _read(references / entry["path"]["file"])
+        limits = entry_settings(entry)
+        hint = f"run '{update_command([path], references)}' to replace it"
+        ref = _read(references / entry["path"]["file"], hint)
         if ref.shape != result["path"].shape:
             raise InputError(f"reference '{references / entry['path']['file']}' is {ref.shape[1]}x{ref.shape[0]}"
-                             f"x{ref.shape[2]}, not the {result['path'].shape[1]}x{result['path'].shape[0]}x9 "
-                             "the index records; replace it with --update")
+                             f"x{ref.shape[2]}, not the {result['path'].shape[1]}x{result['path'].shape[0]}x6 "
+                             f"the index records; {hint}")
         p_values = path_p_values(result["path"], job["batches"], ref, int(entry["path"]["batches"]))
         p = sidak(p_values)
-        off, allowed = pixels_off(p_values)
+        off, allowed = pixels_off(p_values, limits["significance"], limits["max_off_fraction"])
+        level = pixel_level(p_values.size, limits["significance"])
+        flip_mean, flip_map = flip(result["path"][..., :3], ref[..., :3])
         row = RegressionRow(stem, "path", "path", "pixels off (Welch, Šidák)", off, allowed, off <= allowed,
-                            f"{off} of {p_values.size} pixel-channels below p {pixel_level(p_values.size):.1e}; "
+                            f"{off} of {p_values.size} pixel-channels below p {level:.1e}; "
                             f"Šidák p {p:.3g}; {job['spp']} spp seed {job['seed']} vs {entry['path']['spp']} spp",
-                            p_value=p)
+                            p_value=p, flip=flip_mean)
         rows.append(row)
         if out is not None and (keep_images or not row.passed):
-            # -log10 p of each pixel's most significant channel: where the change is
+            # -log10 p of each pixel's most significant channel, on the scale of -log10 of the pixel level
             _write_pictures(out, row, result["path"][..., :3], ref[..., :3],
-                            -np.log10(np.maximum(p_values.min(axis=-1), 1e-300)))
+                            -np.log10(np.maximum(p_values.min(axis=-1), 1e-300)), -math.log10(level),
+                            "-log10 p per pixel; threshold: the Šidák level", flip_map)
         for mode, image in result["raster"].items():
-            ref_image = _read(references / entry["raster"][mode])
+            ref_image = _read(references / entry["raster"][mode], hint)
             if ref_image.shape != image.shape:
-                raise InputError(f"reference '{references / entry['raster'][mode]}' has the wrong size; "
-                                 "replace it with --update")
+                raise InputError(f"reference '{references / entry['raster'][mode]}' has the wrong size; {hint}")
             error = raster_error(image, ref_image)
-            row = RegressionRow(stem, "raster", mode, "max rel error", error, RASTER_TOLERANCE,
-                                bool(error <= RASTER_TOLERANCE))
+            tolerance = limits["raster_tolerance"]
+            flip_mean, flip_map = flip(image, ref_image)
+            row = RegressionRow(stem, "raster", mode, "max rel error", error, tolerance,
+                                bool(error <= tolerance), flip=flip_mean)
             rows.append(row)
             if out is not None and (keep_images or not row.passed):
-                _write_pictures(out, row, image, ref_image, np.abs(image - ref_image).max(axis=-1))
-    return rows
+                _write_pictures(out, row, image, ref_image, raster_error_map(image, ref_image), tolerance,
+                                "relative error per pixel", flip_map)
+    return sorted(rows, key=lambda r: r.passed)  # failures first; stable, so scene order otherwise
 
 
 def format_table(rows) -> str:
-    """The rows as one aligned text table."""
-    header = ("scene", "renderer", "mode", "metric", "value", "threshold", "result")
+    """The rows as one aligned text table (FLIP: the mean perceptual difference, '-' where not computed)."""
+    header = ("scene", "renderer", "mode", "metric", "value", "threshold", "FLIP", "result")
     lines = [header]
     for r in rows:
-        value = f"{r.value:.3g}" if r.metric != "reference" else r.note
-        result = ("pass" if r.passed else "FAIL") if r.metric != "reference" else "written"
-        lines.append((r.scene, r.renderer, r.mode, r.metric, value,
-                      f"{r.threshold:.3g}" if r.metric != "reference" else "", result))
+        special = r.metric == "reference" or r.stale
+        value = r.note.split(";")[0] if r.stale else r.note if special else f"{r.value:.3g}"
+        result = "FAIL" if r.stale else "written" if special else ("pass" if r.passed else "FAIL")
+        lines.append((r.scene, r.renderer, r.mode, "reference" if r.stale else r.metric, value,
+                      "" if special else f"{r.threshold:.3g}", "-" if r.flip is None else f"{r.flip:.3g}", result))
     widths = [max(len(line[i]) for line in lines) for i in range(len(header))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in lines)
 
