@@ -50,6 +50,28 @@ Scenes run in-process, in ``workers`` local processes, or on a Dask cluster
 (``scheduler``); each worker imports ``mitsuba_shade`` before Mitsuba and sets
 the variant itself (:func:`render_scene`), and the comparison happens back in
 the calling process, so the table does not depend on where a scene ran.
+
+**The index** (``index.json``) is the references' contract. Every field is
+checked for type and range before use (a wrong one is a *damaged reference*,
+named). An entry records the scene's own film size (``film``), its ``$``
+parameters (``defines``), its path relative to the folder and a SHA-256 of its
+content; optional per-scene ``thresholds`` (``significance``,
+``max_off_fraction``, ``raster_tolerance``) and the test render's spp replace
+the defaults for that scene, and ``--update`` keeps them. A scene whose film or
+aspect no longer matches its entry is not rendered at the old size: its row is
+"reference is stale" and fails. Entries written before these fields existed
+are read as they are (defaults; the aspect is checked from ``width`` and
+``height``). Updates render outside any lock, then re-read the index, write
+their scenes' files and merge their own entries under an exclusive lock on
+the folder (:func:`index_lock`), so concurrent updates of different scenes
+all survive.
+
+**Pictures.** A failing row (or every row, ``keep_images``) writes its image,
+its reference and a difference figure: the row's own error per pixel on a
+fixed scale tied to its threshold (black, blue at the threshold, red, yellow,
+white from 4x), with a colour bar, and beside it NVIDIA FLIP's perceptual
+error map (the optional ``flip`` extra), whose mean is the table's FLIP
+column: information beside the test, which alone decides.
 """
 
 from __future__ import annotations
@@ -644,7 +666,8 @@ def _difference_figure(path: Path, row: "RegressionRow", difference: np.ndarray,
     for ax in axes.ravel():
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.suptitle(f"{row.scene}: {row.renderer} {row.mode}", fontsize=9)
+    fig.suptitle(f"{row.scene}: " + ("path tracer" if row.renderer == "path" else f"rasterizer {row.mode}"),
+                 fontsize=9)
     fig.tight_layout()
     try:
         with atomic_output(path, force=True) as tmp:
