@@ -16,8 +16,10 @@ DESCRIPTION = ("Render each scene (default: every scenes/*.xml) with the path tr
                "Welch t-test against the reference's noise (fails when more than 0.25% of its pixel-channels "
                "fail their Šidák-corrected level of 0.01), the "
                "rasterized ones to a float tolerance. Prints one table; exit status 1 on any failure, with "
-               "the image, the reference and a false-colour difference written into --out. --update "
-               "(re)creates the references and says which it created or replaced; nothing else writes them.")
+               "the image, the reference and a difference on the row's threshold scale (with NVIDIA FLIP beside it, "
+               "when installed) written into --out. --update (re)creates the references and says which it created "
+               "or replaced, keeping each scene's recorded settings; nothing else writes them. A scene whose film "
+               "or aspect changed since its reference is reported as 'reference is stale'.")
 
 #: Where the curated scenes live (the default scene set).
 SCENES = Path(__file__).resolve().parents[3] / "scenes"
