@@ -17,7 +17,7 @@ Cook-Torrance microfacet BSDF (:monosp:`cooktorrance`)
      given together and without ``alpha``, an anisotropic one. Allowed: (0, 100]
      (checked at load for uniform values and for textures providing a
      ``max()``); at evaluation every value, texels of any texture included,
-     is clamped to [1e-4, 100]. (Default: ``alpha`` = 0.1)
+     is clamped to [1e-4, 100]. (Default: ``alpha`` = 0.1; ``alpha_u``, ``alpha_v``: none)
    - |exposed|, |differentiable|
 
  * - sample_visible
@@ -71,6 +71,7 @@ Cook-Torrance microfacet BSDF (:monosp:`cooktorrance`)
    - |spectrum| or |texture|
    - Optional Lambertian base under a ``dielectric`` or ``schlick`` layer,
      in [0, 1]. (Default: none)
+   - |exposed|, |differentiable|
 
 Every spectrum/texture parameter takes a uniform value (a number, ``rgb``,
 ``spectrum``) or any texture (``bitmap``, ``checkerboard``, a Python texture).
@@ -78,7 +79,6 @@ Ranges are checked at load for uniform values and, through ``max()``, for
 textures that provide one (``bitmap``); for the others (``checkerboard``)
 keeping ``f0`` and ``diffuse_reflectance`` within [0, 1] is the user's
 responsibility, and the roughness is clamped as stated above.
-   - |exposed|, |differentiable|
 
 The specular lobe is the Walter et al. 2007 form of the Cook-Torrance model,
 
@@ -152,24 +152,48 @@ import drjit as dr
 import mitsuba as mi
 
 from mitsuba_shade import _params, _plugin
+from mitsuba_shade import declaration as d
 from mitsuba_shade.brdf import fresnel as fresnel_terms
 from mitsuba_shade.brdf import lambert
 from mitsuba_shade.brdf import microfacet
 from mitsuba_shade.brdf import safe_divide
 
-PLUGIN = "cooktorrance"
 
-#: Parameters that only apply to one Fresnel mode.
-_FRESNEL_PARAMETERS = {
-    "conductor": ("material", "eta", "k"),
-    "dielectric": ("int_ior", "ext_ior"),
-    "schlick": ("f0",),
-}
+def _alpha(name, default):
+    return d.Parameter(name, "texture", default, d.ALPHA, differentiable=True, unbounded=True,
+                       fit=d.ALPHA_FIT if name == "alpha" else None)
 
-#: Largest dielectric IOR accepted (a finite number; far above any real material).
-IOR_MAX = 1000.0
-#: Largest conductor eta and k accepted: beyond it 4 k^2 eta^2 overflows float32 (a NaN Fresnel term).
-CONDUCTOR_IOR_MAX = 1e4
+
+_CONDUCTOR, _DIELECTRIC, _SCHLICK = ("fresnel", "conductor"), ("fresnel", "dielectric"), ("fresnel", "schlick")
+DECLARATION = d.Declaration(
+    name="cooktorrance", kind="bsdf", class_name="CookTorranceBSDF",
+    parameters=(
+        d.Parameter("distribution", "string", "beckmann", choices=microfacet.DISTRIBUTIONS),
+        _alpha("alpha", 0.1), _alpha("alpha_u", None), _alpha("alpha_v", None),
+        d.Parameter("sample_visible", "bool", True),
+        d.Parameter("shadowing", "string", "smith", choices=microfacet.SHADOWING),
+        d.Parameter("fresnel", "string", "conductor", choices=fresnel_terms.FRESNEL),
+        d.Parameter("material", "string", "none", only_with=_CONDUCTOR),
+        d.Parameter("eta", "spectrum", 0.0, d.CONDUCTOR_IOR, differentiable=True, unbounded=True,
+                    fit=d.ETA_FIT, only_with=_CONDUCTOR),
+        d.Parameter("k", "spectrum", 1.0, d.CONDUCTOR_IOR, differentiable=True, unbounded=True,
+                    fit=d.K_FIT, only_with=_CONDUCTOR),
+        d.Parameter("int_ior", "float", "polypropylene", d.IOR, only_with=_DIELECTRIC),
+        d.Parameter("ext_ior", "float", "air", d.IOR, only_with=_DIELECTRIC),
+        d.Parameter("f0", "spectrum", 0.04, d.REFLECTANCE, differentiable=True, fit=d.F0_FIT, only_with=_SCHLICK),
+        d.Parameter("specular_reflectance", "spectrum", None, d.NONNEGATIVE, differentiable=True,
+                    fit=d.replace(d.SPECULAR_MULTIPLIER_FIT, only_with=_DIELECTRIC)),
+        d.Parameter("diffuse_reflectance", "spectrum", None, d.REFLECTANCE, differentiable=True,
+                    fit=d.replace(d.DIFFUSE_FIT, only_with=("fresnel", "dielectric", "schlick"))),
+    ),
+    capabilities=d.Capabilities(reciprocal=True, energy_conserving=True, classic=True),
+)
+PLUGIN = DECLARATION.name
+
+#: Largest dielectric IOR accepted (from the table of ranges).
+IOR_MAX = d.IOR.high
+#: Largest conductor eta and k accepted (from the table of ranges).
+CONDUCTOR_IOR_MAX = d.CONDUCTOR_IOR.high
 
 
 def _read_ior(props, name, default_name):
@@ -180,7 +204,7 @@ def _read_ior(props, name, default_name):
         except Exception as exc:  # Mitsuba's lookup error lists the known names
             known = str(exc).split("Valid choices are:", 1)[-1].strip()
             _params.fail(PLUGIN, name, f"is '{value}'; allowed: a finite number in (0, {IOR_MAX:g}] or one of {known}")
-    return _params.get_float(props, PLUGIN, name, default_name, 0.0, IOR_MAX, low_inclusive=False)
+    return _params.read(props, DECLARATION, name)
 
 
 class CookTorranceSetup(NamedTuple):
@@ -195,21 +219,22 @@ class CookTorranceSetup(NamedTuple):
 
 
 class CookTorranceBSDF(_plugin.plugin_base()):
+    declaration = DECLARATION
     plugin_name = PLUGIN
 
     def __init__(self, props):
         super().__init__(props)
-        self.m_distribution = _params.get_choice(props, PLUGIN, "distribution", "beckmann", microfacet.DISTRIBUTIONS)
-        self.m_shadowing = _params.get_choice(props, PLUGIN, "shadowing", "smith", microfacet.SHADOWING)
-        self.m_fresnel = _params.get_choice(props, PLUGIN, "fresnel", "conductor", fresnel_terms.FRESNEL)
-        self.m_sample_visible = _params.get_bool(props, PLUGIN, "sample_visible", True)
+        self.m_distribution = _params.read(props, DECLARATION, "distribution")
+        self.m_shadowing = _params.read(props, DECLARATION, "shadowing")
+        self.m_fresnel = _params.read(props, DECLARATION, "fresnel")
+        self.m_sample_visible = _params.read(props, DECLARATION, "sample_visible")
 
-        for mode, names in _FRESNEL_PARAMETERS.items():
-            for name in names:
-                if mode != self.m_fresnel and name in props:
-                    _params.fail(PLUGIN, name, f"only applies with fresnel={mode}, not fresnel={self.m_fresnel}; "
-                                 f"allowed with fresnel={self.m_fresnel}: "
-                                 + (", ".join(_FRESNEL_PARAMETERS[self.m_fresnel])))
+        for p in DECLARATION.parameters:
+            if p.only_with is not None and p.name in props and not DECLARATION.applies(p.name, fresnel=self.m_fresnel):
+                mine = [q.name for q in DECLARATION.parameters
+                        if q.only_with is not None and DECLARATION.applies(q.name, fresnel=self.m_fresnel)]
+                _params.fail(PLUGIN, p.name, f"only applies with fresnel={p.only_with[1]}, not "
+                             f"fresnel={self.m_fresnel}; allowed with fresnel={self.m_fresnel}: {', '.join(mine)}")
 
         # roughness: alpha, or alpha_u and alpha_v together
         has_u, has_v = "alpha_u" in props, "alpha_v" in props
@@ -219,12 +244,12 @@ class CookTorranceBSDF(_plugin.plugin_base()):
                              "is given without its partner; allowed: both alpha_u and alpha_v, or alpha alone")
             if "alpha" in props:
                 _params.fail(PLUGIN, "alpha", "is given together with alpha_u/alpha_v; allowed: one of the two forms")
-            self.m_alpha_u = _params.get_texture(props, PLUGIN, "alpha_u")
-            self.m_alpha_v = _params.get_texture(props, PLUGIN, "alpha_v")
             self.m_anisotropic = True
+            self.m_alpha_u = _params.read(props, DECLARATION, "alpha_u")
+            self.m_alpha_v = _params.read(props, DECLARATION, "alpha_v")
         else:
-            self.m_alpha_u = self.m_alpha_v = _params.get_texture(props, PLUGIN, "alpha", 0.1)
             self.m_anisotropic = False
+            self.m_alpha_u = self.m_alpha_v = _params.read(props, DECLARATION, "alpha")
 
         # Fresnel term
         self.m_eta = self.m_k = self.m_f0 = None
@@ -236,8 +261,8 @@ class CookTorranceBSDF(_plugin.plugin_base()):
             if "eta" in props or "k" in props or material == "none":
                 if material != "none":
                     _params.fail(PLUGIN, "material", f"is '{material}' and eta/k are given too; allowed: one of the two")
-                self.m_eta = _params.get_texture(props, PLUGIN, "eta", 0.0, unbounded=True)
-                self.m_k = _params.get_texture(props, PLUGIN, "k", 1.0, unbounded=True)
+                self.m_eta = _params.read(props, DECLARATION, "eta")
+                self.m_k = _params.read(props, DECLARATION, "k")
             else:
                 try:
                     self.m_eta, self.m_k = fresnel_terms.conductor_ior(material)
@@ -250,12 +275,10 @@ class CookTorranceBSDF(_plugin.plugin_base()):
             self.m_ext_ior = _read_ior(props, "ext_ior", "air")
             self.m_eta_dielectric = self.m_int_ior / self.m_ext_ior
         else:
-            self.m_f0 = _params.get_texture(props, PLUGIN, "f0", 0.04)
+            self.m_f0 = _params.read(props, DECLARATION, "f0")
 
-        self.m_specular_reflectance = (_params.get_texture(props, PLUGIN, "specular_reflectance", 1.0)
-                                       if "specular_reflectance" in props else None)
-        self.m_diffuse_reflectance = (_params.get_texture(props, PLUGIN, "diffuse_reflectance", 0.5)
-                                      if "diffuse_reflectance" in props else None)
+        self.m_specular_reflectance = _params.read(props, DECLARATION, "specular_reflectance")
+        self.m_diffuse_reflectance = _params.read(props, DECLARATION, "diffuse_reflectance")
         if self.m_diffuse_reflectance is not None and self.m_fresnel == "conductor":
             _params.fail(PLUGIN, "diffuse_reflectance", "needs a layer that transmits light; "
                          "allowed only with fresnel=dielectric or fresnel=schlick")
@@ -272,17 +295,12 @@ class CookTorranceBSDF(_plugin.plugin_base()):
             self.m_flags = self.m_flags | diffuse
 
     def _validate(self):
-        for name in ("alpha_u", "alpha_v") if self.m_anisotropic else ("alpha",):
-            _params.check_range(PLUGIN, name, self.m_alpha_u if name != "alpha_v" else self.m_alpha_v,
-                                0.0, microfacet.ALPHA_MAX, low_inclusive=False)
-        if self.m_eta is not None:
-            _params.check_range(PLUGIN, "eta", self.m_eta, 0.0, CONDUCTOR_IOR_MAX)
-            _params.check_range(PLUGIN, "k", self.m_k, 0.0, CONDUCTOR_IOR_MAX)
-        if self.m_specular_reflectance is not None:
-            _params.check_nonnegative(PLUGIN, "specular_reflectance", self.m_specular_reflectance)
-        for name, texture in (("f0", self.m_f0), ("diffuse_reflectance", self.m_diffuse_reflectance)):
-            if texture is not None:
-                _params.check_range(PLUGIN, name, texture, 0.0, 1.0)
+        alphas = (("alpha_u", self.m_alpha_u), ("alpha_v", self.m_alpha_v)) if self.m_anisotropic \
+            else (("alpha", self.m_alpha_u),)
+        for name, texture in (*alphas, ("eta", self.m_eta), ("k", self.m_k), ("f0", self.m_f0),
+                              ("specular_reflectance", self.m_specular_reflectance),
+                              ("diffuse_reflectance", self.m_diffuse_reflectance)):
+            _params.check(DECLARATION, name, texture)
 
     def traverse(self, callback):
         flags = mi.ParamFlags.Differentiable

@@ -86,10 +86,20 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade import _params, _plugin
+from mitsuba_shade import declaration as d
 from mitsuba_shade import merl as merl_file
 from mitsuba_shade.brdf import merl as merl_math
 
-PLUGIN = "merl"
+DECLARATION = d.Declaration(
+    name="merl", kind="bsdf", class_name="MERLBSDF",
+    parameters=(
+        d.Parameter("filename", "file", None, required=True),
+        d.Parameter("interpolation", "string", "trilinear", choices=merl_math.INTERPOLATIONS),
+    ),
+    # Measured data: reciprocal by construction (phi_d folded), energy as measured (not guaranteed <= 1).
+    capabilities=d.Capabilities(reciprocal=True, energy_conserving=False),
+)
+PLUGIN = DECLARATION.name
 
 #: Tables recently read, by (resolved path, inode, size, mtime): a scene or a test loading the same
 #: file many times (or in several variants) reads and checks it once. Each entry is ~17.5 MB.
@@ -124,6 +134,7 @@ class MERLSetup(NamedTuple):
 
 
 class MERLBSDF(_plugin.plugin_base()):
+    declaration = DECLARATION
     plugin_name = PLUGIN
 
     def __init__(self, props):
@@ -137,9 +148,9 @@ class MERLBSDF(_plugin.plugin_base()):
             _params.fail(PLUGIN, "filename", "is missing; allowed: the path of a MERL .binary file")
         filename = props.get("filename")
         if not isinstance(filename, str) or not filename:
-            _params.fail(PLUGIN, "filename", f"is {filename!r}; allowed: the path of a MERL .binary file")
-        self.m_interpolation = _params.get_choice(props, PLUGIN, "interpolation", "trilinear",
-                                                  merl_math.INTERPOLATIONS)
+            _params.fail(PLUGIN, "filename", f"is {_params.describe(filename)}; allowed: the path of a MERL "
+                         ".binary file")
+        self.m_interpolation = _params.read(props, DECLARATION, "interpolation")
         path = Path(str(mi.file_resolver().resolve(filename)))
         table, profile = _read_cached(path)
         self.m_filename = str(path)

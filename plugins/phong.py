@@ -84,10 +84,23 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade import _params, _plugin
+from mitsuba_shade import declaration as d
 from mitsuba_shade.brdf import lambert
 from mitsuba_shade.brdf import phong as lobes
 
-PLUGIN = "phong"
+DECLARATION = d.Declaration(
+    name="phong", kind="bsdf", class_name="PhongBSDF",
+    parameters=(
+        d.Parameter("diffuse_reflectance", "spectrum", 0.5, d.NONNEGATIVE, differentiable=True, fit=d.DIFFUSE_FIT),
+        d.Parameter("specular_reflectance", "spectrum", 0.2, d.NONNEGATIVE, differentiable=True,
+                    fit=d.Fit("budget", 0.0, 1.0, 0.3, budget_of="diffuse_reflectance")),
+        d.Parameter("exponent", "texture", 30.0, d.EXPONENT, differentiable=True, fit=d.EXPONENT_FIT,
+                    unbounded=True),
+        d.Parameter("lobe", "string", "blinn", choices=lobes.LOBES),
+    ),
+    capabilities=d.Capabilities(reciprocal=True, energy_conserving=True, classic=True),
+)
+PLUGIN = DECLARATION.name
 
 
 class PhongSetup(NamedTuple):
@@ -106,15 +119,16 @@ class PhongSetup(NamedTuple):
 
 
 class PhongBSDF(_plugin.plugin_base()):
+    declaration = DECLARATION
     plugin_name = PLUGIN
 
     def __init__(self, props):
         super().__init__(props)
-        self.m_lobe = _params.get_choice(props, PLUGIN, "lobe", "blinn", lobes.LOBES)
+        self.m_lobe = _params.read(props, DECLARATION, "lobe")
         self._lobe_eval_pdf, self._lobe_sample = lobes.lobe_functions(self.m_lobe)
-        self.m_diffuse_reflectance = _params.get_texture(props, PLUGIN, "diffuse_reflectance", 0.5)
-        self.m_specular_reflectance = _params.get_texture(props, PLUGIN, "specular_reflectance", 0.2)
-        self.m_exponent = _params.get_texture(props, PLUGIN, "exponent", 30.0, unbounded=True)
+        self.m_diffuse_reflectance = _params.read(props, DECLARATION, "diffuse_reflectance")
+        self.m_specular_reflectance = _params.read(props, DECLARATION, "specular_reflectance")
+        self.m_exponent = _params.read(props, DECLARATION, "exponent")
         self._validate()
 
         glossy = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
@@ -124,9 +138,9 @@ class PhongBSDF(_plugin.plugin_base()):
 
     def _validate(self):
         kd, ks = self.m_diffuse_reflectance, self.m_specular_reflectance
-        _params.check_nonnegative(PLUGIN, "diffuse_reflectance", kd)
-        _params.check_nonnegative(PLUGIN, "specular_reflectance", ks)
-        _params.check_range(PLUGIN, "exponent", self.m_exponent, 0.0, lobes.EXPONENT_MAX, low_inclusive=False)
+        for name, texture in (("diffuse_reflectance", kd), ("specular_reflectance", ks),
+                              ("exponent", self.m_exponent)):
+            _params.check(DECLARATION, name, texture)
         kd_values, ks_values = _params.uniform_values(kd), _params.uniform_values(ks)
         if kd_values is not None and ks_values is not None:
             total = float(np.max(kd_values + ks_values))

@@ -116,8 +116,8 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade import _params
+from mitsuba_shade import declaration as d
 
-PLUGIN = "timevarying"
 CURVES = ("linear", "smoothstep", "sigmoid", "tabulated")
 #: The sigmoid's steepness: above ~200, exp(k/2) leaves float32 and the curve is a step anyway.
 STEEPNESS_MAX = 200.0
@@ -125,8 +125,25 @@ STEEPNESS_MAX = 200.0
 VALUES_MAX = 4096
 #: A fixed time beyond this is a typing mistake, and would lose every digit of float32 precision.
 TIME_MAX = 1e12
-#: Parameters that only one curve reads -> that curve.
-ONLY_WITH = {"steepness": "sigmoid", "values": "tabulated", "monotone": "tabulated"}
+
+DECLARATION = d.Declaration(
+    name="timevarying", kind="texture", class_name="TimeVaryingTexture",
+    parameters=(
+        d.Parameter("start", "spectrum", 0.0, differentiable=True, unbounded=True),
+        d.Parameter("end", "spectrum", 1.0, differentiable=True, unbounded=True),
+        d.Parameter("curve", "string", "linear", choices=CURVES),
+        d.Parameter("steepness", "float", 10.0, d.Range(0.0, STEEPNESS_MAX, low_open=True),
+                    only_with=("curve", "sigmoid")),
+        d.Parameter("values", "string", None, differentiable=True, only_with=("curve", "tabulated")),
+        d.Parameter("monotone", "bool", True, only_with=("curve", "tabulated")),
+        d.Parameter("rate", "texture", 1.0, d.NONNEGATIVE, differentiable=True, unbounded=True),
+        d.Parameter("offset", "texture", 0.0, differentiable=True, unbounded=True),
+        d.Parameter("time", "float", None, d.Range(-TIME_MAX, TIME_MAX)),
+    ),
+)
+PLUGIN = DECLARATION.name
+#: Parameters that only one curve reads -> that curve (from the declaration).
+ONLY_WITH = {p.name: p.only_with[1] for p in DECLARATION.parameters if p.only_with is not None}
 
 
 def sigmoid_ends(steepness: float) -> tuple[float, float]:
@@ -181,26 +198,26 @@ def _combine(phi_low: float, phi_high: float, start, end):
 
 
 class TimeVaryingTexture(mi.Texture):
+    declaration = DECLARATION
     def __init__(self, props):
         mi.Texture.__init__(self, props)
         self.m_start = _params.get_texture(props, PLUGIN, "start", 0.0, unbounded=True)
         self.m_end = _params.get_texture(props, PLUGIN, "end", 1.0, unbounded=True)
         self.m_rate = _params.get_texture(props, PLUGIN, "rate", 1.0, unbounded=True)
         self.m_offset = _params.get_texture(props, PLUGIN, "offset", 0.0, unbounded=True)
-        self.m_curve = _params.get_choice(props, PLUGIN, "curve", "linear", CURVES)
+        self.m_curve = _params.read(props, DECLARATION, "curve")
         for name, needed in ONLY_WITH.items():
             if name in props and self.m_curve != needed:
                 _params.fail(PLUGIN, name, f"is given for curve '{self.m_curve}'; allowed: only with curve "
                              f"'{needed}'")
-        self.m_steepness = _params.get_float(props, PLUGIN, "steepness", 10.0, 0.0, STEEPNESS_MAX,
-                                             low_inclusive=False)
+        self.m_steepness = _params.read(props, DECLARATION, "steepness")
         s0, s1 = sigmoid_ends(self.m_steepness)
         self.m_sigmoid_low, self.m_sigmoid_scale = s0, 1.0 / (s1 - s0)
         self.m_size, self.m_table, self.m_values = 0, None, None
         if self.m_curve == "tabulated":
             if "values" not in props:
                 _params.fail(PLUGIN, "values", "is missing; allowed: the tabulated curve's values, at least 2")
-            monotone = _params.get_bool(props, PLUGIN, "monotone", True)
+            monotone = _params.read(props, DECLARATION, "monotone")
             table = parse_values(PLUGIN, props.get("values"))
             if monotone and any(b < a for a, b in zip(table, table[1:])):
                 _params.fail(PLUGIN, "values", f"'{props.get('values')}' decreases; allowed: a non-decreasing "
@@ -209,7 +226,7 @@ class TimeVaryingTexture(mi.Texture):
             self.m_values = mi.Float(self.m_table) if dr.is_jit_v(mi.Float) else None
         self.m_time = None
         if "time" in props:
-            self.m_time = _params.get_float(props, PLUGIN, "time", 0.0, -TIME_MAX, TIME_MAX)
+            self.m_time = _params.read(props, DECLARATION, "time")
         self._validate()
 
     def _validate(self):

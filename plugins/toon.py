@@ -90,11 +90,25 @@ import drjit as dr
 import mitsuba as mi
 
 from mitsuba_shade import _params, _plugin
+from mitsuba_shade import declaration as d
 from mitsuba_shade.brdf import safe_divide
 from mitsuba_shade.brdf import toon as bands_math
 from mitsuba_shade.brdf.phong import half_vector
 
-PLUGIN = "toon"
+DECLARATION = d.Declaration(
+    name="toon", kind="bsdf", class_name="ToonBSDF",
+    parameters=(
+        d.Parameter("reflectance", "spectrum", 0.5, d.REFLECTANCE, differentiable=True, fit=d.DIFFUSE_FIT),
+        d.Parameter("bands", "int", 4, d.BANDS),
+        # [0, 1] here; the constructor narrows it to [0, 1/bands].
+        d.Parameter("smooth", "float", 0.0, d.REFLECTANCE),
+        d.Parameter("specular_reflectance", "spectrum", 0.0, d.NONNEGATIVE, differentiable=True),
+        d.Parameter("highlight_size", "float", 0.1, d.HIGHLIGHT_SIZE),
+    ),
+    # Q(cos theta_o) / cos theta_o is not symmetric in wi and wo; the highlight has no energy bound.
+    capabilities=d.Capabilities(reciprocal=False, energy_conserving=False, classic=True, toon=True),
+)
+PLUGIN = DECLARATION.name
 
 
 class ToonSetup(NamedTuple):
@@ -112,22 +126,22 @@ class ToonSetup(NamedTuple):
 
 
 class ToonBSDF(_plugin.plugin_base()):
+    declaration = DECLARATION
     plugin_name = PLUGIN
 
     def __init__(self, props):
         super().__init__(props)
-        self.m_bands = _params.get_int(props, PLUGIN, "bands", 4, 1, bands_math.MAX_BANDS)
+        self.m_bands = _params.read(props, DECLARATION, "bands")
         max_smooth = bands_math.max_smooth(self.m_bands)
         smooth = props.get("smooth", 0.0)
         if not (_params.is_number(smooth) and 0 <= smooth <= max_smooth):
-            _params.fail(PLUGIN, "smooth", f"is {smooth!r}; allowed: 0 <= smooth <= 1/bands "
+            _params.fail(PLUGIN, "smooth", f"is {_params.describe(smooth)}; allowed: 0 <= smooth <= 1/bands "
                          f"= {max_smooth:.4g} (ramps must stay inside [0, 1])")
         self.m_smooth = float(smooth)
-        self.m_highlight_size = _params.get_float(props, PLUGIN, "highlight_size", 0.1, 0.0, 1.0,
-                                                  low_inclusive=False)
+        self.m_highlight_size = _params.read(props, DECLARATION, "highlight_size")
         self.m_cos_highlight = bands_math.highlight_cos_threshold(self.m_highlight_size)
-        self.m_reflectance = _params.get_texture(props, PLUGIN, "reflectance", 0.5)
-        self.m_specular_reflectance = _params.get_texture(props, PLUGIN, "specular_reflectance", 0.0)
+        self.m_reflectance = _params.read(props, DECLARATION, "reflectance")
+        self.m_specular_reflectance = _params.read(props, DECLARATION, "specular_reflectance")
         self._validate()
         ks_max = _params.texture_max(self.m_specular_reflectance)
         # A texture of unknown range may be non-zero somewhere: keep the highlight.
@@ -142,8 +156,8 @@ class ToonBSDF(_plugin.plugin_base()):
             self.m_flags = self.m_flags | glossy
 
     def _validate(self):
-        _params.check_range(PLUGIN, "reflectance", self.m_reflectance, 0.0, 1.0)
-        _params.check_nonnegative(PLUGIN, "specular_reflectance", self.m_specular_reflectance)
+        _params.check(DECLARATION, "reflectance", self.m_reflectance)
+        _params.check(DECLARATION, "specular_reflectance", self.m_specular_reflectance)
 
     def traverse(self, callback):
         callback.put("reflectance", self.m_reflectance, mi.ParamFlags.Differentiable)

@@ -5,6 +5,14 @@ the offending value and what is allowed (``"PLUGIN: parameter 'NAME' is
 VALUE; allowed: ..."``), so that a bad scene fails when it is loaded rather
 than producing NaNs, crashes or runaway memory later.
 
+The readers take their default, range and choices from the plugin's
+declaration (:mod:`mitsuba_shade.declaration`): :func:`read` reads one declared
+parameter, :func:`check` re-checks a texture against its declared range (in
+``parameters_changed``). A message is always one line, and names a value it
+cannot show (a texture given for a number) by its class, never by its repr
+(a nested texture's repr spans lines, and the last line of a loader error is
+what a command shows).
+
 Textures: a uniform texture (a number, ``rgb``, ``spectrum``) is checked
 value by value. A spatially varying one (``bitmap``, ``checkerboard``, a
 Python-defined texture) cannot be inspected texel by texel: its ``max()`` is
@@ -29,7 +37,53 @@ class ParameterError(ValueError):
 
 
 def fail(plugin: str, name: str, message: str):
-    raise ParameterError(f"{plugin}: parameter '{name}' {message}")
+    """Raise the ParameterError ``"PLUGIN: parameter 'NAME' MESSAGE"``, on one line."""
+    raise ParameterError(" ".join(f"{plugin}: parameter '{name}' {message}".split()))
+
+
+def read(props, declaration, name: str):
+    """The value of the declared parameter ``name``, read and checked as its declaration says.
+
+    ``spectrum``/``texture``: a texture (``None`` when not given and the
+    declared default is ``None``), its values checked against the declared
+    range where they can be known (:func:`check_range`); ``float``/``int``:
+    a number in the range; ``bool``; ``string`` with choices (lower-cased);
+    ``string``/``file``: a non-empty string. A parameter declared
+    ``required`` must be given. Every refusal names the plugin, the
+    parameter and what is allowed.
+    """
+    p = declaration.parameter(name)
+    plugin = declaration.name
+    if p.required and name not in props:
+        fail(plugin, name, f"is missing; allowed: {p.allowed()}")
+    if p.kind in ("spectrum", "texture"):
+        if p.default is None and name not in props:
+            return None
+        texture = get_texture(props, plugin, name, p.default, unbounded=p.unbounded)
+        check(declaration, name, texture)
+        return texture
+    if p.kind == "bool":
+        return get_bool(props, plugin, name, p.default)
+    if p.choices is not None:
+        return get_choice(props, plugin, name, p.default, p.choices)
+    if p.kind in ("string", "file"):
+        value = props.get(name, p.default)
+        if not isinstance(value, str) or not value:
+            fail(plugin, name, f"is {_quoted(value)}; allowed: {p.allowed()}")
+        return value
+    low, high = (p.range.low, p.range.high) if p.range is not None else (-math.inf, math.inf)
+    if p.kind == "int":
+        return get_int(props, plugin, name, p.default, low, high)
+    return get_float(props, plugin, name, p.default, low, high,
+                     low_inclusive=p.range is None or not p.range.low_open,
+                     high_inclusive=p.range is None or not p.range.high_open)
+
+
+def check(declaration, name: str, texture) -> None:
+    """Values of ``texture`` within the declared range of ``name`` (where they can be known)."""
+    p = declaration.parameter(name)
+    if p.range is not None and texture is not None:
+        check_range(declaration.name, name, texture, p.range.low, p.range.high, low_inclusive=not p.range.low_open)
 
 
 def get_choice(props, plugin: str, name: str, default: str, allowed) -> str:
@@ -40,8 +94,17 @@ def get_choice(props, plugin: str, name: str, default: str, allowed) -> str:
     return value.lower()
 
 
-def _quoted(value) -> str:
-    return f"'{value}'" if isinstance(value, str) else repr(value)
+def describe(value) -> str:
+    """A value for a one-line message: a string quoted, a Mitsuba object by its class."""
+    if isinstance(value, str):
+        return f"'{value}'"
+    if isinstance(value, mi.Object):
+        kind = "a texture" if isinstance(value, mi.Texture) else "an object"
+        return f"{kind} ({value.class_name()})"
+    return " ".join(repr(value).split())
+
+
+_quoted = describe
 
 
 def is_number(value) -> bool:

@@ -19,32 +19,109 @@ three modules. Hence:
   mitsuba_shade`` for the current variant (if any) and, through Mitsuba's
   variant callback, on every ``mi.set_variant``; repeating it is a no-op.
 
+Plugins are *discovered*: every module of the :mod:`mitsuba_shade.plugins`
+package with a module-level ``DECLARATION = Declaration(name=..., kind=...,
+class_name=..., ...)`` (:mod:`mitsuba_shade.declaration`) is a plugin, so
+adding one is adding its file. The scan reads the three literal arguments
+with :mod:`ast`, without executing the module (that needs a variant); the
+whole declaration is read when the module is executed
+(:func:`declaration`). :data:`PLUGINS` and :data:`TEXTURES` are derived from
+the scan.
+
 Factories may be called from Mitsuba's parallel scene loader threads; a lock
 makes each variant's class creation happen once.
 """
 
 from __future__ import annotations
 
+import ast
 import importlib.util
+import pkgutil
 import threading
 from types import ModuleType
 
 import mitsuba as mi
 
+from . import declaration as _declaration
 from ._llvm import require_llvm
 
-#: plugin name (the XML ``type``) -> class name in ``mitsuba_shade/plugins/<name>.py``
-PLUGINS: dict[str, str] = {
-    "phong": "PhongBSDF",
-    "cooktorrance": "CookTorranceBSDF",
-    "toon": "ToonBSDF",
-    "merl": "MERLBSDF",
-}
+PACKAGE = "mitsuba_shade.plugins"
+_SCANNED = ("name", "kind", "class_name")
 
-#: texture plugin name (the XML ``type``) -> class name in ``mitsuba_shade/plugins/<name>.py``
-TEXTURES: dict[str, str] = {
-    "timevarying": "TimeVaryingTexture",
-}
+
+def _declaration_lines(source: str) -> tuple[list[str], int, int] | None:
+    """``(lines, start, end)``: the module-level ``DECLARATION = ...`` statement is ``lines[start:end]``
+    (it runs up to the next top-level line)."""
+    lines = source.splitlines()
+    start = next((i for i, line in enumerate(lines) if line.startswith("DECLARATION =")), None)
+    if start is None:
+        return None
+    end = start + 1
+    while end < len(lines) and (not lines[end] or lines[end][0] in " \t)]}#"):
+        end += 1
+    return lines, start, end
+
+
+def _declaration_statement(source: str) -> str | None:
+    """The text of the module-level ``DECLARATION = ...`` statement.
+
+    Only that statement is parsed: parsing whole modules cost 10-70 ms per
+    import on the 2-core machine, the statement alone well under 1 ms.
+    """
+    found = _declaration_lines(source)
+    return None if found is None else "\n".join(found[0][found[1]:found[2]])
+
+
+def _declared_in(source: str) -> dict | None:
+    """``{name, kind, class_name}`` of a module's ``DECLARATION = Declaration(...)``, or ``None``."""
+    statement = _declaration_statement(source)
+    if statement is None:
+        return None
+    for node in ast.parse(statement).body:
+        if not (isinstance(node, ast.Assign) and len(node.targets) == 1
+                and isinstance(node.targets[0], ast.Name) and node.targets[0].id == "DECLARATION"
+                and isinstance(node.value, ast.Call)):
+            continue
+        call = node.value
+        found = dict(zip(_SCANNED, call.args))
+        found.update({k.arg: k.value for k in call.keywords if k.arg in _SCANNED})
+        try:
+            return {key: ast.literal_eval(found[key]) for key in _SCANNED}
+        except (KeyError, ValueError) as exc:
+            raise ImportError(f"mitsuba-shade: the DECLARATION of a plugin must give name, kind and class_name "
+                              f"as literal strings ({exc})") from None
+    return None
+
+
+def discover(package: str = PACKAGE) -> tuple[dict[str, str], dict[str, str], dict[str, str]]:
+    """``(bsdfs, textures, modules)``: plugin name -> class name for each kind, and name -> module.
+
+    Every module of ``package`` with a ``DECLARATION`` is a plugin (modules
+    whose name starts with ``_`` are skipped). Two modules declaring one name
+    are an error.
+    """
+    spec = importlib.util.find_spec(package)
+    bsdfs, textures, modules = {}, {}, {}
+    for info in sorted(pkgutil.iter_modules(spec.submodule_search_locations), key=lambda i: i.name):
+        if info.name.startswith("_"):
+            continue
+        module_name = f"{package}.{info.name}"
+        module_spec = importlib.util.find_spec(module_name)
+        found = _declared_in(module_spec.loader.get_source(module_name) or "")
+        if found is None:
+            continue
+        if found["name"] in modules:
+            raise ImportError(f"mitsuba-shade: plugin '{found['name']}' is declared by both "
+                              f"{modules[found['name']]} and {module_name}")
+        (textures if found["kind"] == "texture" else bsdfs)[found["name"]] = found["class_name"]
+        modules[found["name"]] = module_name
+    return bsdfs, textures, modules
+
+
+#: plugin name (the XML ``type``) -> class name; texture plugins; name -> module (all from :func:`discover`).
+PLUGINS, TEXTURES, MODULES = discover()
+#: plugin name -> its Declaration, once its module has been executed in some variant.
+_declarations: dict[str, _declaration.Declaration] = {}
 
 #: variant -> {plugin name: class, once created}; a variant is a key once its factories are registered.
 _registered: dict[str, dict[str, type]] = {}
@@ -76,7 +153,9 @@ def _class_in(variant: str, name: str) -> type:
                 raise ValueError(f"mitsuba-shade: the '{name}' plugin of variant {variant} is created while "
                                  f"that variant is active, not under {mi.variant()}")
             class_name = PLUGINS[name] if name in PLUGINS else TEXTURES[name]
-            cls = classes[name] = getattr(_load_fresh(f"mitsuba_shade.plugins.{name}"), class_name)
+            module = _load_fresh(MODULES[name])
+            _declarations.setdefault(name, module.DECLARATION)
+            cls = classes[name] = getattr(module, class_name)
         return cls
 
 
@@ -116,6 +195,42 @@ def plugin_class(name: str, variant: str | None = None) -> type:
         raise KeyError(f"mitsuba-shade: no plugin named '{name}'; known: {sorted({**PLUGINS, **TEXTURES})}")
     register(variant)
     return _class_in(variant, name)
+
+
+def _read_declaration(module_name: str) -> _declaration.Declaration:
+    """A plugin module's ``DECLARATION``, without a variant: the module's text up to the end of that
+    statement (its imports and constants) is executed, not its classes (which need a variant)."""
+    spec = importlib.util.find_spec(module_name)
+    lines, _, end = _declaration_lines(spec.loader.get_source(module_name))
+    namespace = {"__name__": module_name, "__file__": spec.origin}
+    exec(compile("\n".join(lines[:end]), spec.origin, "exec"), namespace)  # noqa: S102  (our own module)
+    return namespace["DECLARATION"]
+
+
+def declaration(name: str) -> _declaration.Declaration:
+    """The declaration of plugin ``name``: one of ours (its module's ``DECLARATION``,
+    readable without a Mitsuba variant) or a Mitsuba built-in's from
+    :data:`mitsuba_shade.declaration.BUILTINS`. Raises KeyError for an unknown name."""
+    if name in _declarations:
+        return _declarations[name]
+    if name in MODULES:
+        with _lock:
+            return _declarations.setdefault(name, _read_declaration(MODULES[name]))
+    if name in _declaration.BUILTINS:
+        return _declaration.BUILTINS[name]
+    raise KeyError(f"mitsuba-shade: no declaration for '{name}'; known: "
+                   f"{', '.join(sorted({*MODULES, *_declaration.BUILTINS}))}")
+
+
+def declarations() -> dict[str, _declaration.Declaration]:
+    """Every declaration: our plugins' and the built-ins'."""
+    return {**{name: declaration(name) for name in MODULES}, **_declaration.BUILTINS}
+
+
+def validate_spec(spec: dict) -> dict:
+    """:func:`mitsuba_shade.declaration.validate_spec` against the declaration of ``spec["type"]``
+    (ours or a built-in's); raises ``SpecError`` naming the plugin and the parameter."""
+    return _declaration.validate_spec(spec, declaration(spec.get("type")))
 
 
 def _on_variant_change(old: str | None, new: str | None) -> None:

@@ -35,18 +35,19 @@ Sampling of the microfacet normal ``m``:
 import drjit as dr
 import mitsuba as mi
 
+from mitsuba_shade import declaration
 from mitsuba_shade.brdf import safe_divide
 
-DISTRIBUTIONS = ("beckmann", "ggx")
+DISTRIBUTIONS = declaration.MICROFACET_DISTRIBUTIONS
 SHADOWING = ("smith", "vcavity")
 
 #: Roughness below this is clamped (as Mitsuba does): the formulas overflow otherwise.
-ALPHA_MIN = 1e-4
-#: Roughness above this is clamped (Mitsuba does not): a texel of a texture
+#: Roughness above ALPHA_MAX is clamped (Mitsuba does not): a texel of a texture
 #: whose range is unknown at load cannot reach values where alpha_u alpha_v
 #: overflows float32. 100 is far rougher than any surface (alpha = 1 is
-#: already nearly Lambertian-wide).
-ALPHA_MAX = 100.0
+#: already nearly Lambertian-wide). Both come from the table of ranges
+#: (:data:`mitsuba_shade.declaration.ALPHA_CLAMP`).
+ALPHA_MIN, ALPHA_MAX = declaration.ALPHA_CLAMP
 
 
 class Microfacet:

@@ -32,13 +32,15 @@ Functions return raw values without hemisphere masks; callers mask with
 import drjit as dr
 import mitsuba as mi
 
+from mitsuba_shade import declaration
+
 LOBES = ("blinn", "mirror")  # keys of LOBE_FUNCTIONS, in documentation order
 
 #: Valid exponents, for the clamp of :func:`clamp_exponent`. Above 1e6 the lobe
 #: is a mirror for float32 anyway, and (n+2)(n+4) overflows float32 near 1e19
 #: (an inf/inf NaN in the normalisation); below 1e-4 nothing changes visibly.
-EXPONENT_MIN = 1e-4
-EXPONENT_MAX = 1e6
+#: From the table of ranges (:data:`mitsuba_shade.declaration.EXPONENT_CLAMP`).
+EXPONENT_MIN, EXPONENT_MAX = declaration.EXPONENT_CLAMP
 
 
 def clamp_exponent(n):

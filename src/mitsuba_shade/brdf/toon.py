@@ -15,11 +15,13 @@ rho for the default four bands.
 
 import drjit as dr
 
+from mitsuba_shade import declaration
+
 #: Largest number of bands the toon plugin accepts. The band is computed
 #: arithmetically (cost independent of N); the bound keeps a band wider than
 #: float32's resolution of the cosine (1/4096 against 6e-8) and the value
 #: meaningful: beyond a few hundred bands the picture is a smooth cosine.
-MAX_BANDS = 4096
+MAX_BANDS = int(declaration.BANDS.high)  # from the table of ranges
 #: Up to this many bands :func:`sample_bands` picks the band with a chain of
 #: selects (a smaller kernel for the usual few bands); above, arithmetically.
 UNROLLED_BANDS = 16
