@@ -201,6 +201,10 @@ class ToonBSDF(_plugin.plugin_base()):
         ks = _plugin.representative_color(self.m_specular_reflectance) if self.m_has_highlight else np.zeros(3)
         return _plugin.representative_color(self.m_reflectance), ks, None
 
+    def toon_coefficients(self):
+        """``(bands, smooth, highlight_cos)``: the same bands and hard highlight as the plugin."""
+        return self.m_bands, self.m_smooth, self.m_cos_highlight
+
     def classic_textures(self):
         """``(kd, ks)``: the textures of ``reflectance`` and (with a highlight)
         ``specular_reflectance`` where they vary over the surface, else ``None``."""

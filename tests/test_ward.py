@@ -187,3 +187,67 @@ def test_no_nan_inf_or_negative_values(alpha_u, alpha_v):
 def test_bad_parameters_are_refused_at_load(params, parameter):
     with pytest.raises(RuntimeError, match=f"ward: parameter '{parameter}'"):
         mi.load_dict({"type": "ward", **params})
+
+
+# --- the rasterizer -------------------------------------------------------------
+
+#: The rasterizer's agreement budget with the path tracer (mean relative error
+#: away from silhouettes, as tests/test_raster_agreement.py states it).
+RASTER_BUDGET = 0.01
+
+
+def test_rasterizer_bsdf_model_matches_the_path_tracer():
+    """With no edit outside the plugin, ward renders in the rasterizer's bsdf
+    model (Phong frequency, point light, convex sphere) as the path tracer
+    renders it; negative control: another roughness differs visibly. Isotropic:
+    the rasterizer's tangent frame is Frame3f(n), not the mesh's dp/du frame the
+    path tracer uses, so an anisotropic lobe is rotated there (a stated limit
+    of the rasterizer, for every anisotropic BSDF)."""
+    import trimesh
+
+    from mitsuba_shade import io, raster
+    from mitsuba_shade.raster.scene import Mesh, to_mitsuba_mesh
+
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    mesh = Mesh(ico.vertices, ico.faces, ico.vertex_normals, name="sphere")
+
+    def scene(bsdf):
+        return mi.load_dict({
+            "type": "scene", "integrator": {"type": "direct"},
+            "sensor": {"type": "perspective", "fov": 35,
+                       "to_world": mi.ScalarTransform4f().look_at(origin=[0.5, 1, 4], target=[0, 0, 0], up=[0, 1, 0]),
+                       "film": {"type": "hdrfilm", "width": 48, "height": 48, "rfilter": {"type": "box"}},
+                       "sampler": {"type": "independent", "sample_count": 256}},
+            "light": {"type": "point", "position": [3, 4, 5], "intensity": {"type": "rgb", "value": [30, 30, 30]}},
+            "sphere": to_mitsuba_mesh(mesh, mi.load_dict(bsdf), face_normals=False),
+        })
+
+    def error(image, reference):
+        covered = image.sum(-1) > 0
+        inner = covered.copy()
+        inner[1:-1, 1:-1] &= covered[:-2, 1:-1] & covered[2:, 1:-1] & covered[1:-1, :-2] & covered[1:-1, 2:]
+        inner[[0, -1], :] = inner[:, [0, -1]] = False
+        lum, ref_lum = image.mean(-1), reference.mean(-1)
+        mask = inner & (ref_lum > 0.02 * ref_lum.max())
+        assert mask.sum() > 200
+        return float((np.abs(lum - ref_lum)[mask] / ref_lum[mask]).mean())
+
+    spec = {"type": "ward", "diffuse_reflectance": {"type": "rgb", "value": [0.4, 0.2, 0.1]},
+            "specular_reflectance": 0.5, "alpha": 0.15}
+    ward_scene = scene(spec)
+    reference = io.render(ward_scene, spp=256, seed=1)
+    image = raster.render(ward_scene, shading="phong", model="bsdf", ssaa=8)
+    assert np.all(np.isfinite(image))
+    assert error(image, reference) <= RASTER_BUDGET
+    other = raster.render(scene({**spec, "alpha": 0.4}), shading="phong", model="bsdf", ssaa=8)
+    assert error(other, reference) > 3 * RASTER_BUDGET
+
+
+def test_rasterizer_classic_coefficients_come_from_the_declared_protocol():
+    """capabilities.classic: kd, ks and the equivalent Phong exponent 2/alpha^2 - 2."""
+    from mitsuba_shade.raster.scene import material_from_bsdf
+
+    material = material_from_bsdf(ward(0.2, 0.2, diffuse_reflectance=ref.RGB(0.4, 0.2, 0.1),
+                                       specular_reflectance=0.3))
+    assert np.allclose(material.kd, [0.4, 0.2, 0.1]) and np.allclose(material.ks, 0.3)
+    assert material.shininess == pytest.approx(2 / 0.2 ** 2 - 2, rel=1e-5)

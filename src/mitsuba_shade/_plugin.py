@@ -24,8 +24,15 @@ The base provides:
   accept from Python: plain lists or tuples for directions and samples, a
   Python float for ``sample1`` and a Python bool for ``active``. It runs in
   Python at trace time only (JIT variants), so it adds nothing per sample;
-* ``plugin_name``: the XML ``type`` of the plugin, public (the rasterizer
-  reads it to know which coefficients a BSDF has).
+* ``declaration`` (each plugin sets it to its module's ``DECLARATION``) and
+  ``plugin_name``, the XML ``type``;
+* the *classic coefficients protocol*, read by the rasterizer's classic and
+  toon models where the declaration's ``capabilities.classic`` (``.toon``)
+  is set: :meth:`classic_coefficients` ``-> (kd, ks, shininess)``,
+  :meth:`classic_textures` ``-> (kd_texture, ks_texture)`` and
+  :meth:`toon_coefficients` ``-> (bands, smooth, highlight_cos)``. The base
+  returns "nothing known" (``None``) for each; a plugin that declares the
+  capability overrides them.
 """
 
 from __future__ import annotations
@@ -58,6 +65,8 @@ def _make_base() -> type:
     class PluginBSDF(mi.BSDF):
         """Base of the mitsuba-shade BSDF plugins in one variant (see :mod:`mitsuba_shade._plugin`)."""
 
+        #: The plugin's declaration (set by each plugin to its module's ``DECLARATION``).
+        declaration = None
         #: The plugin's XML ``type`` (set by each plugin).
         plugin_name = "plugin"
 
@@ -100,6 +109,21 @@ def _make_base() -> type:
 
         def eval_diffuse_reflectance(self, si, active=True):
             return self._diffuse_reflectance(si, _mask(active))
+
+        # --- the classic coefficients protocol (capabilities.classic / .toon) ---
+
+        def classic_coefficients(self):
+            """``(kd, ks, shininess)`` of the classic formula: RGB triples (NumPy float64) and a
+            float, each ``None`` where the plugin has no such coefficient."""
+            return None, None, None
+
+        def classic_textures(self):
+            """``(kd, ks)``: textures of the classic coefficients that vary over the surface, else ``None``."""
+            return None, None
+
+        def toon_coefficients(self):
+            """``(bands, smooth, highlight_cos)`` of the toon model, or ``None`` (not a toon BSDF)."""
+            return None
 
     return PluginBSDF
 

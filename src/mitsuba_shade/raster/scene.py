@@ -20,6 +20,11 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
   the toon model light the highlight where the classic lobe is above half its peak.
 * ``cooktorrance`` BSDF: kd = its ``diffuse_reflectance`` if it has a base,
   else 0.5 grey; ks = 0; shininess 30.
+* ``ward`` BSDF: kd, ks = its reflectances, shininess = 2/alpha^2 - 2 (the
+  Phong exponent of the same lobe width).
+* In general: any plugin declaring ``capabilities.classic`` gives its
+  ``classic_coefficients()`` (the plugin base's protocol; ``None`` entries keep
+  the defaults below, ks then 0).
 * Any other BSDF: kd = its ``reflectance.value`` or ``diffuse_reflectance.value``
   when it exposes one as a constant, else 0.5 grey; ks = 0 (no highlight);
   shininess 30.
@@ -345,9 +350,10 @@ def camera_from_sensor(sensor) -> Camera:
 def material_from_bsdf(bsdf) -> Material:
     """The classic/toon coefficients of a Mitsuba BSDF (mapping in the module docstring).
 
-    The plugins of mitsuba-shade are recognised by their public ``plugin_name``
-    and report their coefficients through ``classic_coefficients()`` (and the
-    toon plugin its ``bands``, ``smooth`` and ``highlight_cos``). A textured
+    A plugin whose declaration has ``capabilities.classic`` reports its
+    coefficients through the plugin base's classic coefficients protocol,
+    ``classic_coefficients()`` (and with ``capabilities.toon``,
+    ``toon_coefficients()``: bands, smooth, highlight cos). A textured
     kd or ks of a plugin is kept as the texture itself (``classic_textures()``),
     looked up at each shading point's uv in RGB variants; kd and ks also hold
     the texture's mean as a grey where it provides one (``bitmap``,
@@ -355,21 +361,19 @@ def material_from_bsdf(bsdf) -> Material:
     ks 0, shininess 30). A textured exponent gives its mean.
     """
     material = Material(bsdf=bsdf)
-    plugin = getattr(bsdf, "plugin_name", None) if bsdf is not None else None
-    if plugin in ("phong", "toon", "cooktorrance"):
+    declared = getattr(bsdf, "declaration", None) if bsdf is not None else None
+    capabilities = getattr(declared, "capabilities", None)
+    if capabilities is not None and capabilities.classic:
         kd, ks, shininess = bsdf.classic_coefficients()
         material.kd_texture, material.ks_texture = bsdf.classic_textures()
         if kd is not None:
             material.kd = kd
-        if plugin == "phong":
-            material.ks = ks if ks is not None else np.zeros(3)
-            if shininess is not None:
-                material.shininess = float(shininess)
-        elif plugin == "toon":
-            material.ks = ks if ks is not None else np.zeros(3)
-            material.bands = int(bsdf.bands)
-            material.smooth = float(bsdf.smooth)
-            material.highlight_cos = float(bsdf.highlight_cos)
+        material.ks = ks if ks is not None else np.zeros(3)
+        if shininess is not None:
+            material.shininess = float(shininess)
+        if capabilities.toon:
+            bands, smooth, highlight_cos = bsdf.toon_coefficients()
+            material.bands, material.smooth, material.highlight_cos = int(bands), float(smooth), float(highlight_cos)
         return material
 
     params = mi.traverse(bsdf) if bsdf is not None else {}

@@ -1,6 +1,8 @@
 """Shading models (*what* is computed), independent of the frequency (*where*).
 
-Every model maps a batch of :class:`ShadingPoints` (face centroids for flat,
+Each model is a :class:`ShadingModel` subclass registered with
+:func:`register_model` (adding a model is one class); :func:`shade` looks the
+model up by name. Every model maps a batch of :class:`ShadingPoints` (face centroids for flat,
 vertices for Gouraud, fragments for Phong) to linear RGB radiance:
 
 * ``classic`` -- :func:`mitsuba_shade.brdf.classic.direct` per light, plus ka Ia
@@ -28,8 +30,6 @@ import numpy as np
 from mitsuba_shade.brdf import classic
 from mitsuba_shade.brdf.phong import half_vector
 from mitsuba_shade.io import InputError
-
-MODELS = ("classic", "toon", "bsdf")
 
 #: Directional-albedo table of the ``bsdf`` model's ambient term: cos(theta_i)
 #: entries, and low-discrepancy BSDF samples per entry (see :func:`albedo_table`).
@@ -147,15 +147,87 @@ def uniform_parameters_at_width(material, width: int):
             texture_params["value"] = value
 
 
-def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, model, time=0.0,
-                        fresh_albedo=False):
-    n = dr.normalize(points.normal)
-    eye = _opaque_point(eye)
-    view = dr.normalize(eye - points.position)
-    kd = _color(material.kd)
-    if model == "bsdf":
+class ShadingModel:
+    """A shading model (*what* is computed): one class, registered by :func:`register_model`.
+
+    Subclasses set ``name`` and implement :meth:`shade` for the points of one
+    material. Everything a model needs arrives as arguments (no state between
+    frames): ``points`` (:class:`ShadingPoints` of width k), the mesh's
+    :class:`~mitsuba_shade.raster.scene.Material`, the lights, the ambient
+    radiance Ia ((3,) float or a Dr.Jit colour), the eye position, the frame's
+    ``time`` and ``fresh_albedo`` (see :func:`shade`). Returns mi.Color3f of width k.
+    """
+
+    name = ""
+
+    def shade(self, points: "ShadingPoints", material, lights, ambient, eye, time=0.0, fresh_albedo=False):
+        raise NotImplementedError
+
+
+#: name -> model instance; :data:`MODELS` lists the names.
+REGISTRY: dict[str, ShadingModel] = {}
+
+
+def register_model(cls):
+    """Class decorator: register a :class:`ShadingModel` subclass under its ``name``."""
+    if not cls.name or cls.name in REGISTRY:
+        raise ValueError(f"shading model name {cls.name!r} is empty or taken; taken: {', '.join(REGISTRY)}")
+    REGISTRY[cls.name] = cls()
+    return cls
+
+
+@register_model
+class ClassicModel(ShadingModel):
+    """I = ka Ia + sum over lights of :func:`mitsuba_shade.brdf.classic.direct` (kd, ks, shininess of the material)."""
+
+    name = "classic"
+
+    def direct(self, cos_ln, cos_nh, kd, ks, material, intensity):
+        return classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity)
+
+    def shade(self, points, material, lights, ambient, eye, time=0.0, fresh_albedo=False):
+        n = dr.normalize(points.normal)
+        view = dr.normalize(_opaque_point(eye) - points.position)
+        kd = _color(material.kd)
+        if points.color is not None:  # vertex colours: OpenGL's colour material, kd = ka = the colour
+            kd = mi.Color3f(points.color)
+        kd = _coefficient(kd, material.kd_texture, points, time)
+        result = classic.ambient(kd, _color(ambient))
+        ks = _coefficient(_color(material.ks), material.ks_texture, points, time)
+        for light in lights:
+            direction, _ = _light_direction(light, points.position)
+            half, _ = half_vector(direction, view)
+            cos_ln, cos_nh = dr.dot(direction, n), dr.dot(n, half)
+            result += self.direct(cos_ln, cos_nh, kd, ks, material, _color(light.classic_intensity))
+        return result
+
+
+@register_model
+class ToonModel(ClassicModel):
+    """The classic model with l.n replaced by its band (:func:`mitsuba_shade.brdf.classic.toon_direct`)."""
+
+    name = "toon"
+
+    def direct(self, cos_ln, cos_nh, kd, ks, material, intensity):
+        highlight_cos = material.highlight_cos
+        if highlight_cos is None:
+            highlight_cos = classic.half_peak_cos(material.shininess)
+        return classic.toon_direct(cos_ln, cos_nh, kd, ks, highlight_cos, intensity, material.bands,
+                                   material.smooth)
+
+
+@register_model
+class BsdfModel(ShadingModel):
+    """The mesh's Mitsuba BSDF: ``eval`` (f cos) x intensity / r^2, plus Ia x its directional albedo."""
+
+    name = "bsdf"
+
+    def shade(self, points, material, lights, ambient, eye, time=0.0, fresh_albedo=False):
         if material.bsdf is None:
             raise InputError("the bsdf model needs a Mitsuba BSDF on every mesh")
+        n = dr.normalize(points.normal)
+        eye = _opaque_point(eye)
+        view = dr.normalize(eye - points.position)
         si = dr.zeros(mi.SurfaceInteraction3f, dr.width(points.position))
         si.p = points.position
         si.n = n
@@ -181,26 +253,15 @@ def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, m
                 value = material.bsdf.eval(ctx, si, si.sh_frame.to_local(direction))
                 result += value * _color(light.intensity) * dr.rcp(falloff)
         return result
-    if points.color is not None:  # vertex colours: OpenGL's colour material, kd = ka = the colour
-        kd = mi.Color3f(points.color)
-    kd = _coefficient(kd, material.kd_texture, points, time)
-    result = classic.ambient(kd, _color(ambient))
-    ks = _coefficient(_color(material.ks), material.ks_texture, points, time)
-    for light in lights:
-        direction, _ = _light_direction(light, points.position)
-        half, _ = half_vector(direction, view)
-        cos_ln, cos_nh = dr.dot(direction, n), dr.dot(n, half)
-        intensity = _color(light.classic_intensity)
-        if model == "classic":
-            term = classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity)
-        else:
-            highlight_cos = material.highlight_cos
-            if highlight_cos is None:
-                highlight_cos = classic.half_peak_cos(material.shininess)
-            term = classic.toon_direct(cos_ln, cos_nh, kd, ks, highlight_cos, intensity,
-                                       material.bands, material.smooth)
-        result += term
-    return result
+
+
+#: The registered models' names (those defined in this module; :data:`REGISTRY` holds any added later).
+MODELS = tuple(REGISTRY)
+
+
+def _shade_one_material(points: ShadingPoints, material, lights, ambient, eye, model, time=0.0,
+                        fresh_albedo=False):
+    return REGISTRY[model].shade(points, material, lights, ambient, eye, time, fresh_albedo)
 
 
 def _opaque_time(time):
@@ -334,8 +395,8 @@ def shade(points: ShadingPoints, materials, lights, ambient, eye, model: str, ti
     Points are grouped by mesh (a Python loop over meshes, not over points), so
     each mesh's BSDF is evaluated on all its points in one vectorised call.
     """
-    if model not in MODELS:
-        raise InputError(f"unknown shading model '{model}'; allowed: {', '.join(MODELS)}")
+    if model not in REGISTRY:
+        raise InputError(f"unknown shading model '{model}'; allowed: {', '.join(REGISTRY)}")
     k = dr.width(points.position)
     if len(materials) == 1:
         return _shade_one_material(points, materials[0], lights, ambient, eye, model, time, fresh_albedo)
