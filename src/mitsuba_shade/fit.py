@@ -286,7 +286,7 @@ def parse_model(text) -> dict:
     Only the settings of :data:`MODEL_SETTINGS` are accepted there: the fitted
     parameters' starting values go to ``init``.
     """
-    from mitsuba_shade.compare.lobes import parse_bsdf_spec
+    from mitsuba_shade.spec import parse_bsdf_spec
 
     if isinstance(text, dict):
         model = dict(text)
@@ -991,12 +991,20 @@ def expand_targets(items, check_files: bool = True) -> list[Target]:
     dimensions, truncation, NaN/Inf, no data) before any fit starts, about
     0.1 s per file, so a bad file in a folder stops the run before any work.
     """
-    from mitsuba_shade.compare.lobes import read_bsdf_argument
+    from mitsuba_shade.spec import looks_like_spec, read_bsdf_argument, shown
 
     targets = []
     for item in items:
         path = Path(item)
-        if path.is_dir():
+        if looks_like_spec(str(item)):  # TYPE:...: decided on the text, before any file-system call
+            read_bsdf_argument(str(item))
+            targets.append(Target(str(item), _safe_name(str(item))))
+            continue
+        try:
+            is_dir = path.is_dir()
+        except (OSError, ValueError) as exc:  # a name too long for the OS, a NUL in it
+            raise InputError(f"target '{shown(item)}': {getattr(exc, 'strerror', None) or exc}") from None
+        if is_dir:
             found = sorted(path.glob("*.binary"))
             if not found:
                 raise InputError(f"folder '{item}' holds no MERL .binary file")

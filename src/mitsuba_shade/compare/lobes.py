@@ -41,7 +41,6 @@ from __future__ import annotations
 import csv as csv_module
 import json
 import math
-import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,133 +48,16 @@ import numpy as np
 
 from mitsuba_shade.compare import plotting
 from mitsuba_shade.io import InputError
+# BSDF specs (text, XML snippet, JSON dictionary) have one parser, mitsuba_shade.spec; its names stay importable here.
+from mitsuba_shade.spec import SPEC_FILE_SUFFIXES, BSDFSource, parse_bsdf_spec, read_bsdf_argument  # noqa: F401
 
 VIEWS = ("polar", "3d", "slice", "albedo", "sphere")
-#: File suffixes read as a BSDF spec file.
-SPEC_FILE_SUFFIXES = (".xml", ".json")
 #: Gauss-Legendre nodes in cos(theta_o) and uniform nodes in phi_o of :func:`hemisphere_quadrature`.
 QUADRATURE_MU, QUADRATURE_PHI = 128, 256
 #: Resolution of the slice image (theta_h x theta_d), of the 3D lobe (theta_o x phi_o) and of the sphere.
 SLICE_RES, LOBE3D_RES, SPHERE_RES = 90, (31, 73), 96
 #: The log views show this many decades below the peak.
 LOG_DECADES = 4
-
-
-# ---------------------------------------------------------------------------
-# BSDF specs: text, XML snippet, JSON dictionary
-
-
-def parse_bsdf_spec(text: str) -> dict:
-    """``"type:name=value,name=value"`` -> a ``mi.load_dict`` dictionary.
-
-    Values that parse as numbers become floats (``int`` for integer-valued
-    names such as ``bands``), ``true``/``false`` become booleans, anything else
-    stays a string. Example: ``"phong:exponent=30,lobe=mirror"``.
-    """
-    kind, _, rest = text.partition(":")
-    if not kind or not kind.replace("_", "").isalnum():
-        raise InputError(f"BSDF spec '{text}' must look like type:name=value,... (e.g. phong:exponent=30), "
-                         f"or be an existing {' or '.join(SPEC_FILE_SUFFIXES)} file")
-    spec = {"type": kind}
-    for item in filter(None, rest.split(",")):
-        name, sep, value = item.partition("=")
-        if not sep or not name or not value:
-            raise InputError(f"BSDF spec '{text}': '{item}' is not name=value (e.g. exponent=30)")
-        spec[name] = _parse_value(value)
-    return spec
-
-
-def _parse_value(value: str):
-    if value.lower() in ("true", "false"):
-        return value.lower() == "true"
-    try:
-        number = float(value)
-    except ValueError:
-        return value
-    return int(number) if value.lstrip("-").isdigit() else number
-
-
-@dataclass
-class BSDFSource:
-    """A BSDF argument, checked but not loaded: ``kind`` is 'spec', 'xml' or 'json'."""
-
-    text: str
-    kind: str
-    content: object  # the load_dict dictionary (spec, json) or the XML text (xml)
-
-    @property
-    def label(self) -> str:
-        return self.text if self.kind == "spec" else f"{Path(self.text).name}: {_dict_label(self.content)}" \
-            if self.kind == "json" else f"{Path(self.text).name}: {_xml_label(self.content)}"
-
-    def load(self):
-        """The loaded ``mi.BSDF`` (in the active variant); :class:`InputError` naming the argument if Mitsuba refuses."""
-        import mitsuba as mi
-
-        from mitsuba_shade.io import mitsuba_error_message
-
-        try:
-            if self.kind == "xml":
-                bsdf = mi.load_string(self.content)
-            else:
-                bsdf = mi.load_dict(self.content)
-        except Exception as exc:
-            raise InputError(f"could not load BSDF '{self.text}': {mitsuba_error_message(exc)}") from None
-        if not isinstance(bsdf, mi.BSDF):
-            raise InputError(f"BSDF '{self.text}' is a {type(bsdf).__name__}, not a BSDF")
-        return bsdf
-
-
-def _dict_label(spec: dict) -> str:
-    params = ",".join(f"{k}={v}" for k, v in spec.items() if k != "type" and not isinstance(v, dict))
-    return f"{spec.get('type')}:{params}" if params else str(spec.get("type"))
-
-
-def _xml_label(text: str) -> str:
-    root = ElementTree.fromstring(text)
-    params = ",".join(f"{e.get('name')}={e.get('value')}" for e in root if e.get("value") is not None)
-    return f"{root.get('type')}:{params}" if params else str(root.get("type"))
-
-
-def read_bsdf_argument(text: str) -> BSDFSource:
-    """Check one BSDF argument without Mitsuba: a ``TYPE:name=value`` spec, or an XML or JSON spec file.
-
-    Raises :class:`InputError` for a bad spec, a missing file, a file that is
-    not valid XML/JSON, an XML root other than ``<bsdf type=...>`` or a JSON
-    value other than an object with a ``"type"``.
-    """
-    path = Path(text)
-    if path.suffix.lower() in SPEC_FILE_SUFFIXES:
-        if not path.is_file():
-            raise InputError(f"BSDF file '{text}' {'is not a file' if path.exists() else 'does not exist'}; "
-                             "give an XML <bsdf type=...> snippet or a JSON {\"type\": ...} file")
-        try:
-            content = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"cannot read BSDF file '{text}': {exc}") from None
-        if path.suffix.lower() == ".json":
-            try:
-                spec = json.loads(content)
-            except json.JSONDecodeError as exc:
-                raise InputError(f"BSDF file '{text}' is not valid JSON ({exc}); "
-                                 "give an object such as {\"type\": \"phong\", \"exponent\": 30}") from None
-            if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
-                raise InputError(f"BSDF file '{text}' must hold a JSON object with a \"type\" "
-                                 "(e.g. {\"type\": \"phong\", \"exponent\": 30})")
-            return BSDFSource(text, "json", spec)
-        try:
-            root = ElementTree.fromstring(content)
-        except ElementTree.ParseError as exc:
-            raise InputError(f"BSDF file '{text}' is not valid XML ({exc}); "
-                             "give a snippet such as <bsdf type=\"phong\"><float name=\"exponent\" "
-                             "value=\"30\"/></bsdf>") from None
-        if root.tag != "bsdf" or not root.get("type"):
-            raise InputError(f"BSDF file '{text}': the root element is <{root.tag}>, expected <bsdf type=\"...\">")
-        if root.get("version") is None:  # Mitsuba's parser wants a version on the root element
-            root.set("version", "3.0.0")
-            content = ElementTree.tostring(root, encoding="unicode")
-        return BSDFSource(text, "xml", content)
-    return BSDFSource(text, "spec", parse_bsdf_spec(text))
 
 
 def describe(bsdf) -> str:

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import ast
 import importlib.util
-import math
 import re
 import xml.sax.saxutils
 from dataclasses import dataclass, field
@@ -254,19 +253,14 @@ def parameter_specs(bsdf_type: str, given: dict | None = None) -> tuple[ParamSpe
 
 
 def parse_number(name: str, text) -> float:
-    """A finite number from the page (text or number); :class:`InputError` naming the parameter otherwise."""
-    if isinstance(text, bool):
-        raise InputError(f"parameter '{name}': expected a number, got {text!r}")
-    if isinstance(text, (int, float)):
-        value = float(text)
-    else:
-        try:
-            value = float(str(text).strip())
-        except ValueError:
-            raise InputError(f"parameter '{name}': '{text}' is not a number") from None
-    if not math.isfinite(value):
-        raise InputError(f"parameter '{name}' is {value}; allowed: a finite number")
-    return value
+    """A finite number from the page (text or number); :class:`InputError` naming the parameter otherwise.
+
+    The command line's number rule (:func:`mitsuba_shade.spec.to_number`): inf, nan and numbers too large
+    for a float (``1e999``, a 400-digit integer) are refused with its message.
+    """
+    from mitsuba_shade.spec import to_number
+
+    return to_number(text, f"parameter '{name}'")
 
 
 def parse_spectrum(name: str, text) -> object:
