@@ -1057,8 +1057,6 @@ def check_report_outputs(out_dir, names, force: bool = False) -> None:
 def write_report(result: FitResult, target, out_dir, name: str, force: bool = False) -> dict:
     """The lobe comparison of fit against target (:mod:`compare.lobes`' views and metric),
     the ``<bsdf>`` snippet and the result as JSON, into ``out_dir``; returns the paths."""
-    import json
-
     from mitsuba_shade import io
     from mitsuba_shade.compare import lobes
 
@@ -1075,7 +1073,7 @@ def write_report(result: FitResult, target, out_dir, name: str, force: bool = Fa
         tmp.write_text(f"<!-- {result.model} fitted to {result.target} ({result.metric} error "
                        f"{result.error:.4g}, relative {result.relative_error:.3g}) -->\n{result.xml}\n")
     with io.atomic_output(paths["json"], force) as tmp:
-        tmp.write_text(json.dumps(result.to_json(), indent=1) + "\n")
+        tmp.write_text(io.json_text(result.to_json()))
     return paths
 
 

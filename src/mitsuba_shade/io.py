@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import json
+import math
 import os
 import re
 import tempfile
@@ -265,6 +267,37 @@ def _publish(tmp: Path, path: Path, force: bool) -> None:
         except FileExistsError:
             raise exists from None
         os.replace(tmp, path)
+
+
+def json_text(value, indent: int | None = 1) -> str:
+    """``value`` as strict JSON text (with a final newline): every non-finite number becomes ``null``.
+
+    Python's ``json.dumps`` writes NaN and Infinity as the bare words ``NaN``
+    and ``Infinity``, which no strict JSON parser reads (RFC 8259 has no such
+    numbers). Every JSON file the commands write goes through here, so an
+    undefined number (a metric of a reference that is 0 everywhere) is
+    ``null``. NumPy scalars and arrays are written as numbers and lists.
+    """
+    return json.dumps(_json_safe(value), indent=indent, allow_nan=False) + "\n"
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {_json_key(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _json_key(key):
+    key = key.item() if isinstance(key, np.generic) else key
+    return str(key) if isinstance(key, float) and not math.isfinite(key) else key
 
 
 def to_numpy_image(image) -> np.ndarray:

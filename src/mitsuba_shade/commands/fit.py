@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from mitsuba_shade.commands._common import (ProgressBar, add_force_argument, add_variant_argument, bounded_int,
@@ -105,7 +104,7 @@ def run(args) -> int:
             print(results[0].xml)
     if args.json:
         with io.atomic_output(args.json, args.force) as tmp:
-            Path(tmp).write_text(json.dumps([r.to_json() for r in results], indent=1) + "\n")
+            Path(tmp).write_text(io.json_text([r.to_json() for r in results]))
         print(f"wrote {args.json}")
     failed = [r for r in results if not r.success]
     if failed:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, check_variant, use_variant
 
@@ -20,7 +21,8 @@ DESCRIPTION = (
     "rasterized with the bsdf model under one directional light).\n"
     "With two or more BSDFs the figure adds their differences and the relative L2 metric\n"
     "sqrt(int (f - f_ref)^2 cos dw / int f_ref^2 cos dw) per theta_i, printed and written to\n"
-    "OUTPUT.metrics.json. --csv writes the numbers behind every view.\n"
+    "OUTPUT.metrics.json (null, and exit status 1, where it is undefined: a reference that is 0 or\n"
+    "not finite over the hemisphere). --csv writes the numbers behind every view.\n"
     "  mitsuba-shade lobes phong:exponent=30 roughplastic:alpha=0.25 --view polar,slice -o lobes.png")
 FORMATTER = argparse.RawDescriptionHelpFormatter
 FIGURE_EXTENSIONS = (".png", ".pdf", ".svg")
@@ -103,4 +105,9 @@ def run(args) -> int:
                            echo=print)
     written = [result.figure] + [p for p in (result.metrics_json, result.csv) if p is not None]
     print(f"wrote {', '.join(map(str, written))}")
-    return 0
+    undefined = lobes.undefined_metrics(result.metrics)
+    for pair, thetas in undefined.items():
+        print(f"mitsuba-shade lobes: the relative L2 of {pair} is undefined at θi = "
+              f"{', '.join(f'{t:g}°' for t in thetas)}: the reference is 0 at every quadrature node or not finite "
+              "there (a lobe too sharp to integrate, e.g. alpha = 0); written as null", file=sys.stderr)
+    return 1 if undefined else 0

@@ -26,7 +26,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    import json
     from dataclasses import asdict
 
     from mitsuba_shade import io
@@ -50,8 +49,7 @@ def run(args) -> int:
     failed = [r for r in rows if not r.passed]
     print(f"\n{len(rows) - len(failed)} passed, {len(failed)} failed")
     if out is not None:
-        text = json.dumps({"variant": variant, "seconds": elapsed, "rows": [asdict(r) for r in rows]},
-                          indent=2, allow_nan=True)
+        text = io.json_text({"variant": variant, "seconds": elapsed, "rows": [asdict(r) for r in rows]}, indent=2)
         with io.atomic_output(out, args.force) as tmp:
             Path(tmp).write_text(text)
         print(f"wrote {out}")

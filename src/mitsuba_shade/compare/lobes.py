@@ -39,7 +39,6 @@ drawn in a panel of its own, and written beside the figure as JSON.
 from __future__ import annotations
 
 import csv as csv_module
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -176,18 +175,34 @@ def relative_l2(bsdf, reference, theta_i_deg, n_mu: int = QUADRATURE_MU, n_phi: 
     lobe (alpha < 0.05, n > 1000) needs more nodes. Values below ~1e-6 are
     float32 noise of ``eval`` (identical BSDFs give ~2e-7).
 
-    Returns ``{theta_i_deg: e}`` (floats); ``nan`` where the reference is 0 everywhere.
+    Returns ``{theta_i_deg: e}`` (floats). ``e`` is undefined, and returned as
+    ``nan``, where the reference is 0 at every node (a lobe too sharp for the
+    quadrature, ``roughconductor`` with ``alpha = 0``) or either integral is
+    not finite; :func:`undefined_metrics` lists those, the JSON says ``null``.
     """
     wo, mu, weight = hemisphere_quadrature(n_mu, n_phi)
     out = {}
-    for theta in theta_i_deg:
-        wi = _incident(theta, phi_i_deg)
-        f = _eval(bsdf, wi, wo) / mu
-        f_ref = _eval(reference, wi, wo) / mu
-        denominator = np.sum(f_ref ** 2 * mu * weight)
-        out[float(theta)] = float(np.sqrt(np.sum((f - f_ref) ** 2 * mu * weight) / denominator)) \
-            if denominator > 0 else float("nan")
+    with np.errstate(over="ignore", invalid="ignore"):
+        for theta in theta_i_deg:
+            wi = _incident(theta, phi_i_deg)
+            f = _eval(bsdf, wi, wo) / mu
+            f_ref = _eval(reference, wi, wo) / mu
+            numerator = np.sum((f - f_ref) ** 2 * mu * weight)
+            denominator = np.sum(f_ref ** 2 * mu * weight)
+            defined = np.isfinite(numerator) and np.isfinite(denominator) and denominator > 0
+            out[float(theta)] = float(np.sqrt(numerator / denominator)) if defined else math.nan
     return out
+
+
+def undefined_metrics(metrics: dict) -> dict:
+    """``{pair: [theta_i_deg, ...]}`` of the metrics (as :func:`compute_views` gives them) that are undefined."""
+    out = {pair: [t for t, v in values.items() if not math.isfinite(v)] for pair, values in metrics.items()}
+    return {pair: thetas for pair, thetas in out.items() if thetas}
+
+
+def format_metric(value) -> str:
+    """A relative L2 for print: ``0.1234``, or ``undefined`` where it has no value (see :func:`relative_l2`)."""
+    return f"{value:.4g}" if value is not None and math.isfinite(value) else "undefined"
 
 
 def albedo_curve(bsdf, theta_i_deg, n_mu: int = 64, n_phi: int = 128, phi_i_deg: float = 0.0) -> np.ndarray:
@@ -347,7 +362,8 @@ def csv_rows(data: dict):
         yield (row[0], names.get(row[1], row[1])) + tuple(row[2:])
     for j, values in enumerate(data.get("metrics", {}).values(), start=1):
         for theta_i, value in values.items():
-            yield ("metric", f"{_panel_name(j, labels)} vs reference", theta_i, "", "", "", "", "relative_l2", value)
+            yield ("metric", f"{_panel_name(j, labels)} vs reference", theta_i, "", "", "", "", "relative_l2",
+                   value if math.isfinite(value) else "")  # blank where undefined: read_csv gives None
 
 
 def _csv_number_rows(data: dict):
@@ -687,6 +703,11 @@ def _plot_metric(sub, data, labels, log):
         x, y = list(values), list(values.values())
         ax.plot(x, y, marker="o", **_style(j))
         for xi, yi in zip(x, y):  # labels of alternate curves above and below their points: no overlap
+            if not math.isfinite(yi):  # no point to draw: say so on the axis, where the point would be
+                ax.plot([xi], [0], marker="x", linestyle="none", clip_on=False, color=COLOURS[j % len(COLOURS)])
+                ax.annotate("undefined", (xi, 0), textcoords="offset points", xytext=(0, 6 + 10 * (j - 1)),
+                            ha="center", fontsize=7, color=COLOURS[j % len(COLOURS)])
+                continue
             ax.annotate(f"{yi:.2g}", (xi, yi), textcoords="offset points", xytext=(0, 6 if j % 2 else -11),
                         ha="center",
                         fontsize=7, color=COLOURS[j % len(COLOURS)])
@@ -781,16 +802,17 @@ def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), lo
     if with_metrics:
         json_path = metrics_path(out)
         with io.atomic_output(json_path, force) as tmp:
-            tmp.write_text(json.dumps({"definition": "relative L2 = sqrt(int (f - f_ref)^2 cos dw / "
-                                                     "int f_ref^2 cos dw) over the hemisphere of wo, per theta_i "
-                                                     "(degrees)",
-                                       "reference": next(iter(bsdfs)), "metrics": data["metrics"]}, indent=2))
+            tmp.write_text(io.json_text({"definition": "relative L2 = sqrt(int (f - f_ref)^2 cos dw / "
+                                                       "int f_ref^2 cos dw) over the hemisphere of wo, per theta_i "
+                                                       "(degrees); null where undefined (the reference's integral "
+                                                       "is 0 or not finite)",
+                                         "reference": next(iter(bsdfs)), "metrics": data["metrics"]}, indent=2))
     if csv is not None:
         with io.atomic_output(csv, force) as tmp:
             write_csv(data, tmp)
     if echo is not None:
         for pair, values in data["metrics"].items():
-            echo(f"relative L2, {pair}: " + ", ".join(f"θi={t:g}°: {v:.4g}" for t, v in values.items()))
+            echo(f"relative L2, {pair}: " + ", ".join(f"θi={t:g}°: {format_metric(v)}" for t, v in values.items()))
     return Comparison(name or out.stem, title, out, csv, data["metrics"], json_path, data)
 
 
