@@ -3,7 +3,9 @@
 A BSDF is given as ``TYPE:name=value,...``, as an XML snippet file
 (``<bsdf type="...">...</bsdf>``, loaded with ``mi.load_string``) or as a JSON
 file holding a ``mi.load_dict`` dictionary (``{"type": "phong", ...}``);
-built-in BSDFs and the plugins alike. The views (:data:`VIEWS`):
+built-in BSDFs and the plugins alike, all read by :mod:`mitsuba_shade.spec`
+(:func:`parse_bsdf_spec` and :func:`read_bsdf_argument` are importable from
+here too). The views (:data:`VIEWS`):
 
 ``polar``
     ``f . cos(theta_o)`` (Mitsuba's ``eval``) along the plane of incidence,
@@ -33,7 +35,8 @@ built-in BSDFs and the plugins alike. The views (:data:`VIEWS`):
 
 With two or more BSDFs :func:`relative_l2` gives each one's cosine-weighted
 relative L2 difference from the first at every incident angle; it is printed,
-drawn in a panel of its own, and written beside the figure as JSON.
+drawn in a panel of its own, and written beside the figure as JSON (``null``
+where it is undefined: :func:`undefined_metrics`).
 """
 
 from __future__ import annotations
