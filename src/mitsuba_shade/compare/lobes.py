@@ -3,7 +3,9 @@
 A BSDF is given as ``TYPE:name=value,...``, as an XML snippet file
 (``<bsdf type="...">...</bsdf>``, loaded with ``mi.load_string``) or as a JSON
 file holding a ``mi.load_dict`` dictionary (``{"type": "phong", ...}``);
-built-in BSDFs and the plugins alike. The views (:data:`VIEWS`):
+built-in BSDFs and the plugins alike, all read by :mod:`mitsuba_shade.spec`
+(:func:`parse_bsdf_spec` and :func:`read_bsdf_argument` are importable from
+here too). The views (:data:`VIEWS`):
 
 ``polar``
     ``f . cos(theta_o)`` (Mitsuba's ``eval``) along the plane of incidence,
@@ -33,15 +35,14 @@ built-in BSDFs and the plugins alike. The views (:data:`VIEWS`):
 
 With two or more BSDFs :func:`relative_l2` gives each one's cosine-weighted
 relative L2 difference from the first at every incident angle; it is printed,
-drawn in a panel of its own, and written beside the figure as JSON.
+drawn in a panel of its own, and written beside the figure as JSON (``null``
+where it is undefined: :func:`undefined_metrics`).
 """
 
 from __future__ import annotations
 
 import csv as csv_module
-import json
 import math
-import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,133 +50,16 @@ import numpy as np
 
 from mitsuba_shade.compare import plotting
 from mitsuba_shade.io import InputError
+# BSDF specs (text, XML snippet, JSON dictionary) have one parser, mitsuba_shade.spec; its names stay importable here.
+from mitsuba_shade.spec import SPEC_FILE_SUFFIXES, BSDFSource, parse_bsdf_spec, read_bsdf_argument  # noqa: F401
 
 VIEWS = ("polar", "3d", "slice", "albedo", "sphere")
-#: File suffixes read as a BSDF spec file.
-SPEC_FILE_SUFFIXES = (".xml", ".json")
 #: Gauss-Legendre nodes in cos(theta_o) and uniform nodes in phi_o of :func:`hemisphere_quadrature`.
 QUADRATURE_MU, QUADRATURE_PHI = 128, 256
 #: Resolution of the slice image (theta_h x theta_d), of the 3D lobe (theta_o x phi_o) and of the sphere.
 SLICE_RES, LOBE3D_RES, SPHERE_RES = 90, (31, 73), 96
 #: The log views show this many decades below the peak.
 LOG_DECADES = 4
-
-
-# ---------------------------------------------------------------------------
-# BSDF specs: text, XML snippet, JSON dictionary
-
-
-def parse_bsdf_spec(text: str) -> dict:
-    """``"type:name=value,name=value"`` -> a ``mi.load_dict`` dictionary.
-
-    Values that parse as numbers become floats (``int`` for integer-valued
-    names such as ``bands``), ``true``/``false`` become booleans, anything else
-    stays a string. Example: ``"phong:exponent=30,lobe=mirror"``.
-    """
-    kind, _, rest = text.partition(":")
-    if not kind or not kind.replace("_", "").isalnum():
-        raise InputError(f"BSDF spec '{text}' must look like type:name=value,... (e.g. phong:exponent=30), "
-                         f"or be an existing {' or '.join(SPEC_FILE_SUFFIXES)} file")
-    spec = {"type": kind}
-    for item in filter(None, rest.split(",")):
-        name, sep, value = item.partition("=")
-        if not sep or not name or not value:
-            raise InputError(f"BSDF spec '{text}': '{item}' is not name=value (e.g. exponent=30)")
-        spec[name] = _parse_value(value)
-    return spec
-
-
-def _parse_value(value: str):
-    if value.lower() in ("true", "false"):
-        return value.lower() == "true"
-    try:
-        number = float(value)
-    except ValueError:
-        return value
-    return int(number) if value.lstrip("-").isdigit() else number
-
-
-@dataclass
-class BSDFSource:
-    """A BSDF argument, checked but not loaded: ``kind`` is 'spec', 'xml' or 'json'."""
-
-    text: str
-    kind: str
-    content: object  # the load_dict dictionary (spec, json) or the XML text (xml)
-
-    @property
-    def label(self) -> str:
-        return self.text if self.kind == "spec" else f"{Path(self.text).name}: {_dict_label(self.content)}" \
-            if self.kind == "json" else f"{Path(self.text).name}: {_xml_label(self.content)}"
-
-    def load(self):
-        """The loaded ``mi.BSDF`` (in the active variant); :class:`InputError` naming the argument if Mitsuba refuses."""
-        import mitsuba as mi
-
-        from mitsuba_shade.io import mitsuba_error_message
-
-        try:
-            if self.kind == "xml":
-                bsdf = mi.load_string(self.content)
-            else:
-                bsdf = mi.load_dict(self.content)
-        except Exception as exc:
-            raise InputError(f"could not load BSDF '{self.text}': {mitsuba_error_message(exc)}") from None
-        if not isinstance(bsdf, mi.BSDF):
-            raise InputError(f"BSDF '{self.text}' is a {type(bsdf).__name__}, not a BSDF")
-        return bsdf
-
-
-def _dict_label(spec: dict) -> str:
-    params = ",".join(f"{k}={v}" for k, v in spec.items() if k != "type" and not isinstance(v, dict))
-    return f"{spec.get('type')}:{params}" if params else str(spec.get("type"))
-
-
-def _xml_label(text: str) -> str:
-    root = ElementTree.fromstring(text)
-    params = ",".join(f"{e.get('name')}={e.get('value')}" for e in root if e.get("value") is not None)
-    return f"{root.get('type')}:{params}" if params else str(root.get("type"))
-
-
-def read_bsdf_argument(text: str) -> BSDFSource:
-    """Check one BSDF argument without Mitsuba: a ``TYPE:name=value`` spec, or an XML or JSON spec file.
-
-    Raises :class:`InputError` for a bad spec, a missing file, a file that is
-    not valid XML/JSON, an XML root other than ``<bsdf type=...>`` or a JSON
-    value other than an object with a ``"type"``.
-    """
-    path = Path(text)
-    if path.suffix.lower() in SPEC_FILE_SUFFIXES:
-        if not path.is_file():
-            raise InputError(f"BSDF file '{text}' {'is not a file' if path.exists() else 'does not exist'}; "
-                             "give an XML <bsdf type=...> snippet or a JSON {\"type\": ...} file")
-        try:
-            content = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"cannot read BSDF file '{text}': {exc}") from None
-        if path.suffix.lower() == ".json":
-            try:
-                spec = json.loads(content)
-            except json.JSONDecodeError as exc:
-                raise InputError(f"BSDF file '{text}' is not valid JSON ({exc}); "
-                                 "give an object such as {\"type\": \"phong\", \"exponent\": 30}") from None
-            if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
-                raise InputError(f"BSDF file '{text}' must hold a JSON object with a \"type\" "
-                                 "(e.g. {\"type\": \"phong\", \"exponent\": 30})")
-            return BSDFSource(text, "json", spec)
-        try:
-            root = ElementTree.fromstring(content)
-        except ElementTree.ParseError as exc:
-            raise InputError(f"BSDF file '{text}' is not valid XML ({exc}); "
-                             "give a snippet such as <bsdf type=\"phong\"><float name=\"exponent\" "
-                             "value=\"30\"/></bsdf>") from None
-        if root.tag != "bsdf" or not root.get("type"):
-            raise InputError(f"BSDF file '{text}': the root element is <{root.tag}>, expected <bsdf type=\"...\">")
-        if root.get("version") is None:  # Mitsuba's parser wants a version on the root element
-            root.set("version", "3.0.0")
-            content = ElementTree.tostring(root, encoding="unicode")
-        return BSDFSource(text, "xml", content)
-    return BSDFSource(text, "spec", parse_bsdf_spec(text))
 
 
 def describe(bsdf) -> str:
@@ -294,18 +178,34 @@ def relative_l2(bsdf, reference, theta_i_deg, n_mu: int = QUADRATURE_MU, n_phi: 
     lobe (alpha < 0.05, n > 1000) needs more nodes. Values below ~1e-6 are
     float32 noise of ``eval`` (identical BSDFs give ~2e-7).
 
-    Returns ``{theta_i_deg: e}`` (floats); ``nan`` where the reference is 0 everywhere.
+    Returns ``{theta_i_deg: e}`` (floats). ``e`` is undefined, and returned as
+    ``nan``, where the reference is 0 at every node (a lobe too sharp for the
+    quadrature, ``roughconductor`` with ``alpha = 0``) or either integral is
+    not finite; :func:`undefined_metrics` lists those, the JSON says ``null``.
     """
     wo, mu, weight = hemisphere_quadrature(n_mu, n_phi)
     out = {}
-    for theta in theta_i_deg:
-        wi = _incident(theta, phi_i_deg)
-        f = _eval(bsdf, wi, wo) / mu
-        f_ref = _eval(reference, wi, wo) / mu
-        denominator = np.sum(f_ref ** 2 * mu * weight)
-        out[float(theta)] = float(np.sqrt(np.sum((f - f_ref) ** 2 * mu * weight) / denominator)) \
-            if denominator > 0 else float("nan")
+    with np.errstate(over="ignore", invalid="ignore"):
+        for theta in theta_i_deg:
+            wi = _incident(theta, phi_i_deg)
+            f = _eval(bsdf, wi, wo) / mu
+            f_ref = _eval(reference, wi, wo) / mu
+            numerator = np.sum((f - f_ref) ** 2 * mu * weight)
+            denominator = np.sum(f_ref ** 2 * mu * weight)
+            defined = np.isfinite(numerator) and np.isfinite(denominator) and denominator > 0
+            out[float(theta)] = float(np.sqrt(numerator / denominator)) if defined else math.nan
     return out
+
+
+def undefined_metrics(metrics: dict) -> dict:
+    """``{pair: [theta_i_deg, ...]}`` of the metrics (as :func:`compute_views` gives them) that are undefined."""
+    out = {pair: [t for t, v in values.items() if not math.isfinite(v)] for pair, values in metrics.items()}
+    return {pair: thetas for pair, thetas in out.items() if thetas}
+
+
+def format_metric(value) -> str:
+    """A relative L2 for print: ``0.1234``, or ``undefined`` where it has no value (see :func:`relative_l2`)."""
+    return f"{value:.4g}" if value is not None and math.isfinite(value) else "undefined"
 
 
 def albedo_curve(bsdf, theta_i_deg, n_mu: int = 64, n_phi: int = 128, phi_i_deg: float = 0.0) -> np.ndarray:
@@ -465,7 +365,8 @@ def csv_rows(data: dict):
         yield (row[0], names.get(row[1], row[1])) + tuple(row[2:])
     for j, values in enumerate(data.get("metrics", {}).values(), start=1):
         for theta_i, value in values.items():
-            yield ("metric", f"{_panel_name(j, labels)} vs reference", theta_i, "", "", "", "", "relative_l2", value)
+            yield ("metric", f"{_panel_name(j, labels)} vs reference", theta_i, "", "", "", "", "relative_l2",
+                   value if math.isfinite(value) else "")  # blank where undefined: read_csv gives None
 
 
 def _csv_number_rows(data: dict):
@@ -805,6 +706,11 @@ def _plot_metric(sub, data, labels, log):
         x, y = list(values), list(values.values())
         ax.plot(x, y, marker="o", **_style(j))
         for xi, yi in zip(x, y):  # labels of alternate curves above and below their points: no overlap
+            if not math.isfinite(yi):  # no point to draw: say so on the axis, where the point would be
+                ax.plot([xi], [0], marker="x", linestyle="none", clip_on=False, color=COLOURS[j % len(COLOURS)])
+                ax.annotate("undefined", (xi, 0), textcoords="offset points", xytext=(0, 6 + 10 * (j - 1)),
+                            ha="center", fontsize=7, color=COLOURS[j % len(COLOURS)])
+                continue
             ax.annotate(f"{yi:.2g}", (xi, yi), textcoords="offset points", xytext=(0, 6 if j % 2 else -11),
                         ha="center",
                         fontsize=7, color=COLOURS[j % len(COLOURS)])
@@ -899,16 +805,17 @@ def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), lo
     if with_metrics:
         json_path = metrics_path(out)
         with io.atomic_output(json_path, force) as tmp:
-            tmp.write_text(json.dumps({"definition": "relative L2 = sqrt(int (f - f_ref)^2 cos dw / "
-                                                     "int f_ref^2 cos dw) over the hemisphere of wo, per theta_i "
-                                                     "(degrees)",
-                                       "reference": next(iter(bsdfs)), "metrics": data["metrics"]}, indent=2))
+            tmp.write_text(io.json_text({"definition": "relative L2 = sqrt(int (f - f_ref)^2 cos dw / "
+                                                       "int f_ref^2 cos dw) over the hemisphere of wo, per theta_i "
+                                                       "(degrees); null where undefined (the reference's integral "
+                                                       "is 0 or not finite)",
+                                         "reference": next(iter(bsdfs)), "metrics": data["metrics"]}, indent=2))
     if csv is not None:
         with io.atomic_output(csv, force) as tmp:
             write_csv(data, tmp)
     if echo is not None:
         for pair, values in data["metrics"].items():
-            echo(f"relative L2, {pair}: " + ", ".join(f"θi={t:g}°: {v:.4g}" for t, v in values.items()))
+            echo(f"relative L2, {pair}: " + ", ".join(f"θi={t:g}°: {format_metric(v)}" for t, v in values.items()))
     return Comparison(name or out.stem, title, out, csv, data["metrics"], json_path, data)
 
 
