@@ -11,7 +11,15 @@ the path tracer's render of the fitted scene checks the fit.
 Each parameter is optimised in units of its own scale (its starting
 magnitude; 1 for roughness and reflectances), so that one learning rate suits
 an exponent of 30 and a roughness of 0.3, and it is clamped to its range
-after every step (:data:`RANGES`).
+after every step (:data:`RANGES`, in the parameter's own units).
+
+The fit keeps the best iterate, not the last: Adam is not monotone, so the
+scene is given the values of the lowest loss evaluated (the values after the
+last step included, rendered once more to compare). Ctrl-C (a
+``KeyboardInterrupt``, also when Dr.Jit wraps it in a ``RuntimeError`` from a
+render) stops the loop at once: the scene gets the best values so far, and
+:class:`FitInterrupted`, itself a ``KeyboardInterrupt``, carries the
+:class:`FitResult` to the caller, which writes it and exits 130.
 """
 
 from __future__ import annotations
@@ -40,6 +48,18 @@ RANGES = (
 #: Keys optimised in units of 1 (their natural scale); others in units of their starting magnitude.
 UNIT_SCALE = ("alpha.value", "alpha", "alpha_u.value", "alpha_v.value", "reflectance.value", "reflectance",
               "vertex_color", "position", "vertex_positions", "vertex_normals")
+
+
+def is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C: a ``KeyboardInterrupt``, or an error whose cause or context chain holds one
+    (Dr.Jit raises ``RuntimeError: drjit.custom(<_RenderOp>) ...`` from a render that was interrupted)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def value_range(key: str):
@@ -145,7 +165,14 @@ class FitResult:
     values, start : dict key -> list of float (fitted, and starting values)
     losses : list of float, the loss of each completed iteration (before its step)
     diverged_at : int or None, the iteration whose loss or parameters were NaN/Inf (the fit
-        stopped there and kept the parameters of the iteration before)
+        stopped there and kept the best parameters before it)
+    best_iteration : int, which values ``values`` are (1-based): iteration k's are those whose loss is
+        ``losses[k - 1]``; ``len(losses) + 1`` means the values after the last step (loss ``final_loss``);
+        0 when no iteration completed (the start is kept)
+    best_loss : float, the loss of ``values`` (NaN when no iteration completed)
+    final_loss : float or None, the loss of the values after the last step (None if not evaluated:
+        divergence, interruption)
+    interrupted : bool, Ctrl-C stopped the fit (see :class:`FitInterrupted`)
     seconds : float, wall time of the loop; step_seconds : median time of one step
     image : (h, w, 3) float32, the renderer's image at the fitted values
     """
@@ -154,9 +181,23 @@ class FitResult:
     start: dict
     losses: list = field(default_factory=list)
     diverged_at: int | None = None
+    best_iteration: int = 0
+    best_loss: float = math.nan
+    final_loss: float | None = None
+    interrupted: bool = False
     seconds: float = 0.0
     step_seconds: float = 0.0
     image: np.ndarray | None = None
+
+
+class FitInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped :func:`fit`; ``result`` (a :class:`FitResult`, ``interrupted`` True) holds the best
+    values so far, which the scene has been given. A ``KeyboardInterrupt``, so a caller that does not look
+    for it still stops as Ctrl-C asks."""
+
+    def __init__(self, result: FitResult):
+        super().__init__(f"fit interrupted after {len(result.losses)} iterations")
+        self.result = result
 
 
 def fit(scene, target, keys, iterations: int = 100, lr: float = 0.05, shading: str = "phong",
@@ -172,6 +213,8 @@ def fit(scene, target, keys, iterations: int = 100, lr: float = 0.05, shading: s
     shading : the rasterizer's frequency; renderer : 'raster' or 'prb' (Mitsuba's differentiable
         path tracer, direct light only, ``spp`` samples per pixel and step)
     progress : callable(iteration, iterations, loss) or None
+
+    Raises :class:`FitInterrupted` on Ctrl-C during the loop, after giving the scene the best values so far.
     """
     from mitsuba_shade.raster import Renderer, from_mitsuba
 
@@ -207,50 +250,64 @@ def fit(scene, target, keys, iterations: int = 100, lr: float = 0.05, shading: s
         image = mi.render(scene, params, integrator=integrator, spp=spp, seed=seed + len(result.losses))
         return image[:, :, :3] if image.shape[2] > 3 else image
 
+    def loss_of(image) -> float:
+        loss = dr.mean(dr.square(image - target_tensor), axis=None)
+        return loss, float(loss.numpy().ravel()[0]) if dr.is_array_v(loss) else float(loss)
+
+    def snapshot():
+        return {k: dr.detach(type(params[k])(params[k])) for k in keys}
+
     result = FitResult(values={}, start=start)
-    last_good = {k: type(params[k])(params[k]) for k in keys}
+    best = snapshot()  # the start, kept if no iteration completes
     step_times = []
     begin = time.perf_counter()
-    for iteration in range(iterations):
-        step_start = time.perf_counter()
-        apply(optimizer)
-        image = render()
-        loss = dr.mean(dr.square(image - target_tensor), axis=None)
-        value = float(loss.numpy().ravel()[0]) if dr.is_array_v(loss) else float(loss)
-        if not math.isfinite(value):
-            result.diverged_at = iteration
-            break
-        for key in keys:
-            last_good[key] = dr.detach(type(params[key])(params[key]))
-        dr.backward(loss)
-        optimizer.step()
-        for key in keys:
-            low, high = value_range(key)
-            optimizer[key] = dr.clip(optimizer[key], low / scales[key], high / scales[key])
-        dr.eval(optimizer)
-        result.losses.append(value)
-        step_times.append(time.perf_counter() - step_start)
-        if progress is not None:
-            progress(iteration + 1, iterations, value)
-        # An overflowing gradient makes Adam's next values NaN: stop before the BSDFs are given them (a
-        # plugin refuses NaN in params.update(), a built-in would render NaN).
-        if not all(np.all(np.isfinite(np.asarray(dr.ravel(optimizer[key])))) for key in keys):
-            result.diverged_at = iteration + 1
-            break
+    try:
+        for iteration in range(iterations):
+            step_start = time.perf_counter()
+            apply(optimizer)
+            loss, value = loss_of(render())
+            if not math.isfinite(value):
+                result.diverged_at = iteration
+                break
+            rendered = snapshot()
+            dr.backward(loss)
+            optimizer.step()
+            for key in keys:  # the range is in the parameter's units; the optimiser's are divided by its scale
+                low, high = value_range(key)
+                optimizer[key] = dr.clip(optimizer[key], low / scales[key], high / scales[key])
+            dr.eval(optimizer)
+            result.losses.append(value)
+            if not value >= result.best_loss:  # also the first (best_loss NaN)
+                best, result.best_loss, result.best_iteration = rendered, value, iteration + 1
+            step_times.append(time.perf_counter() - step_start)
+            if progress is not None:
+                progress(iteration + 1, iterations, value)
+            # An overflowing gradient makes Adam's next values NaN: stop before the BSDFs are given them (a
+            # plugin refuses NaN in params.update(), a built-in would render NaN).
+            if not all(np.all(np.isfinite(np.asarray(dr.ravel(optimizer[key])))) for key in keys):
+                result.diverged_at = iteration + 1
+                break
+        if result.diverged_at is None and result.losses:
+            # The last step's values were never rendered: render them once, and keep them only if better.
+            with dr.suspend_grad():
+                apply({k: dr.detach(optimizer[k]) for k in keys})
+                _, result.final_loss = loss_of(render())
+            if math.isfinite(result.final_loss) and result.final_loss <= result.best_loss:
+                best, result.best_loss, result.best_iteration = snapshot(), result.final_loss, len(result.losses) + 1
+    except BaseException as exc:
+        if not is_interrupt(exc):
+            raise
+        result.interrupted = True
     result.seconds = time.perf_counter() - begin
     result.step_seconds = float(np.median(step_times)) if step_times else 0.0
-    # The scene keeps the last parameters whose loss was finite (the values of the last completed step
-    # are clamped into range but were never rendered; they are kept unless the fit diverged).
-    if result.diverged_at is None:
-        for key in keys:
-            params[key] = dr.detach(optimizer[key] * scales[key])
-    else:
-        for key in keys:
-            params[key] = last_good[key]
+    for key in keys:
+        params[key] = best[key]
     params.update()
     result.values = {k: _as_list(params[k]) for k in keys}
     if rasterizer is not None:
         result.image = rasterizer.render_tensor(shading=shading, model="bsdf", ssaa=ssaa, params=params).numpy()
+    if result.interrupted:
+        raise FitInterrupted(result)
     return result
 
 
@@ -275,8 +332,9 @@ def relative_rmse(image, target) -> float:
     return math.sqrt(float(np.mean((image - target) ** 2))) / (norm if norm > 0 else 1.0)
 
 
-def xml_snippet(values: dict) -> str:
-    """The fitted values as Mitsuba XML elements, each under a comment naming its ``mi.traverse`` key."""
+def xml_snippet(values: dict, data_file: str = "fitted.json") -> str:
+    """The fitted values as Mitsuba XML elements, each under a comment naming its ``mi.traverse`` key; vertex
+    data (more than 3 values) is named by a comment pointing to ``data_file``, which holds every value."""
     lines = ["<!-- parameters fitted by mitsuba-shade fit-image; paste each into the object its key names -->"]
     for key, value in values.items():
         parts = key.split(".")
@@ -289,5 +347,5 @@ def xml_snippet(values: dict) -> str:
         elif len(value) == 3:
             lines.append(f'<rgb name="{name}" value="{value[0]:.6g}, {value[1]:.6g}, {value[2]:.6g}"/>')
         else:
-            lines.append(f"<!-- {len(value)} values (vertex data): see the --json output -->")
+            lines.append(f"<!-- {len(value)} values (vertex data): see \"parameters\" in {data_file} -->")
     return "\n".join(lines) + "\n"
