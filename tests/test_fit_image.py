@@ -13,6 +13,8 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
+import interrupting  # tests/interrupting.py
+
 from mitsuba_shade import fit_image, io
 from mitsuba_shade.cli import main
 
@@ -277,3 +279,143 @@ def test_fit_refuses_bad_options(option):
     arguments = {"iterations": 3, "lr": LR, **option}
     with pytest.raises(io.InputError, match=f"{next(iter(option))} must be"):
         fit_image.fit(scene, target_image(), [KEYS[0]], **arguments)
+
+
+# A phong ball for the fits of a scaled parameter (the exponent is optimised in units of its start).
+PHONG_SCENE = SCENE.replace(
+    '<bsdf type="cooktorrance"><float name="alpha" value="$alpha"/><string name="fresnel" value="dielectric"/>\n'
+    '            <rgb name="diffuse_reflectance" value="$kd"/></bsdf>',
+    '<bsdf type="phong"><float name="exponent" value="$exponent"/><rgb name="diffuse_reflectance" value="0.1"/>'
+    '<rgb name="specular_reflectance" value="0.6"/></bsdf>')
+#: The phong fit's start and truth: the truth lies far below the start, in units of the start (1000),
+#: 0.002, below what a clamp in the wrong units allows (the range's low end 1e-2 read as 1e-2 x 1000 = 10).
+START_EXPONENT, TRUE_EXPONENT = 1000.0, 2.0
+
+
+def phong_scene(exponent):
+    assert "phong" in PHONG_SCENE  # the replacement above found its text
+    return mi.load_string(PHONG_SCENE.format(alpha=0, kd=0, mesh=MESH), exponent=str(exponent))
+
+
+def raster_image(scene):
+    from mitsuba_shade.raster import Renderer, from_mitsuba
+
+    return Renderer(from_mitsuba(scene)).render_tensor(shading="phong", params=mi.traverse(scene)).numpy()
+
+
+# Catches: the range clamp applied to the optimiser's value, which is in units of the parameter's scale,
+# instead of to the parameter (dr.clip(x, low, high) for dr.clip(x, low / scale, high / scale)): the
+# exponent, started at 1000, could then not go below 1e-2 x 1000 = 10, and the fit would stall there,
+# far from the target's 2. Killed by that mutation (checked: the kept exponent was 10.0).
+def test_range_clamp_is_in_the_parameters_own_units():
+    target = raster_image(phong_scene(TRUE_EXPONENT))
+    result = fit_image.fit(phong_scene(START_EXPONENT), target, ["ball.bsdf.exponent.value"], 40, LR)
+    (exponent,) = result.values["ball.bsdf.exponent.value"]
+    assert fit_image.value_range("ball.bsdf.exponent.value")[0] <= exponent < 5.0, exponent
+    assert result.best_loss < 0.01 * result.losses[0]
+
+
+# Catches: the scene given the values after the last step although the loss rose at the end (Adam is not
+# monotone; a large learning rate makes it oscillate): the kept values must be those of the lowest loss
+# evaluated, and the image of the kept scene must have that loss. Failed before the fix (the last values
+# were kept: the final image's loss was above the minimum of the losses).
+def test_the_best_iterate_is_kept_when_the_loss_rose():
+    scene = mi.load_string(scene_text())
+    result = fit_image.fit(scene, target_image(), [KEYS[0]], 12, 0.5)
+    evaluated = result.losses + [result.final_loss]
+    assert evaluated[-1] > min(evaluated)  # the loss did rise at the end (else keeping the last would be right)
+    assert result.best_loss == min(evaluated) == evaluated[result.best_iteration - 1]
+    assert fit_image.image_loss(result.image, target_image()) == pytest.approx(result.best_loss, rel=1e-4)
+    assert mi.traverse(scene)[KEYS[0]][0] == pytest.approx(result.values[KEYS[0]][0])
+
+
+# Catches: Ctrl-C in a long fit throwing the whole fit away (no output folder, no JSON; the interrupt
+# went straight up to main), the files of an interrupted fit disagreeing with each other, and the kept
+# values not being the best so far. The command runs in its own process and gets a real SIGINT after
+# some iterations. Failed before the fix (exit 130, and neither the folder nor the JSON existed).
+def test_ctrl_c_during_the_fit_writes_the_best_values_so_far_and_exits_130(files, tmp_path):
+    scene, target = files
+    out, record_path = tmp_path / "out", tmp_path / "fit.json"
+    status, printed, err = interrupting.interrupt_when(
+        ["fit-image", scene, target, "--params", ",".join(KEYS), "--iterations", "1000000", "--confirm-spp", "2",
+         "-o", out, "--json", record_path], r"^iteration 8/", cwd=tmp_path)
+    assert status == 130, err
+    assert "interrupted" in err.splitlines()[-1] and "Traceback" not in err
+    record = json.loads(record_path.read_text())
+    assert record == json.loads((out / "fitted.json").read_text())
+    assert record["interrupted"] is True and record["confirm"] is None
+    assert 8 <= record["iterations"] == len(record["losses"]) < 1000000
+    best = int(np.argmin(record["losses"]))
+    assert record["best_iteration"] == best + 1 and record["best_loss"] == record["losses"][best]
+    assert record["parameters"][KEYS[0]] != pytest.approx(record["start"][KEYS[0]])  # the fit had moved
+    xml = (out / "fitted.xml").read_text()
+    assert f'<float name="alpha" value="{record["parameters"][KEYS[0]][0]:.6g}"/>' in xml
+    for name in ("convergence.png", "start.exr", "fit.exr"):
+        assert (out / name).stat().st_size > 0
+    assert not (out / "confirm.exr").exists()  # the confirmation never ran: no image claims it did
+    # fit.exr is the rasterizer's image of the kept values: its loss is the best loss recorded.
+    assert fit_image.image_loss(io.read_image(out / "fit.exr"), target_image()) == pytest.approx(
+        record["best_loss"], rel=1e-3)
+
+
+# Catches: the confirmation path trace rendered with the seed of the target's own render (seed 0, as
+# `mitsuba-shade render` uses): both would share their noise, and a fit at the true values would
+# look perfect (the documented trap that made fits look 5x better). Here the scene starts at the true
+# values and the fit barely moves (lr 1e-4), so the confirmation's error must be the noise of two
+# independent renders. Killed by that mutation (checked: seed=0 in the confirm render gave an error
+# about 1e-4).
+def test_the_confirmation_does_not_share_the_targets_noise(tmp_path, capsys):
+    scene = tmp_path / "scene.xml"
+    scene.write_text(scene_text(TRUE_ALPHA, TRUE_KD))
+    target = tmp_path / "target.exr"
+    assert main(["render", str(scene), "-o", str(target), "--spp", str(NOISY_SPP)]) == 0
+    record_path = tmp_path / "fit.json"
+    assert main(["fit-image", str(scene), str(target), "--params", "light.intensity.value", "--iterations", "1",
+                 "--lr", "1e-4", "--confirm-spp", str(NOISY_SPP), "-o", str(tmp_path / "out"),
+                 "--json", str(record_path)]) == 0
+    confirm = json.loads(record_path.read_text())["confirm"]
+    independent = fit_image.relative_rmse(io.render(mi.load_file(str(scene)), spp=NOISY_SPP, seed=NOISE_SEED),
+                                          io.read_image(target))
+    assert independent > 0.02  # the noise is large enough to tell shared from independent noise
+    assert confirm["relative_rmse"] > 0.5 * independent
+    assert confirm["start_relative_rmse"] > 0.5 * independent
+
+
+#: Samples per pixel of the target and the confirmation in the seed test: few, so the noise is large.
+NOISY_SPP = 4
+#: A seed of neither the target nor the confirmation: the reference for the noise of independent renders.
+NOISE_SEED = 31337
+
+
+# Catches: the default OUTDIR written beside the scene (SCENE.fit in the scene's folder, so the
+# README's example left files in docs/), and --help saying something else. Failed before the fix
+# (the outputs went into inputs/scene.fit).
+def test_default_outputs_go_into_the_working_folder(files, tmp_path, monkeypatch, capsys):
+    scene, target = files
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    scene, target = scene.rename(inputs / scene.name), target.rename(inputs / target.name)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert main(["fit-image", str(scene), str(target), "--params", KEYS[0], "--iterations", "2",
+                 "--confirm-spp", "1"]) == 0
+    assert sorted(p.name for p in inputs.iterdir()) == ["scene.xml", "target.exr"]
+    assert (work / "out" / "scene.fit" / "fitted.json").is_file()
+    assert main(["fit-image", "--help"]) == 0
+    assert "out/SCENE.fit in the working folder" in " ".join(capsys.readouterr().out.split())
+
+
+# Catches: vertex data fitted without --json existing nowhere (fitted.xml only says where to look):
+# OUTDIR/fitted.json holds every value. Failed before the fix (fitted.xml said "see the --json
+# output", and no file held the positions).
+def test_vertex_values_are_written_without_json(files, tmp_path, capsys):
+    scene, target = files
+    out = tmp_path / "out"
+    assert main(["fit-image", str(scene), str(target), "--params", "ball.vertex_positions", "--iterations", "2",
+                 "--lr", "0.001", "--confirm-spp", "1", "-o", str(out)]) == 0
+    positions = json.loads((out / "fitted.json").read_text())["parameters"]["ball.vertex_positions"]
+    vertices = mi.traverse(mi.load_string(scene_text()))["ball.vertex_positions"]
+    assert len(positions) == np.asarray(vertices).size and np.all(np.isfinite(positions))
+    assert 'see "parameters" in fitted.json' in (out / "fitted.xml").read_text()
+
