@@ -6,6 +6,7 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
+import interrupting  # tests/interrupting.py
 from mitsuba_shade import fit
 from mitsuba_shade.cli import main
 
@@ -175,3 +176,30 @@ def test_a_spec_target_that_does_not_load_stops_the_run_before_any_fit(monkeypat
     # Control: with a good target alone the job does run.
     fit.fit_many(fit.expand_targets(["diffuse:reflectance=0.4"]), model="phong", iterations=3)
     assert len(calls) == 1
+
+
+#: A batch long enough that Ctrl-C after the first finished fit finds others not yet done.
+BATCH = [f"roughconductor:alpha={0.1 + 0.025 * i:.3f},material=Cu" for i in range(12)]
+
+
+# Catches: Ctrl-C in a batch throwing away the fits that had finished (the reports were written only
+# after the last fit, --json never), and a local pool that, interrupted, still runs every queued fit
+# before exiting. The command runs in its own process and gets a real SIGINT after its first report.
+# Failed before the fix (no report line ever appeared before the end; nothing was kept).
+@pytest.mark.parametrize("workers", [None, 2])
+def test_ctrl_c_keeps_the_finished_fits_of_a_batch(tmp_path, workers):
+    out, table = tmp_path / "report", tmp_path / "fits.json"
+    args = ["fit", *BATCH, "--model", "cooktorrance", "-o", out, "--json", table]
+    args += ["--workers", str(workers)] if workers else []
+    status, printed, err = interrupting.interrupt_when(args, r"^wrote .*\.lobes\.png", cwd=tmp_path)
+    assert status == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    rows = json.loads(table.read_text())
+    assert 1 <= len(rows) < len(BATCH)
+    kept = {row["target"] for row in rows}
+    for text in BATCH:
+        paths = fit.report_paths(out, fit._safe_name(text)).values()
+        assert all(p.is_file() for p in paths) if text in kept else not any(p.exists() for p in paths), text
+    for row in rows:  # each kept fit is a finished one: its own alpha recovered
+        assert row["parameters"]["alpha"] == pytest.approx(float(row["target"].split("alpha=")[1].split(",")[0]),
+                                                           rel=1e-2)

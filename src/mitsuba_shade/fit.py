@@ -1071,6 +1071,18 @@ def write_report(result: FitResult, target, out_dir, name: str, force: bool = Fa
     return paths
 
 
+def is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C: a ``KeyboardInterrupt``, or an error whose cause or context chain holds one
+    (Dr.Jit raises ``RuntimeError: drjit.custom(<_RenderOp>) ...`` from a render that was interrupted)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def fit_job(job: dict) -> dict:
     """Fit one target described by plain data (for local processes and Dask workers): returns :meth:`FitResult.to_json`.
 
@@ -1092,8 +1104,12 @@ def result_from_json(data: dict) -> FitResult:
 
 
 def fit_many(targets: list[Target], variant: str = "llvm_ad_rgb", workers: int | None = None,
-             scheduler: str | None = None, progress=None, **options) -> list[FitResult]:
+             scheduler: str | None = None, progress=None, on_result=None, **options) -> list[FitResult]:
     """Fit every target (in-process, ``workers`` local processes or a Dask cluster); results in the targets' order.
+
+    ``on_result(index, result)``, if given, is called with each :class:`FitResult` as soon as its fit
+    finishes (``index`` into ``targets``), so that a caller can write it before the others end: Ctrl-C
+    (``KeyboardInterrupt`` from here) then loses only the fits still running.
 
     ``options``: :func:`fit`'s ``model``, ``init``, ``fix``, ``metric``,
     ``iterations``, ``threshold``, ``optimizer``, ``learning_rate``; they are checked
@@ -1115,8 +1131,15 @@ def fit_many(targets: list[Target], variant: str = "llvm_ad_rgb", workers: int |
             if not target.merl:
                 load_target(target.source())
     jobs = [{"variant": variant, "target": t.source(), "label": t.text, **options} for t in targets]
-    rows = parallel.run_jobs(fit_job, jobs, workers, scheduler, progress)  # connects (or refuses) first, closes after
-    return [result_from_json(r) for r in rows]
+    results = [None] * len(jobs)
+
+    def finished(i, row):
+        results[i] = result_from_json(row)
+        if on_result is not None:
+            on_result(i, results[i])
+
+    parallel.run_jobs(fit_job, jobs, workers, scheduler, progress, on_result=finished)  # connects (or refuses) first
+    return results
 
 
 def format_table(results: list[FitResult]) -> str:

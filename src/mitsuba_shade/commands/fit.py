@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
-from mitsuba_shade.commands._common import (ProgressBar, add_force_argument, add_variant_argument, bounded_int,
+from mitsuba_shade.commands._common import (PROG, ProgressBar, add_force_argument, add_variant_argument, bounded_int,
                                             finite_float, use_variant)
 
 HELP = "fit phong or cooktorrance to a BSDF or a MERL file (gradient-based, Dr.Jit autodiff)"
@@ -31,7 +32,8 @@ DESCRIPTION = (
     "error relative to the target's own norm is at most --threshold; exit status 1 if one does not.\n"
     "Prints the parameters, the error and the time of each fit and one table; with -o writes per\n"
     "target NAME.lobes.png (the lobes views, fit against target), NAME.xml (a <bsdf> ready to paste)\n"
-    "and NAME.json.\n"
+    "and NAME.json, each as soon as its fit finishes. Ctrl-C keeps the finished fits (their reports,\n"
+    "and --json with them) and exits with status 130.\n"
     "  mitsuba-shade fit roughconductor:alpha=0.15,material=Cu --model cooktorrance -o fits/")
 FORMATTER = argparse.RawDescriptionHelpFormatter
 
@@ -64,6 +66,16 @@ def add_arguments(parser) -> None:
     add_force_argument(parser, "existing report and --json files")
 
 
+def _write_json(args, results) -> None:
+    """--json: every result given (on Ctrl-C, the finished ones) as one JSON list."""
+    from mitsuba_shade import io
+
+    if args.json:
+        with io.atomic_output(args.json, args.force) as tmp:
+            Path(tmp).write_text(json.dumps([r.to_json() for r in results], indent=1) + "\n")
+        print(f"wrote {args.json}")
+
+
 def run(args) -> int:
     from mitsuba_shade import fit, io
 
@@ -91,22 +103,33 @@ def run(args) -> int:
     options = {"model": model, "init": args.init, "fix": args.fix, "metric": args.metric,
                "iterations": args.iterations, "threshold": args.threshold, "optimizer": args.optimizer,
                "learning_rate": args.learning_rate}
-    with ProgressBar("fit", unit="target") as progress:
-        results = fit.fit_many(targets, args.variant, args.workers, args.scheduler, progress, **options)
+    finished = {}  # target index -> FitResult, each written (with -o) as soon as it is done
+
+    def keep(i, result):
+        finished[i] = result
+        if args.output:
+            paths = fit.write_report(result, targets[i].source(), args.output, targets[i].name, args.force)
+            print(f"wrote {paths['lobes']}, {paths['xml']}, {paths['json']}", flush=True)
+
+    try:
+        with ProgressBar("fit", unit="target") as progress:
+            fit.fit_many(targets, args.variant, args.workers, args.scheduler, progress, on_result=keep, **options)
+    except BaseException as exc:  # Ctrl-C: the finished fits are kept (reports written above, --json below)
+        if not fit.is_interrupt(exc):
+            raise
+        _write_json(args, [finished[i] for i in sorted(finished)])
+        print(f"{PROG}: interrupted: {len(finished)} of {len(targets)} fits had finished and are kept"
+              f"{' in ' + args.output if args.output and finished else ''}"
+              f"{' and ' + args.json if args.json else ''}", file=sys.stderr)
+        raise KeyboardInterrupt from exc
+    results = [finished[i] for i in range(len(targets))]
     for result in results:
         print(result.summary())
     if len(results) > 1:
         print(fit.format_table(results))
-    if args.output:
-        for target, result in zip(targets, results):
-            paths = fit.write_report(result, target.source(), args.output, target.name, args.force)
-            print(f"wrote {paths['lobes']}, {paths['xml']}, {paths['json']}")
-        if len(results) == 1:
-            print(results[0].xml)
-    if args.json:
-        with io.atomic_output(args.json, args.force) as tmp:
-            Path(tmp).write_text(json.dumps([r.to_json() for r in results], indent=1) + "\n")
-        print(f"wrote {args.json}")
+    if args.output and len(results) == 1:
+        print(results[0].xml)
+    _write_json(args, results)
     failed = [r for r in results if not r.success]
     if failed:
         print(f"{len(failed)} of {len(results)} fits end above the relative error {args.threshold:g}: "

@@ -30,20 +30,25 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
 
 
 def run_jobs(function, jobs: list, workers: int | None = None, scheduler: str | None = None, progress=None,
-             client=None) -> list:
+             client=None, on_result=None) -> list:
     """``[function(job) for job in jobs]``: in-process, in ``workers`` local processes, or on a Dask cluster.
 
     ``scheduler``: the address of a running Dask scheduler (connected with
     :func:`connect`, or pass a ``client`` already connected); ``workers``:
     that many spawned local processes (spawned, not forked: a forked
     Dr.Jit/LLVM state is not safe to reuse); neither: in this process.
-    ``progress(done, total)`` is called as each job finishes. An exception in
-    a job is raised here.
+    ``progress(done, total)`` is called as each job finishes, and
+    ``on_result(index, result)`` with its result (so a caller can keep it
+    before the others end). An exception in a job is raised here. On Ctrl-C
+    (or any error) the local pool's jobs not started are cancelled and its
+    processes ended, rather than waited for.
     """
     results = [None] * len(jobs)
 
     def done(k, i, result):
         results[i] = result
+        if on_result is not None:
+            on_result(i, result)
         if progress is not None:
             progress(k + 1, len(jobs))
 
@@ -64,10 +69,20 @@ def run_jobs(function, jobs: list, workers: int | None = None, scheduler: str | 
         import concurrent.futures as cf
         import multiprocessing
 
-        with cf.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool = cf.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"))
+        try:
             futures = {pool.submit(function, job): i for i, job in enumerate(jobs)}
             for k, future in enumerate(cf.as_completed(futures)):
                 done(k, futures[future], future.result())
+        except BaseException:
+            # The executor's own exit would wait for every queued job. End its processes instead
+            # (concurrent.futures has no public call for that: _processes is CPython's record of them).
+            processes = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                process.terminate()
+            raise
+        pool.shutdown(wait=True)
     else:
         for i, job in enumerate(jobs):
             done(i, i, function(job))
