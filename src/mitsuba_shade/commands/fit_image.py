@@ -31,6 +31,8 @@ DEFAULT_PARENT = Path("out")
 #: advances it by 7919 per pass (``io.render``); this value is neither 0 nor a multiple of 7919, so a target
 #: rendered by that command does not share their noise, which would understate the error.
 CONFIRM_SEED = 104729
+#: The most characters of the convergence plot's title line that fit its width.
+TITLE_CHARS = 60
 #: Bounded learning rate (in units of each parameter's scale, see mitsuba_shade.fit_image).
 MAX_LR = 10.0
 
@@ -98,8 +100,9 @@ def _convergence_plot(path, result, label, force):
         axes.semilogy([result.best_iteration], [result.best_loss], "o", color="C3",
                       label=f"kept: iteration {result.best_iteration}")
         axes.legend(fontsize=8)
+    label = label if len(label) <= TITLE_CHARS else label[:TITLE_CHARS - 1] + "…"
     if result.interrupted:
-        label = f"{label} (interrupted at iteration {len(losses)})"
+        label += f"\ninterrupted (Ctrl-C) at iteration {len(losses)}"
     axes.set_xlabel("iteration")
     axes.set_ylabel("loss (mean squared error)")
     axes.set_title(label, fontsize=9)
@@ -210,7 +213,7 @@ def run(args) -> int:
     if confirm is not None:
         io.write_image(paths["confirm.exr"], confirm, force=args.force)
     if result.losses:
-        _convergence_plot(paths["convergence.png"], result, f"{args.renderer} fit of {', '.join(keys)}"[:90],
+        _convergence_plot(paths["convergence.png"], result, f"{args.renderer} fit of {', '.join(keys)}",
                           args.force)
     with io.atomic_output(paths["fitted.xml"], args.force) as tmp:
         tmp.write_text(fit_image.xml_snippet(result.values, "fitted.json"))
