@@ -104,9 +104,18 @@ def local_interaction(wi, n=None):
     return si
 
 
-def _np_spectrum(value) -> np.ndarray:
+def _np_spectrum(value, n: int | None = None) -> np.ndarray:
     array = np.array(value, dtype=np.float64)
-    return array.T if array.ndim == 2 else array[:, None]
+    array = array.T if array.ndim == 2 else array.reshape(-1, 1)
+    return _widen(array, n)
+
+
+def _widen(array: np.ndarray, n: int | None) -> np.ndarray:
+    """``array`` with its first axis broadcast to ``n``: a BSDF may return a width-1
+    literal (e.g. a constant pdf) for a width-n call, which Dr.Jit broadcasts."""
+    if n is not None and array.shape[0] == 1 and n != 1:
+        return np.broadcast_to(array, (n,) + array.shape[1:]).copy()
+    return array
 
 
 def evaluate(bsdf, wi, wo, ctx=None) -> dict:
@@ -125,11 +134,12 @@ def evaluate(bsdf, wi, wo, ctx=None) -> dict:
     value = bsdf.eval(ctx, si, wo_v)
     pdf = bsdf.pdf(ctx, si, wo_v)
     ep_value, ep_pdf = bsdf.eval_pdf(ctx, si, wo_v)
+    n = len(wi)
     return {
-        "eval": _np_spectrum(value),
-        "pdf": np.array(pdf, dtype=np.float64),
-        "eval_pdf_value": _np_spectrum(ep_value),
-        "eval_pdf_pdf": np.array(ep_pdf, dtype=np.float64),
+        "eval": _np_spectrum(value, n),
+        "pdf": _widen(np.array(pdf, dtype=np.float64).reshape(-1), n),
+        "eval_pdf_value": _np_spectrum(ep_value, n),
+        "eval_pdf_pdf": _widen(np.array(ep_pdf, dtype=np.float64).reshape(-1), n),
     }
 
 
@@ -166,12 +176,14 @@ def sample(bsdf, wi, sample1, sample2, ctx=None) -> dict:
     sample1 = np.asarray(sample1, np.float32)
     si = local_interaction(wi, sample1.shape[0])
     bs, weight = bsdf.sample(ctx, si, mi.Float(sample1), mi.Point2f(np.ascontiguousarray(np.asarray(sample2, np.float32).T)))
+    n = sample1.shape[0]
+    wo = np.array(bs.wo, dtype=np.float64)
     return {
-        "wo": np.array(bs.wo, dtype=np.float64).T if np.array(bs.wo).ndim == 2 else np.array(bs.wo, np.float64),
-        "pdf": np.array(bs.pdf, dtype=np.float64),
-        "weight": _np_spectrum(weight),
-        "sampled_type": np.array(bs.sampled_type),
-        "sampled_component": np.array(bs.sampled_component),
+        "wo": _widen(wo.T if wo.ndim == 2 else wo.reshape(1, 3), n),
+        "pdf": _widen(np.array(bs.pdf, dtype=np.float64).reshape(-1), n),
+        "weight": _np_spectrum(weight, n),
+        "sampled_type": _widen(np.array(bs.sampled_type).reshape(-1), n),
+        "sampled_component": _widen(np.array(bs.sampled_component).reshape(-1), n),
     }
 
 
@@ -192,15 +204,26 @@ def max_relative_error(value, reference, floor: float = 1e-6) -> float:
     ``floor`` keeps values at float-noise level from dominating: where the
     reference is below it, the error is absolute (scaled by 1/floor).
     """
+    err = relative_errors(value, reference, floor)
+    return float(err.max()) if err.size else 0.0
+
+
+def relative_errors(value, reference, floor: float = 1e-6) -> np.ndarray:
+    """The per-row error of :func:`max_relative_error`: ``(n,)`` float64 for ``(n,)`` or ``(n, c)`` inputs.
+
+    A non-finite entry on either side is an infinite error (a NaN must not
+    vanish in a max), so ``argmax`` names the pair where two BSDFs differ most.
+    """
     value = np.asarray(value, np.float64)
     reference = np.asarray(reference, np.float64)
     if value.shape != reference.shape:
         raise ValueError(f"shape mismatch {value.shape} vs {reference.shape}")
-    if value.size == 0:
-        return 0.0
-    err = np.abs(value - reference) / np.maximum(np.abs(reference), floor)
+    with np.errstate(invalid="ignore"):
+        err = np.abs(value - reference) / np.maximum(np.abs(reference), floor)
     err[~np.isfinite(value) | ~np.isfinite(reference)] = np.inf
-    return float(err.max())
+    if err.ndim <= 1:
+        return err
+    return err.reshape(err.shape[0], -1).max(axis=1) if err.size else np.zeros(err.shape[0])
 
 
 def finite_nonnegative_report(arrays: dict) -> list[str]:
@@ -249,7 +272,8 @@ class TangentSphericalDomain:
 
 
 def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = ref.CHI2_SAMPLES, res: int = ref.CHI2_RES, ires: int = 12,
-                  pdf_func=None, seed: int = 0, significance_level: float = ref.CHI2_SIGNIFICANCE):
+                  pdf_func=None, seed: int = 0, significance_level: float = ref.CHI2_SIGNIFICANCE,
+                  keep_data=None):
     """Pearson chi-square test of ``bsdf.sample`` against ``bsdf.pdf`` (``mitsuba.chi2``).
 
     Parameters
@@ -260,6 +284,10 @@ def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = ref.CHI2_SAMPLES, res:
         ``res`` (e.g. 201) for very sharp lobes (Phong n > 1000, alpha < 0.03)
     pdf_func : optional callable(wo: Vector3f) -> Float replacing ``bsdf.pdf``
         (a negative control passes a deliberately wrong density here)
+    keep_data : optional path: on a failure, the harness's ``chi2_data.py``
+        (histogram and integrated pdf, for plotting) is moved there. The harness
+        writes it into the working folder; here it runs in a scratch folder, so
+        without ``keep_data`` nothing is ever left behind.
 
     Returns ``(passed: bool, p_value: float, messages: str)``.
     """
@@ -305,8 +333,22 @@ def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = ref.CHI2_SAMPLES, res:
         os.chdir(scratch)
         try:
             passed = bool(test.run(significance_level=significance_level, quiet=True))
+            if not passed and keep_data is not None and hasattr(test, "_dump_tables"):
+                # run(quiet=False) would write the tables, but also print to stdout
+                test._dump_tables()
         finally:
             os.chdir(cwd)
+        written = os.path.join(scratch, "chi2_data.py")
+        if keep_data is not None and os.path.exists(written):
+            import shutil
+            from pathlib import Path
+
+            target = Path(keep_data)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            stem, k = target.stem, 1
+            while target.exists():  # never overwrite an earlier run's file
+                target, k = target.with_name(f"{stem}_{k}{target.suffix}"), k + 1
+            shutil.move(written, target)
     p_value = float(test.p_value) if getattr(test, "p_value", None) is not None else float("nan")
     return passed, p_value, test.messages
 
@@ -464,6 +506,161 @@ def non_differentiable(params, key: str) -> bool:
     for every parameter; only the ``NonDifferentiable`` bit tells.
     """
     return bool(int(params.flags(key)) & int(mi.ParamFlags.NonDifferentiable))
+
+
+# ---------------------------------------------------------------------------
+# robustness: the sweep of hard inputs, and reciprocity
+
+
+#: The input kinds of :func:`sweep_directions`, in the order of their codes.
+SWEEP_KINDS = ("uniform", "exact grazing (z = 0)", "below the horizon", "wo = -wi", "NaN/Inf input")
+
+
+def sweep_directions(n: int, seed: int = 0):
+    """``(wi, wo, kind)``: ``n`` direction pairs, a fifth of each kind of :data:`SWEEP_KINDS`.
+
+    ``wi``, ``wo`` are ``(n, 3) float32``; ``kind`` is ``(n,) int8``, the index
+    into :data:`SWEEP_KINDS` of the case each pair belongs to:
+
+    * uniform on the sphere;
+    * exact grazing: ``z = 0`` exactly in ``wi``, in ``wo``, or in both (so
+      ``cos theta_i + cos theta_o`` and ``cos theta_i cos theta_o`` are 0);
+    * below the horizon: ``wi`` and/or ``wo`` with ``z < 0``, including the
+      straight-down direction;
+    * ``wo = -wi`` (exactly);
+    * a NaN, +Inf or -Inf component in ``wi`` or ``wo``.
+    """
+    rng = np.random.default_rng(seed)
+
+    def uniform(m):
+        v = rng.normal(size=(m, 3))
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    kind = (np.arange(n) * len(SWEEP_KINDS) // max(n, 1)).astype(np.int8)
+    wi, wo = uniform(n), uniform(n)
+    grazing = np.flatnonzero(kind == 1)
+    which = grazing % 3  # 0: wi, 1: wo, 2: both on the horizon
+    for v, sel in ((wi, grazing[which != 1]), (wo, grazing[which != 0])):
+        v[sel, 2] = 0.0
+        v[sel] /= np.linalg.norm(v[sel], axis=1, keepdims=True)
+    below = np.flatnonzero(kind == 2)
+    wi[below[below % 3 != 1], 2] = -np.abs(wi[below[below % 3 != 1], 2])
+    wo[below[below % 3 != 0], 2] = -np.abs(wo[below[below % 3 != 0], 2])
+    wo[below[::7]] = [0.0, 0.0, -1.0]
+    opposite = np.flatnonzero(kind == 3)
+    wi[opposite, 2] = np.abs(wi[opposite, 2])
+    wo[opposite] = -wi[opposite]
+    bad = np.flatnonzero(kind == 4)
+    values = np.array([np.nan, np.inf, -np.inf])[np.arange(bad.size) % 3]
+    component = (np.arange(bad.size) // 3) % 3
+    target = (np.arange(bad.size) // 9) % 2
+    for v, t in ((wi, 0), (wo, 1)):
+        sel = target == t
+        v[bad[sel], component[sel]] = values[sel]
+    return wi.astype(np.float32), wo.astype(np.float32), kind
+
+
+def _sample_scalar(bsdf, wi, sample1, sample2, ctx):
+    rows = {"wo": [], "pdf": [], "weight": []}
+    for a, u, v in zip(wi, sample1, sample2):
+        si = dr.zeros(mi.SurfaceInteraction3f)
+        si.wi = mi.Vector3f(*map(float, a))
+        si.uv = mi.Point2f(0.5, 0.5)
+        si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+        if mi.is_spectral:
+            si.wavelengths = mi.Spectrum(550.0)
+        bs, weight = bsdf.sample(ctx, si, float(u), mi.Point2f(float(v[0]), float(v[1])))
+        rows["wo"].append(np.array(bs.wo, np.float64))
+        rows["pdf"].append(float(bs.pdf))
+        rows["weight"].append(np.atleast_1d(np.array(weight, np.float64)))
+    return {k: np.array(v) for k, v in rows.items()}
+
+
+def sweep(bsdf, n: int = ref.N_ROBUST, seed: int = 0, ctx=None) -> dict:
+    """Drive ``eval``, ``pdf``, ``eval_pdf`` and ``sample`` with :func:`sweep_directions`.
+
+    The promise checked: on any input, finite or not, every output is finite
+    and non-negative, and no call raises. ``sample`` gets the pairs' ``wi``
+    with uniform ``(sample1, sample2)``, a tenth of them the corners 0 and
+    1 - 2^-24; its ``wo`` and ``pdf`` are judged only where its weight is
+    non-zero (a rejected sample may carry anything), its weight everywhere.
+    In scalar variants the calls loop in Python (keep ``n`` at a few thousand).
+
+    Returns a dict: ``n`` (pairs), ``problems`` (one line per output and input
+    kind that broke, with counts and one offending pair), ``error`` (the
+    exception's one-line text, or ``None``).
+    """
+    ctx = ctx or mi.BSDFContext()
+    wi, wo, kind = sweep_directions(n, seed)
+    s1, s2 = uniform_samples(n, seed + 1)
+    corners = np.arange(n) % 10 == 0
+    edge = np.float32(1 - 2 ** -24)
+    s1[corners] = np.where(np.arange(n)[corners] % 20 == 0, 0.0, edge)
+    s2[corners] = np.where((np.arange(n)[corners] % 20 == 0)[:, None], 0.0, edge)
+    try:
+        e = evaluate(bsdf, wi, wo, ctx)
+        if dr.is_jit_v(mi.Float):
+            s = sample(bsdf, wi, s1, s2, ctx)
+        else:
+            s = _sample_scalar(bsdf, wi, s1, s2, ctx)
+    except Exception as exc:  # the check is "no exception": report it, do not crash the caller
+        text = str(exc).strip().splitlines()
+        return {"n": n, "problems": [], "error": f"{type(exc).__name__}: {text[-1] if text else ''}"}
+    valid = np.any(s["weight"] != 0, axis=1)
+    outputs = {
+        "eval": (e["eval"], np.ones(n, bool)), "pdf": (e["pdf"], np.ones(n, bool)),
+        "eval_pdf value": (e["eval_pdf_value"], np.ones(n, bool)), "eval_pdf pdf": (e["eval_pdf_pdf"], np.ones(n, bool)),
+        "sample weight": (s["weight"], np.ones(n, bool)), "sample pdf": (s["pdf"], valid),
+        "sample wo": (s["wo"], valid),
+    }
+    problems = []
+    for name, (values, judged) in outputs.items():
+        values = values.reshape(n, -1)
+        non_finite = ~np.all(np.isfinite(values), axis=1) & judged
+        negative = np.any(values < 0, axis=1) & judged & (name != "sample wo")
+        for code, label in enumerate(SWEEP_KINDS):
+            here = kind == code
+            bad = (non_finite | negative) & here
+            if bad.any():
+                first = int(np.flatnonzero(bad)[0])
+                problems.append(f"{name}: {int((non_finite & here).sum())} non-finite, "
+                                f"{int((negative & here).sum())} negative on {label} "
+                                f"(e.g. wi={_fmt_vector(wi[first])}, wo={_fmt_vector(wo[first])})")
+    return {"n": n, "problems": problems, "error": None}
+
+
+def _fmt_vector(v) -> str:
+    return "(" + ", ".join(f"{float(c):.3g}" for c in v) + ")"
+
+
+def reciprocity_error(bsdf, n: int = ref.N_PAIRS, seed: int = 0, ctx=None, floor: float = ref.NOISE_FLOOR):
+    """Largest relative asymmetry of ``f(wi, wo)`` and ``f(wo, wi)`` (Helmholtz reciprocity).
+
+    ``f = eval / cos theta_o`` (``eval`` includes the cosine), on
+    :func:`upper_hemisphere_pairs` with both directions at least 3 degrees
+    above the horizon (there the division by the cosine turns float noise
+    into large errors). Returns ``(error, (theta_i, theta_o, delta_phi) in
+    degrees of the worst pair, number of pairs compared)``; pairs where both
+    values are below ``floor`` count as equal.
+    """
+    wi, wo = upper_hemisphere_pairs(n, seed)
+    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    wi, wo = wi[keep], wo[keep]
+    forward = evaluate(bsdf, wi, wo, ctx)["eval"] / wo[:, 2:3].astype(np.float64)
+    backward = evaluate(bsdf, wo, wi, ctx)["eval"] / wi[:, 2:3].astype(np.float64)
+    err = relative_errors(forward, backward, floor)
+    if not err.size:
+        return 0.0, (float("nan"),) * 3, 0
+    worst = int(np.argmax(err))
+    return float(err[worst]), pair_angles(wi[worst], wo[worst]), int(err.size)
+
+
+def pair_angles(wi, wo) -> tuple:
+    """``(theta_i, theta_o, phi_o - phi_i)`` in degrees of one direction pair (local frame)."""
+    wi, wo = np.asarray(wi, np.float64), np.asarray(wo, np.float64)
+    theta = [float(np.degrees(np.arccos(np.clip(v[2] / np.linalg.norm(v), -1, 1)))) for v in (wi, wo)]
+    dphi = float(np.degrees(np.arctan2(wo[1], wo[0]) - np.arctan2(wi[1], wi[0])))
+    return theta[0], theta[1], (dphi + 180.0) % 360.0 - 180.0
 
 
 # ---------------------------------------------------------------------------

@@ -467,3 +467,495 @@ def default_variant() -> str:
         except Exception:
             pass
     return "llvm_ad_rgb"
+
+
+# ---------------------------------------------------------------------------
+# any BSDF: the checks of ``mitsuba-shade verify SPEC`` and of :mod:`mitsuba_shade.testing`
+
+#: The checks :func:`check_bsdf` knows, in the order of the table.
+CHECKS = ("chi2", "weight", "eval_pdf", "energy", "reciprocity", "sweep", "reference")
+#: What each check promises (the table's legend and the docs).
+CHECK_DESCRIPTIONS = {
+    "chi2": "chi-square of sample() against pdf() at each theta_i",
+    "weight": "sample weight = eval/pdf and bs.pdf = pdf() on the sampled directions",
+    "eval_pdf": "eval_pdf() equals (eval(), pdf())",
+    "energy": "directional albedo <= 1 (white furnace, uniform directions, independent of the sampler)",
+    "reciprocity": "f(wi, wo) = f(wo, wi); judged where claimed, else information",
+    "sweep": "no NaN, Inf or negative output and no exception on hard and non-finite inputs",
+    "reference": "eval, pdf and sample equal those of --reference within rtol",
+}
+#: Incident polar angles of the sampling checks, in degrees: normal incidence,
+#: two in between, and a grazing one (where Smith's G1(wi) < 1 and lobes are
+#: cut by the horizon).
+ANGLES_DEG = (0.0, 30.0, 60.0, 85.0)
+#: The checks run in the variants after the first (the sampling-density and
+#: energy figures do not depend on the colour representation; the robustness
+#: and consistency of the code paths do).
+SECONDARY_CHECKS = ("weight", "eval_pdf", "sweep")
+#: ... and in scalar variants, where every call loops in Python.
+SCALAR_CHECKS = ("eval_pdf", "sweep")
+#: Variants checked after the first where this Mitsuba has them (polarized
+#: variants are left out: their spectra are Mueller matrices).
+EXTRA_VARIANTS = ("llvm_ad_mono", "llvm_ad_spectral", "scalar_rgb")
+#: Largest relative asymmetry f(wi, wo) vs f(wo, wi) of a BSDF that claims
+#: reciprocity: float32 evaluation of the same formula in two orders differs
+#: by ~1e-6; a real asymmetry (a factor of one angle only) by percents.
+RECIPROCITY_TOL = 1e-3
+#: The share of the random pairs that must have pdf > 0 and of the samples
+#: that must count in the weight check: a consistency on no data proves nothing.
+MIN_NONZERO_FRACTION = 0.01
+#: What a BSDF may claim (today read from ``claims=`` / ``--claims`` or a class
+#: attribute of the same name set to True; see :func:`claims_of`).
+CLAIMS = ("reciprocal",)
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """The sample counts of :func:`check_bsdf` (defaults: the ``verify`` command's)."""
+    pairs: int = N_PAIRS
+    chi2_samples: int = ref.CHI2_SAMPLES
+    chi2_res: int = ref.CHI2_RES
+    sweep: int = ref.N_ROBUST
+    furnace: int = N_FURNACE
+    #: pairs of the sweep and the eval_pdf check in scalar variants (Python loops)
+    scalar: int = 2_000
+
+
+#: Sizes for unit tests: the bugs they look for are large against the noise at these counts.
+SMALL = Sizes(pairs=20_000, chi2_samples=200_000, sweep=50_000, furnace=50_000, scalar=300)
+
+
+@dataclass
+class CheckResult:
+    """One row of the table: ``status`` is ``pass``, ``FAIL`` or ``info`` (reported, not judged)."""
+    check: str
+    variant: str
+    status: str
+    figure: str
+    detail: str = ""
+    value: float | None = None
+    files: list = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "FAIL"
+
+
+@dataclass
+class BSDFReport:
+    """What :func:`check_bsdf` found for one BSDF (in one or more variants)."""
+    label: str
+    results: list = field(default_factory=list)
+
+    def failures(self) -> list:
+        return [r for r in self.results if r.failed]
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures()
+
+    def failed_checks(self) -> set:
+        """The names of the checks that failed (in any variant)."""
+        return {r.check for r in self.failures()}
+
+    def result(self, check: str, variant: str | None = None) -> CheckResult:
+        for r in self.results:
+            if r.check == check and (variant is None or r.variant == variant):
+                return r
+        raise KeyError(f"no '{check}' result{f' in {variant}' if variant else ''} in the report of {self.label}")
+
+    def format_table(self) -> str:
+        return format_bsdf_table([self])
+
+    def to_dict(self) -> dict:
+        from dataclasses import asdict
+
+        return {"bsdf": self.label, "passed": self.passed, "results": [asdict(r) for r in self.results]}
+
+
+def format_bsdf_table(reports) -> str:
+    """One table for the reports: bsdf, variant, check, figure, result; then the failures' details."""
+    header = ("bsdf", "variant", "check", "figure", "result")
+    body = [(rep.label, r.variant, r.check, r.figure, r.status) for rep in reports for r in rep.results]
+    widths = [max(len(str(x[i])) for x in [header] + body) for i in range(len(header))]
+    lines = ["  ".join(str(c).ljust(w) for c, w in zip(line, widths)).rstrip() for line in [header] + body]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    details = [f"  {rep.label} [{r.variant}] {r.check}: {r.detail}" + (f" (files: {', '.join(r.files)})" if r.files else "")
+               for rep in reports for r in rep.results if r.detail and r.status != "pass"]
+    return "\n".join(lines + (["", "details:"] + details if details else []))
+
+
+def claims_of(bsdf, claims=None) -> set:
+    """What ``bsdf`` claims (a subset of :data:`CLAIMS`): the one place claims are read.
+
+    ``claims`` given (an iterable of names) wins; otherwise a Python BSDF
+    claims ``name`` by a class attribute ``name = True`` (e.g. ``reciprocal =
+    True``). Built-ins claim nothing here.
+    """
+    if claims is not None:
+        claims = set(claims)
+        unknown = claims - set(CLAIMS)
+        if unknown:
+            from mitsuba_shade.io import InputError
+
+            raise InputError(f"unknown claim(s) {', '.join(sorted(unknown))}; known: {', '.join(CLAIMS)}")
+        return claims
+    return {name for name in CLAIMS if getattr(type(bsdf), name, None) is True}
+
+
+def _slug(text: str) -> str:
+    import re
+
+    return re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_")[:60] or "bsdf"
+
+
+def _check_chi2(bsdf, sizes, ctx, keep_dir, label, variant):
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    per_angle, files = [], []
+    for theta in ANGLES_DEG:
+        keep = None
+        if keep_dir is not None:
+            keep = keep_dir / f"chi2_data_{_slug(label)}_{variant}_theta{theta:g}.py"
+        wi = bc.spherical_to_vector(math.radians(theta)).astype(np.float32)
+        passed, p, _ = bc.chi2_sampling(bsdf, wi, ctx=ctx, sample_count=sizes.chi2_samples, res=sizes.chi2_res,
+                                        keep_data=keep)
+        if keep is not None:
+            files += sorted(str(f) for f in keep.parent.glob(f"{keep.stem}*.py") if str(f) not in files)
+        per_angle.append((theta, passed, p))
+    rejected = [(t, p) for t, passed, p in per_angle if not passed]
+    p_min, theta_min = min((p, t) for t, _, p in per_angle)
+    figure = f"min p = {p_min:.3g} at theta_i {theta_min:g}"
+    detail = "p-values " + ", ".join(f"{t:g} deg: {p:.3g}" for t, _, p in per_angle) + \
+        f" (level {SIGNIFICANCE}, Sidak-corrected over the histogram cells by mitsuba.chi2)"
+    if rejected:
+        detail = "rejected at theta_i " + ", ".join(f"{t:g}" for t, _ in rejected) + " deg; " + detail
+    return ("FAIL" if rejected else "pass"), figure, detail, p_min, files
+
+
+def _check_weight(bsdf, sizes, ctx):
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    worst_w, worst_p, valid, where = 0.0, 0.0, 0, []
+    for theta in ANGLES_DEG:
+        wi = bc.spherical_to_vector(math.radians(theta)).astype(np.float32)
+        w, p, n = bc.sampling_consistency(bsdf, wi, n=sizes.pairs, seed=2, ctx=ctx)
+        worst_w, worst_p, valid = max(worst_w, w), max(worst_p, p), valid + n
+        if w >= ref.CONSISTENCY_TOL or p >= ref.CONSISTENCY_TOL:
+            where.append(f"theta_i {theta:g}: weight {w:.2e}, bs.pdf {p:.2e}")
+    total = sizes.pairs * len(ANGLES_DEG)
+    figure = f"rel err weight {worst_w:.1e}, bs.pdf {worst_p:.1e}"
+    detail = f"{valid} of {total} samples counted (weight != 0, pdf > 1e-3); bound {ref.CONSISTENCY_TOL:g}"
+    ok = not where and valid >= MIN_NONZERO_FRACTION * total
+    if where:
+        detail = "; ".join(where) + "; " + detail
+    return ("pass" if ok else "FAIL"), figure, detail, max(worst_w, worst_p), []
+
+
+def _check_eval_pdf(bsdf, sizes, ctx, scalar):
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    n = sizes.scalar if scalar else sizes.pairs
+    wi, wo = bc.random_direction_pairs(n, seed=1)
+    e = bc.evaluate(bsdf, wi, wo, ctx)
+    value = bc.relative_errors(e["eval_pdf_value"], e["eval"], ref.NOISE_FLOOR)
+    pdf = bc.relative_errors(e["eval_pdf_pdf"], e["pdf"], ref.NOISE_FLOOR)
+    err = np.maximum(value, pdf)
+    worst = float(err.max()) if err.size else 0.0
+    nonzero = float((e["pdf"] > 0).mean())
+    figure = f"rel err value {float(value.max()):.1e}, pdf {float(pdf.max()):.1e}"
+    at = bc.pair_angles(wi[int(np.argmax(err))], wo[int(np.argmax(err))])
+    detail = (f"worst at (theta_i, theta_o, dphi) = ({at[0]:.1f}, {at[1]:.1f}, {at[2]:.1f}) deg; "
+              f"{nonzero:.3f} of {n} pairs have pdf > 0; bound {ref.CONSISTENCY_TOL:g}")
+    ok = worst < ref.CONSISTENCY_TOL and nonzero > MIN_NONZERO_FRACTION
+    return ("pass" if ok else "FAIL"), figure, detail, worst, []
+
+
+def _check_energy(bsdf, sizes, ctx):
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    rows = []
+    for theta in ANGLES_DEG:
+        albedo, se = bc.directional_albedo(bsdf, math.radians(theta), n=sizes.furnace, seed=5, ctx=ctx,
+                                           method="uniform")
+        c = int(np.argmax(albedo))
+        rows.append((float(albedo[c]), float(se[c]), theta,
+                     bool((albedo - ref.FURNACE_SIGMAS * se > 1 + ref.FURNACE_SLACK).any())))
+    a, se, theta, _ = max(rows)
+    over = [f"{t:g} deg: {x:.4f} +- {s:.1e}" for x, s, t, bad in rows if bad]
+    figure = f"max albedo {a:.4f} +- {se:.1e} at theta_i {theta:g}"
+    detail = (f"above 1 by more than {ref.FURNACE_SIGMAS:g} standard errors at " + ", ".join(over)) if over else \
+        "albedo " + ", ".join(f"{t:g} deg: {x:.4f}" for x, _, t, _ in rows)
+    return ("FAIL" if over else "pass"), figure, detail, a, []
+
+
+def _check_reciprocity(bsdf, sizes, ctx, claimed):
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    err, (ti, to, dphi), n = bc.reciprocity_error(bsdf, n=sizes.pairs, seed=3, ctx=ctx)
+    figure = f"max asymmetry {err:.1e}" + (" (claimed)" if claimed else " (not claimed)")
+    detail = f"worst at (theta_i, theta_o, dphi) = ({ti:.1f}, {to:.1f}, {dphi:.1f}) deg over {n} pairs; " + \
+        (f"bound {RECIPROCITY_TOL:g}" if claimed else "information only: the BSDF does not claim reciprocity")
+    status = ("pass" if err <= RECIPROCITY_TOL and n > 0 else "FAIL") if claimed else "info"
+    return status, figure, detail, err, []
+
+
+def _check_sweep(bsdf, sizes, ctx, scalar):
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    result = bc.sweep(bsdf, n=sizes.scalar if scalar else sizes.sweep, seed=4, ctx=ctx)
+    if result["error"]:
+        return "FAIL", f"{result['n']} pairs: raised", result["error"], None, []
+    problems = result["problems"]
+    figure = f"{result['n']} pairs: " + (f"{len(problems)} broken outputs" if problems else "all finite, >= 0")
+    detail = "; ".join(problems) if problems else "inputs: " + ", ".join(bc.SWEEP_KINDS)
+    return ("FAIL" if problems else "pass"), figure, detail, float(len(problems)), []
+
+
+def _check_reference(bsdf, reference, sizes, ctx, rtol):
+    import numpy as np
+
+    from mitsuba_shade.compare import bsdf_checks as bc
+
+    wi, wo = bc.random_direction_pairs(sizes.pairs, seed=7)
+    e, r = bc.evaluate(bsdf, wi, wo, ctx), bc.evaluate(reference, wi, wo, ctx)
+    parts = {"eval": bc.relative_errors(e["eval"], r["eval"], NOISE_FLOOR),
+             "pdf": bc.relative_errors(e["pdf"], r["pdf"], NOISE_FLOOR)}
+    s = bc.compare_to_reference(bsdf, reference, n=sizes.pairs, seed=7, ctx=ctx, floor=NOISE_FLOOR)
+    errors = {k: float(v.max()) for k, v in parts.items()}
+    errors["sample"] = max(s["sample_wo"], s["sample_pdf"], s["sample_weight"])
+    name = max(errors, key=errors.get)
+    worst = errors[name]
+    both = np.maximum(parts["eval"], parts["pdf"])
+    at = bc.pair_angles(wi[int(np.argmax(both))], wo[int(np.argmax(both))])
+    figure = f"max rel err {worst:.1e} ({name})"
+    detail = (", ".join(f"{k} {v:.2e}" for k, v in errors.items()) +
+              f"; eval/pdf differ most at (theta_i, theta_o, dphi) = ({at[0]:.1f}, {at[1]:.1f}, {at[2]:.1f}) deg"
+              f"; rtol {rtol:g}; {s['n_nonzero']} non-zero pairs, {s['n_valid_samples']} valid samples")
+    ok = worst <= rtol and s["n_nonzero"] >= MIN_COMPARED
+    return ("pass" if ok else "FAIL"), figure, detail, worst, []
+
+
+def check_bsdf(bsdf, checks=None, reference=None, claims=None, sizes: Sizes = Sizes(), ctx=None,
+               rtol: float = MATCH_TOL, keep_dir=None, label: str | None = None) -> BSDFReport:
+    """Run the checks of :data:`CHECKS` on a loaded BSDF, in the active variant.
+
+    Parameters
+    ----------
+    bsdf : a loaded ``mi.BSDF`` (``mi.load_dict``), any plugin: built-in, ours or a user's
+    checks : names from :data:`CHECKS` (default: all that apply: ``reference``
+        only with a ``reference``; in scalar variants :data:`SCALAR_CHECKS`)
+    reference : optional loaded BSDF that ``bsdf`` must equal within ``rtol``
+    claims : what the BSDF claims (see :func:`claims_of`)
+    keep_dir : a folder (``pathlib.Path``) for the chi-square harness's
+        ``chi2_data.py`` of each rejected angle; without it none is kept
+        (and none is ever written into the working folder)
+
+    A check that raises is a failed row naming the exception. Returns a
+    :class:`BSDFReport`.
+    """
+    import mitsuba as mi
+
+    import drjit as dr
+
+    variant = mi.variant()
+    scalar = not dr.is_jit_v(mi.Float)
+    if checks is None:
+        checks = [c for c in (SCALAR_CHECKS if scalar else CHECKS) if c != "reference" or reference is not None]
+    unknown = [c for c in checks if c not in CHECKS]
+    if unknown:
+        raise ValueError(f"unknown check(s) {', '.join(unknown)}; known: {', '.join(CHECKS)}")
+    if "reference" in checks and reference is None:
+        raise ValueError("the 'reference' check needs a reference BSDF")
+    if scalar and set(checks) - set(SCALAR_CHECKS):
+        raise ValueError(f"in scalar variants only {', '.join(SCALAR_CHECKS)} run (the others need a JIT variant)")
+    claimed = claims_of(bsdf, claims)
+    label = label or _bsdf_label(bsdf)
+    report = BSDFReport(label)
+    for name in (c for c in CHECKS if c in checks):
+        try:
+            if name == "chi2":
+                out = _check_chi2(bsdf, sizes, ctx, keep_dir, label, variant)
+            elif name == "weight":
+                out = _check_weight(bsdf, sizes, ctx)
+            elif name == "eval_pdf":
+                out = _check_eval_pdf(bsdf, sizes, ctx, scalar)
+            elif name == "energy":
+                out = _check_energy(bsdf, sizes, ctx)
+            elif name == "reciprocity":
+                out = _check_reciprocity(bsdf, sizes, ctx, "reciprocal" in claimed)
+            elif name == "sweep":
+                out = _check_sweep(bsdf, sizes, ctx, scalar)
+            else:
+                out = _check_reference(bsdf, reference, sizes, ctx, rtol)
+        except Exception as exc:  # a crashing check is a failed row, not a crashed report
+            text = str(exc).strip().splitlines()
+            out = ("FAIL", "raised", f"{type(exc).__name__}: {text[-1] if text else ''}", None, [])
+        status, figure, detail, value, files = out
+        report.results.append(CheckResult(name, variant, status, figure, detail,
+                                          None if value is None else float(value), files))
+    return report
+
+
+def _bsdf_label(bsdf) -> str:
+    text = str(bsdf).strip().splitlines()
+    return text[0].rstrip("[ ") if text else type(bsdf).__name__
+
+
+# ---------------------------------------------------------------------------
+# the command's inputs: user files, BSDF arguments, variants
+
+
+def check_load_files(paths) -> list:
+    """Refuse, before any work, a ``--load`` file that is missing, not ``.py``, unreadable or not Python."""
+    from pathlib import Path
+
+    from mitsuba_shade.io import InputError
+
+    files = []
+    for text in paths or ():
+        path = Path(text)
+        if path.suffix != ".py":
+            raise InputError(f"--load '{text}': expected a Python file (.py) that calls mi.register_bsdf")
+        if not path.is_file():
+            raise InputError(f"--load '{text}' {'is not a file' if path.exists() else 'does not exist'}")
+        try:
+            compile(path.read_text(), str(path), "exec")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"--load '{text}': cannot read it: {exc}") from None
+        except SyntaxError as exc:
+            raise InputError(f"--load '{text}': syntax error at line {exc.lineno}: {exc.msg}") from None
+        files.append(path.resolve())
+    return files
+
+
+def run_load_files(files) -> None:
+    """Execute each user file in the active variant (it registers its BSDFs there).
+
+    The file runs as a script would (``__name__ == "__main__"`` is not set:
+    it is ``"__mitsuba_shade_load__"``), with its own folder on ``sys.path``
+    while it runs, so it may import its neighbours. An exception in it, or a
+    file that changes the variant (``mi.set_variant``: verify runs it once in
+    each variant), is an :class:`~mitsuba_shade.io.InputError`.
+    """
+    import runpy
+    import sys
+    import traceback
+
+    import mitsuba as mi
+
+    from mitsuba_shade.io import InputError
+
+    for path in files:
+        variant = mi.variant()
+        sys.path.insert(0, str(path.parent))
+        try:
+            runpy.run_path(str(path), run_name="__mitsuba_shade_load__")
+        except BaseException as exc:
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == str(path)]
+            where = f" (line {frames[-1].lineno})" if frames else ""
+            text = str(exc).strip().splitlines()
+            raise InputError(f"--load '{path}' failed in variant {variant}{where}: "
+                             f"{type(exc).__name__}: {text[-1] if text else ''}") from None
+        finally:
+            sys.path.remove(str(path.parent))
+        if mi.variant() != variant:
+            mi.set_variant(variant)
+            raise InputError(f"--load '{path}' switched the variant to another one; remove its mi.set_variant call "
+                             "(verify runs the file once in each variant it checks)")
+
+
+def read_bsdf_text(text: str):
+    """A BSDF argument, checked: ``TYPE:name=value,...`` or a type alone, an XML or JSON file, or inline XML/JSON.
+
+    Returns a :class:`~mitsuba_shade.compare.lobes.BSDFSource` (not loaded).
+    """
+    import json
+    from xml.etree import ElementTree
+
+    from mitsuba_shade.compare import lobes
+    from mitsuba_shade.io import InputError
+
+    stripped = text.strip()
+    if stripped.startswith("{"):
+        try:
+            spec = json.loads(stripped)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"BSDF '{text}' is not valid JSON ({exc})") from None
+        if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
+            raise InputError(f"BSDF '{text}' must be a JSON object with a \"type\"")
+        return lobes.BSDFSource(text, "json", spec)
+    if stripped.startswith("<"):
+        try:
+            root = ElementTree.fromstring(stripped)
+        except ElementTree.ParseError as exc:
+            raise InputError(f"BSDF '{text}' is not valid XML ({exc})") from None
+        if root.tag != "bsdf" or not root.get("type"):
+            raise InputError(f"BSDF '{text}': the root element is <{root.tag}>, expected <bsdf type=\"...\">")
+        root.set("version", root.get("version") or "3.0.0")
+        return lobes.BSDFSource(text, "xml", ElementTree.tostring(root, encoding="unicode"))
+    return lobes.read_bsdf_argument(text)
+
+
+def source_label(source) -> str:
+    """A short name of a BSDF argument for the table."""
+    if source.kind == "spec":
+        return source.text
+    content = source.content
+    if source.kind == "xml":
+        from xml.etree import ElementTree
+
+        content = {"type": ElementTree.fromstring(content).get("type")}
+    return source.text if len(source.text) <= 40 else f"{content['type']} ({source.kind})"
+
+
+def default_variants() -> list:
+    """The first variant (:func:`default_variant`) and those of :data:`EXTRA_VARIANTS` this Mitsuba has."""
+    import mitsuba as mi
+
+    return [default_variant()] + [v for v in EXTRA_VARIANTS if v in mi.variants()]
+
+
+def verify_sources(sources, variants, load_files=(), reference=None, claims=None, sizes: Sizes = Sizes(),
+                   rtol: float = MATCH_TOL, keep_dir=None, progress=None) -> list:
+    """``verify SPEC ...``: every BSDF of ``sources`` in every variant of ``variants``.
+
+    First, in each variant in turn, the user files run and every BSDF (and
+    the reference) loads, so a bad file, spec or variant is an
+    :class:`~mitsuba_shade.io.InputError` before any check. Then the checks:
+    all of :data:`CHECKS` in the first variant, :data:`SECONDARY_CHECKS`
+    (:data:`SCALAR_CHECKS` in scalar variants) in the others. Returns one
+    :class:`BSDFReport` per source, its rows in all variants.
+    """
+    import mitsuba_shade
+
+    for variant in variants:
+        mitsuba_shade.set_variant(variant)
+        run_load_files(load_files)
+        for source in list(sources) + ([reference] if reference is not None else []):
+            source.load()
+    reports = [BSDFReport(source_label(s)) for s in sources]
+    for i, variant in enumerate(variants):
+        mitsuba_shade.set_variant(variant)
+        scalar = not variant.startswith(("llvm_", "cuda_"))
+        for source, report in zip(sources, reports):
+            if i == 0:
+                checks = [c for c in (SCALAR_CHECKS if scalar else CHECKS) if c != "reference" or reference]
+            else:
+                checks = SCALAR_CHECKS if scalar else SECONDARY_CHECKS
+            part = check_bsdf(source.load(), checks=checks, reference=reference.load() if "reference" in checks else None,
+                              claims=claims, sizes=sizes, rtol=rtol, keep_dir=keep_dir, label=report.label)
+            report.results.extend(part.results)
+            if progress:
+                progress(report, part)
+    return reports
