@@ -116,6 +116,7 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade import _params
+from mitsuba_shade.brdf import cell_index, clamp
 
 PLUGIN = "timevarying"
 CURVES = ("linear", "smoothstep", "sigmoid", "tabulated")
@@ -234,8 +235,12 @@ class TimeVaryingTexture(mi.Texture):
         return si.time if self.m_time is None else mi.Float(self.m_time)
 
     def local_time(self, si):
-        """t' = clamp(R(x) t - O(x), 0, 1) at the interaction."""
-        return dr.clip(self.m_rate.eval_1(si) * self._time(si) - self.m_offset.eval_1(si), 0.0, 1.0)
+        """t' = clamp(R(x) t - O(x), 0, 1) at the interaction.
+
+        A NaN (a NaN ``si.time``, or R = 0 at an infinite time) gives t' = 0, the value ``start``;
+        t = +inf with R > 0 gives 1 (``end``), t = -inf gives 0 (:func:`mitsuba_shade.brdf.clamp`).
+        """
+        return clamp(self.m_rate.eval_1(si) * self._time(si) - self.m_offset.eval_1(si), 0.0, 1.0)
 
     def curve(self, u):
         """phi(u) for u in [0, 1]."""
@@ -247,7 +252,7 @@ class TimeVaryingTexture(mi.Texture):
             s = dr.rcp(1.0 + dr.exp(-self.m_steepness * (u - 0.5)))
             return (s - self.m_sigmoid_low) * self.m_sigmoid_scale
         x = u * (self.m_size - 1)
-        i = dr.minimum(mi.UInt32(dr.floor(x)), self.m_size - 2)
+        i = mi.UInt32(cell_index(x, self.m_size - 1))  # the segment, clamped before it is an integer (NaN: 0)
         w = x - mi.Float(i)
         if self.m_values is None:  # scalar variants: one lookup in a Python list
             i = int(i)
@@ -265,7 +270,7 @@ class TimeVaryingTexture(mi.Texture):
         if self.m_curve == "sigmoid":
             s = dr.rcp(1.0 + dr.exp(-self.m_steepness * (u - 0.5)))
             return self.m_steepness * s * (1.0 - s) * self.m_sigmoid_scale
-        i = dr.minimum(mi.UInt32(dr.floor(u * (self.m_size - 1))), self.m_size - 2)
+        i = mi.UInt32(cell_index(u * (self.m_size - 1), self.m_size - 1))
         if self.m_values is None:
             i = int(i)
             return (self.m_table[i + 1] - self.m_table[i]) * (self.m_size - 1)
@@ -304,7 +309,7 @@ class TimeVaryingTexture(mi.Texture):
 
         t = self._time(si)
         raw = self.m_rate.eval_1(si, active) * t - self.m_offset.eval_1(si, active)
-        u = dr.clip(raw, 0.0, 1.0)
+        u = clamp(raw, 0.0, 1.0)
         phi = self.curve(u)
         start, end = self.m_start.eval_1(si, active), self.m_end.eval_1(si, active)
         inside = (raw > 0.0) & (raw < 1.0)

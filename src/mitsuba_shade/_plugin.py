@@ -24,6 +24,10 @@ The base provides:
   accept from Python: plain lists or tuples for directions and samples, a
   Python float for ``sample1`` and a Python bool for ``active``. It runs in
   Python at trace time only (JIT variants), so it adds nothing per sample;
+* the non-finite rule of :mod:`mitsuba_shade.brdf`: lanes whose ``si.wi``,
+  ``wo`` or samples hold a NaN or an infinity are inactive, and every value
+  returned (``eval``, ``pdf``, the sample's weight and pdf) is 0 wherever it
+  is not finite (``brdf.finite_or_zero``): a few selects per sample;
 * ``plugin_name``: the XML ``type`` of the plugin, public (the rasterizer
   reads it to know which coefficients a BSDF has).
 """
@@ -34,6 +38,7 @@ import drjit as dr
 import mitsuba as mi
 
 from mitsuba_shade import _params
+from mitsuba_shade.brdf import finite_or_zero, is_finite_vector
 
 _BASES: dict[str, type] = {}
 
@@ -72,31 +77,39 @@ def _make_base() -> type:
 
         def sample(self, ctx, si, sample1, sample2, active=True):
             sample1, sample2, active = _float(sample1), _point2(sample2), _mask(active)
+            active = active & is_finite_vector(si.wi) & dr.isfinite(sample1) & dr.isfinite(sample2.x) \
+                & dr.isfinite(sample2.y)
             setup = self._setup(ctx, si, active)
             if not setup.enabled:
                 return dr.zeros(mi.BSDFSample3f), dr.zeros(mi.Spectrum)
-            return self._sample(ctx, si, sample1, sample2, setup, active)
+            bs, weight = self._sample(ctx, si, sample1, sample2, setup, active)
+            bs.pdf = finite_or_zero(bs.pdf)
+            return bs, finite_or_zero(weight)
 
         def eval(self, ctx, si, wo, active=True):
             wo, active = _vector(wo), _mask(active)
+            active = active & is_finite_vector(si.wi) & is_finite_vector(wo)
             setup = self._setup(ctx, si, active)
             if not setup.enabled:
                 return dr.zeros(mi.Spectrum)
-            return self._eval_pdf(ctx, si, wo, setup, active, want_pdf=False)[0]
+            return finite_or_zero(self._eval_pdf(ctx, si, wo, setup, active, want_pdf=False)[0])
 
         def pdf(self, ctx, si, wo, active=True):
             wo, active = _vector(wo), _mask(active)
+            active = active & is_finite_vector(si.wi) & is_finite_vector(wo)
             setup = self._setup(ctx, si, active)
             if not setup.enabled:
                 return mi.Float(0.0)
-            return self._eval_pdf(ctx, si, wo, setup, active)[1]
+            return finite_or_zero(self._eval_pdf(ctx, si, wo, setup, active)[1])
 
         def eval_pdf(self, ctx, si, wo, active=True):
             wo, active = _vector(wo), _mask(active)
+            active = active & is_finite_vector(si.wi) & is_finite_vector(wo)
             setup = self._setup(ctx, si, active)
             if not setup.enabled:
                 return dr.zeros(mi.Spectrum), mi.Float(0.0)
-            return self._eval_pdf(ctx, si, wo, setup, active)
+            value, pdf = self._eval_pdf(ctx, si, wo, setup, active)
+            return finite_or_zero(value), finite_or_zero(pdf)
 
         def eval_diffuse_reflectance(self, si, active=True):
             return self._diffuse_reflectance(si, _mask(active))

@@ -16,13 +16,14 @@ colours are ``Color3f`` (or anything multiplying like one), cosines ``Float``.
 
 import drjit as dr
 
+from mitsuba_shade.brdf import clamp
 from mitsuba_shade.brdf.phong import power_cosine
 from mitsuba_shade.brdf.toon import band_quantize, highlight_band
 
 
 def diffuse_term(cos_ln):
-    """``max(l.n, 0)``: the diffuse factor of the classic formula."""
-    return dr.maximum(cos_ln, 0.0)
+    """``max(l.n, 0)``: the diffuse factor of the classic formula (0 for a NaN cosine)."""
+    return clamp(cos_ln, 0.0)
 
 
 def specular_term(cos_ln, cos_nh, shininess):

@@ -22,7 +22,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.brdf import safe_divide
+from mitsuba_shade.brdf import clamp, safe_divide
 
 FRESNEL = ("conductor", "dielectric", "schlick")
 
@@ -66,8 +66,8 @@ def dielectric(cos_theta_i, eta):
 
 
 def schlick(cos_theta_i, f0):
-    """Schlick's approximation ``f0 + (1 - f0) (1 - cos)^5`` (cosine clamped to [0, 1])."""
-    c = 1.0 - dr.clip(cos_theta_i, 0.0, 1.0)
+    """Schlick's approximation ``f0 + (1 - f0) (1 - cos)^5`` (cosine clamped to [0, 1], NaN as 0)."""
+    c = 1.0 - clamp(cos_theta_i, 0.0, 1.0)
     c2 = c * c
     return f0 + (1.0 - f0) * (c2 * c2 * c)
 

@@ -57,6 +57,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade.brdf import cell_index
+
 #: Samples in theta_h, theta_d and phi_d, the order of the file.
 THETA_H_RES, THETA_D_RES, PHI_D_RES = 90, 90, 180
 DIMENSIONS = (THETA_H_RES, THETA_D_RES, PHI_D_RES)
@@ -140,16 +142,20 @@ def theta_h_of(h):
 
 
 def theta_h_cell(theta_h):
-    """The theta_h index of MERL's reference reader: ``floor(u_h)`` clamped to [0, 89] (Int32)."""
+    """The theta_h index of MERL's reference reader: ``floor(u_h)`` clamped to [0, 89] (Int32).
+
+    0 for a NaN angle (``wo = -wi`` has no half vector): the clamp happens
+    before the conversion to an integer (:func:`mitsuba_shade.brdf.cell_index`).
+    """
     u_h = dr.safe_sqrt(theta_h * (2 / dr.pi)) * THETA_H_RES
-    return dr.clip(mi.Int32(dr.floor(u_h)), 0, THETA_H_RES - 1)
+    return cell_index(u_h, THETA_H_RES)
 
 
 def theta_i_bin(cos_theta_i, bins: int):
     """Index of wi's polar angle among ``bins`` equal bins of [0, 90] degrees (Int32), for
-    quantities of the sampler that depend on the incident angle only."""
+    quantities of the sampler that depend on the incident angle only; 0 for a NaN cosine."""
     theta_i = dr.safe_acos(cos_theta_i)
-    return dr.clip(mi.Int32(dr.floor(theta_i * (2 / dr.pi * bins))), 0, bins - 1)
+    return cell_index(theta_i * (2 / dr.pi * bins), bins)
 
 
 def theta_h_edges() -> np.ndarray:
@@ -250,12 +256,14 @@ def lookup(table: Table, theta_h, theta_d, phi_d, interpolation: str, active=Tru
     docstring for the edges and the samples without data).
     """
     u_h, u_d, u_phi = continuous_indices(theta_h, theta_d, phi_d)
-    # Inactive lanes may hold NaN angles: park them on sample 0 before any integer conversion.
-    u_h, u_d, u_phi = (dr.select(active, u, 0.0) for u in (u_h, u_d, u_phi))
+    # Inactive lanes, and any lane without a half vector, may hold NaN or infinite angles: park
+    # them on sample 0. The indices are clamped before they become integers (cell_index): a NaN
+    # converted to an integer is undefined (an out-of-bounds gather in LLVM, a ValueError in scalar).
+    u_h, u_d, u_phi = (dr.select(active & dr.isfinite(u), u, 0.0) for u in (u_h, u_d, u_phi))
     f_h, f_d, f_phi = dr.floor(u_h), dr.floor(u_d), dr.floor(u_phi)
-    i0 = dr.clip(mi.Int32(f_h), 0, THETA_H_RES - 1)
-    j0 = dr.clip(mi.Int32(f_d), 0, THETA_D_RES - 1)
-    k0 = mi.Int32(f_phi) % PHI_D_RES  # phi_d = pi (u_phi = 180) is sample 0 again
+    i0 = cell_index(u_h, THETA_H_RES)
+    j0 = cell_index(u_d, THETA_D_RES)
+    k0 = cell_index(u_phi, PHI_D_RES + 1) % PHI_D_RES  # phi_d = pi (u_phi = 180) is sample 0 again
     if interpolation == "nearest":
         row = table.gather(flat_index(i0, j0, k0), active)
         return mi.Color3f(row.x, row.y, row.z)  # 0 where there is no data

@@ -35,7 +35,7 @@ Sampling of the microfacet normal ``m``:
 import drjit as dr
 import mitsuba as mi
 
-from mitsuba_shade.brdf import safe_divide
+from mitsuba_shade.brdf import clamp, safe_divide
 
 DISTRIBUTIONS = ("beckmann", "ggx")
 SHADOWING = ("smith", "vcavity")
@@ -65,8 +65,9 @@ class Microfacet:
         if kind not in DISTRIBUTIONS:
             raise ValueError(f"unknown microfacet distribution '{kind}'; allowed: {', '.join(DISTRIBUTIONS)}")
         self.kind = kind
-        self.alpha_u = dr.minimum(dr.maximum(alpha_u, ALPHA_MIN), ALPHA_MAX)
-        self.alpha_v = dr.minimum(dr.maximum(alpha_v, ALPHA_MIN), ALPHA_MAX)
+        # clamp, not dr.clip: a NaN roughness (a texture at a NaN time) becomes ALPHA_MIN
+        self.alpha_u = clamp(alpha_u, ALPHA_MIN, ALPHA_MAX)
+        self.alpha_v = clamp(alpha_v, ALPHA_MIN, ALPHA_MAX)
         self.sample_visible = sample_visible
         self.isotropic = isotropic
 
@@ -133,14 +134,14 @@ class Microfacet:
         if self.kind == "beckmann":
             cos_theta = dr.rsqrt(dr.fma(-alpha_2, dr.log(1.0 - sample2.x), 1.0))
             cos_theta_2 = dr.square(cos_theta)
-            cos_theta_3 = dr.maximum(cos_theta_2 * cos_theta, 1e-20)
+            cos_theta_3 = clamp(cos_theta_2 * cos_theta, 1e-20)
             pdf = safe_divide(1.0 - sample2.x, dr.pi * au * av * cos_theta_3)
         else:
             tan_theta_m_2 = safe_divide(alpha_2 * sample2.x, 1.0 - sample2.x)
             cos_theta = dr.rsqrt(1.0 + tan_theta_m_2)
             cos_theta_2 = dr.square(cos_theta)
             temp = 1.0 + tan_theta_m_2 / alpha_2
-            cos_theta_3 = dr.maximum(cos_theta_2 * cos_theta, 1e-20)
+            cos_theta_3 = clamp(cos_theta_2 * cos_theta, 1e-20)
             pdf = dr.rcp(dr.pi * au * av * cos_theta_3 * dr.square(temp))
         sin_theta = dr.sqrt(1.0 - cos_theta_2)
         return mi.Normal3f(cos_phi * sin_theta, sin_phi * sin_theta, cos_theta), pdf
@@ -170,8 +171,8 @@ class Microfacet:
             tan_theta_i = safe_divide(dr.safe_sqrt(dr.fma(-cos_theta_i, cos_theta_i, 1.0)), cos_theta_i)
             cot_theta_i = dr.rcp(tan_theta_i)
             maxval = dr.erf(cot_theta_i)
-            ux = dr.maximum(dr.minimum(sample2.x, 1.0 - 1e-6), 1e-6)
-            uy = dr.maximum(dr.minimum(sample2.y, 1.0 - 1e-6), 1e-6)
+            ux = clamp(sample2.x, 1e-6, 1.0 - 1e-6)
+            uy = clamp(sample2.y, 1e-6, 1.0 - 1e-6)
             x = maxval - (maxval + 1.0) * dr.erf(dr.sqrt(-dr.log(ux)))
             ux = ux * (1.0 + maxval + dr.inv_sqrt_pi * tan_theta_i * dr.exp(-dr.square(cot_theta_i)))
             for _ in range(3):

@@ -32,6 +32,8 @@ Functions return raw values without hemisphere masks; callers mask with
 import drjit as dr
 import mitsuba as mi
 
+from mitsuba_shade.brdf import clamp
+
 LOBES = ("blinn", "mirror")  # keys of LOBE_FUNCTIONS, in documentation order
 
 #: Valid exponents, for the clamp of :func:`clamp_exponent`. Above 1e6 the lobe
@@ -42,13 +44,13 @@ EXPONENT_MAX = 1e6
 
 
 def clamp_exponent(n):
-    """The exponent clamped to [EXPONENT_MIN, EXPONENT_MAX].
+    """The exponent clamped to [EXPONENT_MIN, EXPONENT_MAX] (NaN gives EXPONENT_MIN).
 
     A no-op for every value the plugin accepts at load; it matters for
     textures whose range cannot be checked then (a negative texel would give a
     negative or NaN pdf, a huge one an inf/inf normalisation).
     """
-    return dr.clip(n, EXPONENT_MIN, EXPONENT_MAX)
+    return clamp(n, EXPONENT_MIN, EXPONENT_MAX)
 
 
 def blinn_normalization(n):

@@ -15,6 +15,8 @@ rho for the default four bands.
 
 import drjit as dr
 
+from mitsuba_shade.brdf import clamp
+
 #: Largest number of bands the toon plugin accepts. The band is computed
 #: arithmetically (cost independent of N); the bound keeps a band wider than
 #: float32's resolution of the cosine (1/4096 against 6e-8) and the value
@@ -26,7 +28,7 @@ UNROLLED_BANDS = 16
 
 
 def band_quantize(c, bands: int, smooth: float = 0.0):
-    """Q(c): the banded replacement of a cosine ``c`` (values below 0 give 0).
+    """Q(c): the banded replacement of a cosine ``c`` (values below 0, and NaN, give 0).
 
     Computed arithmetically, with a cost independent of ``bands`` (and below
     that of a loop over the edges already for N = 4): hard bands count the
@@ -45,10 +47,10 @@ def band_quantize(c, bands: int, smooth: float = 0.0):
     if bands < 2:
         return dr.zeros(type(c), dr.width(c)) if dr.is_array_v(c) else 0.0
     if smooth > 0:
-        k = dr.clip(dr.round(c * bands), 1.0, bands - 1.0)
-        q = (k - 1.0) + dr.clip((c - k * (1.0 / bands)) / smooth + 0.5, 0.0, 1.0)
+        k = clamp(dr.round(c * bands), 1.0, bands - 1.0)
+        q = (k - 1.0) + clamp((c - k * (1.0 / bands)) / smooth + 0.5, 0.0, 1.0)
     else:
-        q = dr.clip(dr.floor(c * bands), 0.0, bands - 1.0)
+        q = clamp(dr.floor(c * bands), 0.0, bands - 1.0)
     return q * (1.0 / bands)
 
 
@@ -106,9 +108,9 @@ def sample_bands(u_band, sample2, bands: int, smooth: float = 0.0):
             m = k - 1.0
             return (m - m * (m + 1.0) * (0.5 / bands)) * (1.0 / total)
 
-        u = dr.clip(u_band, 0.0, 1.0)
+        u = clamp(u_band, 0.0, 1.0)
         m = 0.5 * (width - dr.safe_sqrt(width * width - 8.0 * bands * total * u))
-        k = dr.clip(dr.floor(m) + 1.0, 1.0, bands - 1.0)
+        k = clamp(dr.floor(m) + 1.0, 1.0, bands - 1.0)
         k = dr.select((k < bands - 1) & (u >= cdf(k + 1.0)), k + 1.0, k)
         k = dr.select((k > 1) & (u < cdf(k)), k - 1.0, k)
         edge = k / bands
@@ -116,7 +118,7 @@ def sample_bands(u_band, sample2, bands: int, smooth: float = 0.0):
     half = 0.5 * smooth
     on_ramp = t < half
     mu = dr.select(on_ramp, edge - half + dr.safe_sqrt(2.0 * smooth * t), edge + half + (t - half))
-    mu = dr.clip(mu, 0.0, 1.0)
+    mu = clamp(mu, 0.0, 1.0)
     sin_theta = dr.safe_sqrt(1.0 - mu * mu)
     sin_phi, cos_phi = dr.sincos(2.0 * dr.pi * sample2.y)
     return mi.Vector3f(sin_theta * cos_phi, sin_theta * sin_phi, mu)

@@ -68,6 +68,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade.brdf import clamp
 from mitsuba_shade.raster import pipeline
 
 #: Neighbour index of a mesh boundary edge (no triangle on the other side).
@@ -229,8 +230,8 @@ def frame_inputs(scene, device, params=None, bound=None, positions_inputs=None, 
         result = colors
         for mesh, value in color_values.items():
             result = _replace_vertices(result, device, mesh, dr.unravel(mi.Color3f, mi.Float(value)))
-        # A colour stepped below zero by an optimiser shades as black.
-        return None if result is None else dr.maximum(result, 0.0)
+        # A colour stepped below zero (or to NaN) by an optimiser shades as black.
+        return None if result is None else clamp(result, 0.0)
 
     if reuse is None:
         normals, colors = replaced_normals(), replaced_colors()
@@ -446,7 +447,7 @@ def edge_blend(visibility, geometry, x, y, z, edges: MeshEdges, face_shape, near
     extent = dr.select(steep, float(height), float(width))
     first_line = dr.maximum(dr.ceil(lo_coord - 0.5), 0.0)
     last_line = dr.minimum(dr.ceil(hi_coord - 0.5) - 1.0, extent - 1.0)
-    lines = dr.maximum(last_line - first_line + 1.0, 0.0)
+    lines = clamp(last_line - first_line + 1.0, 0.0)  # an edge with a NaN end crosses no line
     most = int(dr.max(lines)[0]) if dr.width(lines) else 0
     if most == 0:
         return nothing

@@ -25,7 +25,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.brdf import classic
+from mitsuba_shade.brdf import clamp, classic, finite_or_zero
 from mitsuba_shade.brdf.phong import half_vector
 from mitsuba_shade.io import InputError
 
@@ -297,8 +297,8 @@ def _lookup_albedo(table, cos_theta):
     :func:`albedo_table_device`) at ``cos_theta`` (0 below the horizon)."""
     columns = [mi.Float(table[:, c]) for c in range(3)] if isinstance(table, np.ndarray) else list(table)
     size = dr.width(columns[0])
-    x = dr.clip(cos_theta, 0.0, 1.0) * (size - 1)
-    i0 = mi.UInt32(dr.minimum(dr.floor(x), size - 2))
+    x = clamp(cos_theta, 0.0, 1.0) * (size - 1)  # NaN: 0, and never a NaN converted to an index
+    i0 = mi.UInt32(clamp(dr.floor(x), 0.0, size - 2.0))
     t = x - mi.Float(i0)
     channels = []
     for c in range(3):
@@ -333,12 +333,16 @@ def shade(points: ShadingPoints, materials, lights, ambient, eye, model: str, ti
 
     Points are grouped by mesh (a Python loop over meshes, not over points), so
     each mesh's BSDF is evaluated on all its points in one vectorised call.
+    Radiance that is not finite (a NaN normal of a degenerate face, a BSDF
+    answering NaN) is 0: a picture never holds a NaN
+    (:func:`mitsuba_shade.brdf.finite_or_zero`).
     """
     if model not in MODELS:
         raise InputError(f"unknown shading model '{model}'; allowed: {', '.join(MODELS)}")
     k = dr.width(points.position)
     if len(materials) == 1:
-        return _shade_one_material(points, materials[0], lights, ambient, eye, model, time, fresh_albedo)
+        return finite_or_zero(_shade_one_material(points, materials[0], lights, ambient, eye, model, time,
+                                                  fresh_albedo))
     result = dr.zeros(mi.Color3f, k)
     for index, material in enumerate(materials):
         selected = dr.compress(points.shape == index)
@@ -346,5 +350,5 @@ def shade(points: ShadingPoints, materials, lights, ambient, eye, model: str, ti
             continue
         value = _shade_one_material(points.take(selected), material, lights, ambient, eye, model, time,
                                     fresh_albedo)
-        dr.scatter(result, value, selected)
+        dr.scatter(result, finite_or_zero(value), selected)
     return result
