@@ -87,6 +87,13 @@ def too_far(faces):
     return faces
 
 
+def at_count(faces):
+    """One index equal to the vertex count: the first index past the end (an off-by-one bound accepts it)."""
+    faces = faces.copy()
+    faces[1, 2] = len(VERTICES)
+    return faces
+
+
 def with_nan(vertices, value=np.nan):
     vertices = vertices.copy()
     vertices[3, 1] = value
@@ -100,6 +107,11 @@ DEFECTS = {
     "ply-le-index": ("ply", ply_bytes(faces=too_far(FACES)), "face index 7 outside its 4 vertices"),
     "ply-be-index": ("ply", ply_bytes("binary_big_endian", faces=too_far(FACES)), "face index 7 outside"),
     "ply-ascii-index": ("ply", ply_bytes("ascii", faces=too_far(FACES)), "face index 7 outside"),
+    # The bound exactly: index == vertex count is outside (catches `>` written for `>=`).
+    "ply-le-index-at-count": ("ply", ply_bytes(faces=at_count(FACES)), "face index 4 outside its 4 vertices"),
+    "ply-be-index-at-count": ("ply", ply_bytes("binary_big_endian", faces=at_count(FACES)), "face index 4 outside"),
+    "ply-ascii-index-at-count": ("ply", ply_bytes("ascii", faces=at_count(FACES)), "face index 4 outside"),
+    "obj-index-at-count": ("obj", obj_text(faces=at_count(FACES)), "face index 5 (v) outside its 4 entries"),
     "ply-negative-index": ("ply", ply_bytes(faces=np.where(FACES == 3, -1, FACES)), "face index -1 outside"),
     "ply-truncated": ("ply", ply_bytes()[:-7], "truncated"),
     "ply-truncated-vertices": ("ply", ply_bytes()[:200], "truncated"),
