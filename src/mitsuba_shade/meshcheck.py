@@ -210,6 +210,9 @@ def _ply_header(data: bytes):
             if not elements:
                 raise MeshError(f"has a PLY property before any element on header line {number}")
             if len(words) == 5 and words[1] == "list" and words[2] in _PLY_TYPES and words[3] in _PLY_TYPES:
+                if _PLY_TYPES[words[2]][0] == "f":
+                    raise MeshError(f"has a PLY list with a non-integer length type on header line {number}: "
+                                    f"'{line.strip()}' (allowed: an integer type such as uchar)")
                 elements[-1][2].append((words[4], (_PLY_TYPES[words[2]], _PLY_TYPES[words[3]])))
             elif len(words) == 3 and words[1] in _PLY_TYPES:
                 elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
@@ -265,7 +268,9 @@ def _ply_binary_lists(data, offset, name, count, props, order):
     try:
         for pname, code in props:
             if isinstance(code, tuple):
-                length = int(np.frombuffer(data, order + code[0], 1, probe)[0])
+                length = _list_length(data, order + code[0], probe, name)
+                if probe + length * np.dtype(code[1]).itemsize > len(data):
+                    raise ValueError("past the end")
                 fields.append((pname + "#n", order + code[0]))
                 if length:
                     fields.append((pname, order + code[1], (length,)))
@@ -273,6 +278,8 @@ def _ply_binary_lists(data, offset, name, count, props, order):
             else:
                 fields.append((pname, order + code))
                 probe += np.dtype(code).itemsize
+    except MeshError:
+        raise
     except ValueError:
         raise MeshError(f"is truncated in its '{name}' element") from None
     dtype = np.dtype(fields)
@@ -292,7 +299,7 @@ def _ply_binary_lists(data, offset, name, count, props, order):
                 count_size, item_size = np.dtype(code[0]).itemsize, np.dtype(code[1]).itemsize
                 if offset + count_size > len(data):
                     raise MeshError(f"is truncated in its '{name}' element")
-                length = int(np.frombuffer(data, order + code[0], 1, offset)[0])
+                length = _list_length(data, order + code[0], offset, name)
                 offset += count_size
                 if offset + length * item_size > len(data):
                     raise MeshError(f"is truncated in its '{name}' element")
@@ -307,11 +314,21 @@ def _ply_binary_lists(data, offset, name, count, props, order):
     return ([np.concatenate(chunks)] if chunks else []), offset
 
 
+def _list_length(data, code, offset, name) -> int:
+    """The length of one PLY list at ``offset`` (ValueError past the end; MeshError if negative)."""
+    length = int(np.frombuffer(data, code, 1, offset)[0])
+    if length < 0:
+        raise MeshError(f"has a negative list length ({length}) in its '{name}' element")
+    return length
+
+
 def _check_ply_faces(faces, vertex_count):
     for block in faces:
         block = np.asarray(block).ravel()
         if block.size == 0:
             continue
+        if not np.all(np.isfinite(block)):  # float index types: NaN cannot be compared with the bound
+            raise MeshError("has a NaN or infinite face index")
         low, high = int(block.min()), int(block.max())
         if low < 0 or high >= vertex_count:
             bad = low if low < 0 else high
@@ -349,7 +366,9 @@ def _ply_ascii(body: bytes, elements) -> np.ndarray:
                     values = [int(v) for v in line.split()]
                 except ValueError:
                     raise MeshError("has a face line that is not integers") from None
-                if not values or len(values) < values[0] + 1:
+                if not values or values[0] < 0:
+                    raise MeshError("has a face line without a vertex count (or a negative one)")
+                if len(values) < values[0] + 1:
                     raise MeshError("has a face line with fewer indices than it announces")
                 indices.extend(values[1:values[0] + 1])
             faces = [np.array(indices, np.int64)]
