@@ -33,6 +33,7 @@ import drjit as dr
 import mitsuba as mi
 
 from mitsuba_shade import declaration
+from mitsuba_shade.brdf import clamp
 
 LOBES = ("blinn", "mirror")  # keys of LOBE_FUNCTIONS, in documentation order
 
@@ -44,13 +45,13 @@ EXPONENT_MIN, EXPONENT_MAX = declaration.EXPONENT_CLAMP
 
 
 def clamp_exponent(n):
-    """The exponent clamped to [EXPONENT_MIN, EXPONENT_MAX].
+    """The exponent clamped to [EXPONENT_MIN, EXPONENT_MAX] (NaN gives EXPONENT_MIN).
 
     A no-op for every value the plugin accepts at load; it matters for
     textures whose range cannot be checked then (a negative texel would give a
     negative or NaN pdf, a huge one an inf/inf normalisation).
     """
-    return dr.clip(n, EXPONENT_MIN, EXPONENT_MAX)
+    return clamp(n, EXPONENT_MIN, EXPONENT_MAX)
 
 
 def blinn_normalization(n):
