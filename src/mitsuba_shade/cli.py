@@ -6,6 +6,11 @@ shared options in ``commands/_common.py``, the output policy in
 error a user can fix (bad option, bad scene, bad parameter, no LLVM, no GPU,
 unwritable or existing output, a render too large for memory) into one line
 ``mitsuba-shade: error: ...`` on stderr and exit status 2, never a traceback.
+
+Ctrl-C is handled here, once for every command: ``mitsuba-shade: interrupted``
+and exit status 130, also when Dr.Jit re-raised the interrupt as a
+``RuntimeError`` (see :func:`mitsuba_shade.io.interrupt_of`). What a command
+had finished (frames, a fit's best iterate, atomically written files) stays.
 """
 
 from __future__ import annotations
@@ -28,13 +33,19 @@ def _error(message: str, status: int = 2) -> int:
     return status
 
 
+#: The exit status of a run stopped by Ctrl-C (128 + SIGINT), as shells report it.
+INTERRUPTED = 130
+
+
+def _interrupted() -> int:
+    print("mitsuba-shade: interrupted", file=sys.stderr, flush=True)
+    return INTERRUPTED
+
+
 def main(argv=None) -> int:
     """Run ``mitsuba-shade ARGV`` (default ``sys.argv[1:]``); returns the exit status."""
-    from mitsuba_shade import LLVMUnavailableError
-    from mitsuba_shade._params import ParameterError
     from mitsuba_shade.commands import chosen_command
-    from mitsuba_shade.commands._common import UsageError, one_line
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.commands._common import UsageError
 
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -43,20 +54,33 @@ def main(argv=None) -> int:
         return _error(exc.hint(chosen_command(argv)))
     except SystemExit as exc:  # --help, --version
         return exc.code if isinstance(exc.code, int) else 0
+    except KeyboardInterrupt:
+        return _interrupted()
     try:
         return args.run(args)
-    except (InputError, ParameterError, LLVMUnavailableError) as exc:
-        return _error(one_line(exc))
-    except OSError as exc:  # e.g. the disk filled up while writing
-        return _error(f"{exc.strerror or one_line(exc)}: '{exc.filename}'" if exc.filename else one_line(exc))
     except KeyboardInterrupt:
-        print("mitsuba-shade: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # a bug: still one line, the traceback on request
-        if os.environ.get(DEBUG_ENV):
-            raise
-        return _error(f"unexpected {type(exc).__name__}: {one_line(exc)} "
-                      f"(a bug: please report it; {DEBUG_ENV}=1 shows the traceback)", status=1)
+        return _interrupted()
+    except Exception as exc:
+        return _failed(exc)
+
+
+def _failed(exc: Exception) -> int:
+    """One line on stderr for an exception out of a command; returns the exit status."""
+    from mitsuba_shade import LLVMUnavailableError
+    from mitsuba_shade._params import ParameterError
+    from mitsuba_shade.commands._common import one_line
+    from mitsuba_shade.io import InputError, interrupt_of
+
+    if interrupt_of(exc) is not None:  # Ctrl-C that Dr.Jit re-raised as a RuntimeError
+        return _interrupted()
+    if isinstance(exc, (InputError, ParameterError, LLVMUnavailableError)):
+        return _error(one_line(exc))
+    if isinstance(exc, OSError):  # e.g. the disk filled up while writing
+        return _error(f"{exc.strerror or one_line(exc)}: '{exc.filename}'" if exc.filename else one_line(exc))
+    if os.environ.get(DEBUG_ENV):  # a bug: still one line, the traceback on request
+        raise exc
+    return _error(f"unexpected {type(exc).__name__}: {one_line(exc)} "
+                  f"(a bug: please report it; {DEBUG_ENV}=1 shows the traceback)", status=1)
 
 
 if __name__ == "__main__":

@@ -14,12 +14,20 @@ Policy:
 * Images are never written with NaN or Inf pixels.
 * :func:`render` estimates its memory before it starts and refuses a render
   that would not fit (:func:`check_render_memory`).
+* A command's default output (no ``-o``) goes under ``out/`` in the working
+  folder (``mitsuba_shade.commands._common.default_output_path``), never into
+  the folder of an input: a scene in a source tree or a share stays as it was.
+* Ctrl-C is a :class:`KeyboardInterrupt`, but when it arrives inside a Dr.Jit
+  operation (``mi.render`` runs as a ``drjit.custom`` op) Dr.Jit re-raises it
+  as a ``RuntimeError`` whose ``__cause__`` is the interrupt.
+  :func:`interrupt_of` finds it; every broad ``except`` lets it through.
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import os
 import re
 import tempfile
@@ -29,7 +37,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.meshcheck import SCENE_PARAMETER, check_scene_meshes, scene_parameters, substitute
+from mitsuba_shade.meshcheck import (SCENE_PARAMETER, check_scene_meshes, scene_input_files, scene_parameters,
+                                     substitute)
 
 #: Output formats by extension: EXR keeps linear float data, PNG is sRGB 8-bit.
 IMAGE_EXTENSIONS = (".exr", ".png")
@@ -37,6 +46,62 @@ IMAGE_EXTENSIONS = (".exr", ".png")
 
 class InputError(ValueError):
     """A user-supplied file, value or path cannot be used; the message says why."""
+
+
+#: How deep :func:`interrupt_of` follows ``__cause__`` / ``__context__`` (a cycle guard too).
+_CHAIN_LIMIT = 32
+#: Dr.Jit's wording when it wraps an exception raised inside one of its operations.
+_WRAPPED_INTERRUPT = re.compile(r"\bKeyboardInterrupt\b")
+
+
+def interrupt_of(exc: BaseException | None) -> BaseException | None:
+    """The Ctrl-C behind ``exc``: ``exc`` itself, a :class:`KeyboardInterrupt` in its chain, or ``None``.
+
+    Dr.Jit re-raises an exception from inside its operations (``drjit.custom``,
+    which ``mi.render`` uses, symbolic loops and calls) as ``RuntimeError:
+    drjit.custom(...): error while performing a custom differentiable operation.
+    (see above)``, with the original as ``__cause__``; where the chain is lost
+    the message still names ``KeyboardInterrupt``. Both count as an interrupt.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen and len(seen) < _CHAIN_LIMIT:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        if isinstance(exc, RuntimeError) and _WRAPPED_INTERRUPT.search(str(exc)):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def reraise_interrupt(exc: BaseException) -> None:
+    """In a broad ``except Exception``: raise :class:`KeyboardInterrupt` if ``exc`` wraps one, else return."""
+    if interrupt_of(exc) is not None:
+        raise KeyboardInterrupt from exc
+
+
+def file_digest(path) -> str | None:
+    """The SHA-256 (hex) of a file's content, or ``None`` if it is missing or unreadable."""
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+    except OSError:
+        return None
+    return digest.hexdigest()
+
+
+def scene_file_hashes(path, defines=None) -> dict[str, str | None]:
+    """``{file: SHA-256}`` of a scene file and every file it references, for telling an edit apart.
+
+    The files are those of :func:`mitsuba_shade.meshcheck.scene_input_files`:
+    the scene, its ``<include>`` files (recursively) and every ``filename``
+    property (meshes, textures, MERL tables, spectra), with ``$name`` filled
+    from ``defines``. Keys are resolved absolute paths; a missing file hashes
+    to ``None``.
+    """
+    return {str(Path(p).resolve()): file_digest(p) for p in scene_input_files(path, defines)}
 
 
 def parse_defines(items) -> dict[str, str]:
@@ -73,6 +138,7 @@ def load_scene(path, defines=None):
     try:
         scene = mi.load_file(str(path), **(defines or {}))
     except Exception as exc:  # Mitsuba raises RuntimeError/ValueError with parser details
+        reraise_interrupt(exc)  # Ctrl-C while a plugin's constructor ran
         raise InputError(f"could not load scene '{path}': {mitsuba_error_message(exc)}") from exc
     check_film(scene, path, defines)
     return scene

@@ -90,7 +90,22 @@ def scene_mesh_files(path, defines=None) -> list[tuple[str, Path]]:
     return found
 
 
-def _collect(path: Path, defines, defaults, search, found, depth):
+def scene_input_files(path, defines=None) -> list[Path]:
+    """Every file the scene at ``path`` reads: itself, its ``<include>`` files and each ``filename`` property.
+
+    ``filename`` properties of any element count (mesh shapes, bitmap textures,
+    MERL tables, spectra, environment maps), resolved as meshes are; one whose
+    value still holds an unresolved ``$name`` is left out. In order of first
+    appearance, without repeats; files may be missing.
+    """
+    path = Path(path)
+    defines = {k: str(v) for k, v in (defines or {}).items()}
+    files: list[Path] = [path]
+    _collect(path, defines, {}, [], [], depth=0, files=files)
+    return list(dict.fromkeys(files))
+
+
+def _collect(path: Path, defines, defaults, search, found, depth, files=None):
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError, UnicodeDecodeError):
@@ -111,8 +126,15 @@ def _collect(path: Path, defines, defaults, search, found, depth):
     for element in root.iter():
         if element.tag == "include" and element.get("filename") and depth < 8:
             included = _resolve(substitute(element.get("filename"), values), folders)
-            _collect(included, defines, defaults, folders, found, depth + 1)
-        elif element.tag == "shape" and substitute(element.get("type", ""), values) in MESH_TYPES:
+            if files is not None:
+                files.append(included)
+            _collect(included, defines, defaults, folders, found, depth + 1, files)
+        elif (files is not None and element.tag == "string" and element.get("name") == "filename"
+              and element.get("value") is not None):
+            value = substitute(element.get("value"), values)
+            if not SCENE_PARAMETER.search(value):
+                files.append(_resolve(value, folders))
+        if element.tag == "shape" and substitute(element.get("type", ""), values) in MESH_TYPES:
             kind = substitute(element.get("type"), values)
             for child in element:
                 if child.tag == "string" and child.get("name") == "filename" and child.get("value") is not None:

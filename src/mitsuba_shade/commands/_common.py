@@ -84,11 +84,27 @@ def add_force_argument(parser, what="an existing output file") -> None:
     parser.add_argument("-f", "--force", action="store_true", help=f"overwrite {what}")
 
 
-def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments shared by every command that reads a scene."""
+#: Where commands write without ``-o``: this folder of the working folder (``demo``, ``figures``, ``report``
+#: use sub-folders of it). Never the folder of an input: a scene in a repository's ``docs/`` or on a
+#: read-only share must not receive files.
+DEFAULT_OUTPUT_FOLDER = "out"
+
+
+def default_output_path(name) -> Path:
+    """The default output ``out/NAME`` (relative to the working folder) for a file or folder ``name``.
+
+    ``name`` is reduced to its last component, so an input's folder never leaks in:
+    ``default_output_path(Path("docs/scene.xml").stem + ".exr")`` is ``out/scene.exr``.
+    """
+    return Path(DEFAULT_OUTPUT_FOLDER) / Path(name).name
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser, default_suffix: str = ".exr") -> None:
+    """Arguments shared by every command that reads a scene; ``default_suffix``: of the default output."""
     parser.add_argument("scene", help="Mitsuba XML scene file")
     parser.add_argument("-o", "--output",
-                        help="output image (.exr linear or .png sRGB); default: SCENE.exr beside the scene")
+                        help=f"output image (.exr linear or .png sRGB); default: {DEFAULT_OUTPUT_FOLDER}/"
+                             f"SCENE{default_suffix} in the working folder (SCENE: the scene file's name)")
     parser.add_argument("--resolution", metavar="WxH", help="override the film resolution")
     add_variant_argument(parser)
     parser.add_argument("-D", dest="defines", action="append", default=[], metavar="name=value",
@@ -142,11 +158,14 @@ def prepare_scene(args, default_suffix=".exr", jit_only: bool | str = False):
 
     ``jit_only``: the command needs an llvm_*/cuda_* variant (``"rgb"``: an RGB one), see :func:`check_variant`.
 
+    Without ``-o`` the output is ``out/SCENE{default_suffix}`` in the working folder, never beside the scene.
+
     Returns ``(scene, output_path)``; nothing is rendered before every check passed.
     """
     from mitsuba_shade import io
 
-    output = Path(args.output) if args.output is not None else Path(args.scene).with_suffix(default_suffix)
+    output = (Path(args.output) if args.output is not None
+              else default_output_path(Path(args.scene).stem + default_suffix))
     io.check_output(output, args.force)
     defines = io.parse_defines(args.defines)
     resolution = io.parse_resolution(args.resolution) if args.resolution is not None else None

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_variant_argument,
-                                            bounded_int, use_variant)
+                                            bounded_int, default_output_path, use_variant)
 
 HELP = "render every demo scene and write the pictures"
 DESCRIPTION = ("Path-trace each scene in SCENES (default: ./scenes) to OUT as EXR and PNG, rasterize it (flat, "
@@ -40,7 +40,8 @@ def _lobe_outputs(scenes_dir: Path, out: Path) -> list:
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scenes", default="scenes", help="folder of XML scenes (default: ./scenes)")
-    parser.add_argument("-o", "--output", default="out/demo", help="output folder (default: out/demo)")
+    default = default_output_path("demo")
+    parser.add_argument("-o", "--output", default=str(default), help=f"output folder (default: {default})")
     parser.add_argument("--spp", type=bounded_int(1, MAX_UINT32), default=64, help="samples per pixel (default: 64)")
     add_variant_argument(parser)
     add_force_argument(parser, "existing pictures")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mitsuba_shade.commands._common import ProgressBar, add_force_argument
+from mitsuba_shade.commands._common import ProgressBar, add_force_argument, default_output_path
 
 HELP = "write the teaching figures (Mach bands, Gouraud highlight miss, toon bands, shading grid)"
 DESCRIPTION = ("Render the phenomena a shading course teaches with the rasterizer and plot them with their numbers: "
@@ -13,7 +13,8 @@ DESCRIPTION = ("Render the phenomena a shading course teaches with the rasterize
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("-o", "--output", default="out/figures", help="output folder (default: out/figures)")
+    default = default_output_path("figures")
+    parser.add_argument("-o", "--output", default=str(default), help=f"output folder (default: {default})")
     add_force_argument(parser, "existing figures")
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, check_variant, use_variant
+from mitsuba_shade.commands._common import (add_force_argument, add_variant_argument, check_variant,
+                                            default_output_path, use_variant)
 
 HELP = "compare BRDF lobes of BSDFs: polar, 3D, θh/θd slice, albedo, lit sphere"
 VIEW_NAMES = ("polar", "3d", "slice", "albedo", "sphere")  # compare.lobes.VIEWS (not imported: --help stays light)
@@ -32,8 +33,8 @@ MAX_BSDFS = 6
 
 def add_arguments(parser) -> None:
     parser.add_argument("bsdfs", nargs="+", metavar="BSDF", help="TYPE:name=value,... or FILE.xml or FILE.json")
-    parser.add_argument("-o", "--output", default="lobes.png",
-                        help="output figure (.png, .pdf, .svg; default lobes.png)")
+    parser.add_argument("-o", "--output", default=str(default_output_path("lobes.png")),
+                        help=f"output figure (.png, .pdf, .svg; default {default_output_path('lobes.png')})")
     parser.add_argument("--view", action="append", metavar="VIEW[,VIEW...]",
                         help=f"views, any of {', '.join(VIEW_NAMES)} (default: all)")
     parser.add_argument("--theta", default="0,30,60,80",

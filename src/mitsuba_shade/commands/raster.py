@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_scene_arguments, bounded_int,
-                                            finite_float, prepare_scene)
+                                            default_output_path, finite_float, prepare_scene)
 
 HELP = "rasterize a scene with flat, Gouraud or Phong shading (Dr.Jit)"
 DESCRIPTION = ("Rasterize SCENE.xml with the Dr.Jit rasterizer: the frequency (--shading) says where the "
@@ -20,7 +20,7 @@ def add_arguments(parser) -> None:
     from mitsuba_shade.raster.scene import NORMAL_SOURCES
     from mitsuba_shade.raster.shade import MODELS
 
-    add_scene_arguments(parser)
+    add_scene_arguments(parser, default_suffix=RASTER_SUFFIX)
     parser.add_argument("--shading", choices=FREQUENCIES, default="phong", help="shading frequency (default: phong)")
     parser.add_argument("--model", choices=MODELS, default="bsdf", help="shading model (default: bsdf)")
     parser.add_argument("--ssaa", type=bounded_int(1, MAX_SSAA), default=1,
@@ -37,6 +37,10 @@ def add_arguments(parser) -> None:
                         help="samples per pixel of the --compare render (default: 64)")
 
 
+#: The default output's suffix: out/SCENE.raster.exr, so a path-traced out/SCENE.exr is not overwritten.
+RASTER_SUFFIX = ".raster.exr"
+
+
 def sibling(output: Path, tag: str) -> Path:
     """``OUT.EXT`` -> ``OUT.TAG.EXT``: where --compare writes the render and the difference."""
     return output.with_name(f"{output.stem}.{tag}{output.suffix}")
@@ -49,12 +53,12 @@ def run(args) -> int:
 
     if args.crease_angle is not None and not 0 <= args.crease_angle <= 180:
         raise io.InputError(f"--crease-angle must be in [0, 180] degrees, got {args.crease_angle}")
-    output = Path(args.output) if args.output else Path(args.scene).with_suffix(".raster.exr")
+    output = Path(args.output) if args.output else default_output_path(Path(args.scene).stem + RASTER_SUFFIX)
     extra = [sibling(output, "pt"), sibling(output, "diff")] if args.compare else []
     for path in extra:  # refuse before any work, like the main output
         io.check_output(path, args.force)
     args.output = str(output)
-    scene, output = prepare_scene(args, jit_only="rgb")  # the rasterizer shades Color3f Dr.Jit arrays
+    scene, output = prepare_scene(args, RASTER_SUFFIX, jit_only="rgb")  # the rasterizer shades Color3f arrays
     width, height = (int(v) for v in scene.sensors()[0].film().crop_size())
     if args.compare:
         io.pass_size(scene, args.spp)  # the path tracer's memory estimate, before the raster runs

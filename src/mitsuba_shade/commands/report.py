@@ -5,7 +5,8 @@ The page builder and the gatherers are :mod:`mitsuba_shade.compare.report`.
 
 from __future__ import annotations
 
-from mitsuba_shade.commands._common import ProgressBar, add_force_argument, add_variant_argument, use_variant
+from mitsuba_shade.commands._common import (ProgressBar, add_force_argument, add_variant_argument, default_output_path,
+                                            use_variant)
 
 HELP = "run verify, regress, the lobe comparisons and the figures; write one HTML page"
 DESCRIPTION = ("Run the verification battery, the regression set at its default size, the demo's lobe "
@@ -14,8 +15,8 @@ DESCRIPTION = ("Run the verification battery, the regression set at its default 
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("-o", "--output", default="out/report", metavar="DIR",
-                        help="output folder (default: out/report)")
+    default = default_output_path("report")
+    parser.add_argument("-o", "--output", default=str(default), metavar="DIR", help=f"output folder (default: {default})")
     add_force_argument(parser, "an existing report in DIR")
     add_variant_argument(parser, default=None,
                          help_text="Mitsuba JIT variant (default: cuda_ad_rgb where a GPU exists, else llvm_ad_rgb)")

@@ -39,6 +39,7 @@ from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: veri
     ROUGHPLASTIC_ALBEDO_BOUND,
     RGB,
 )
+from mitsuba_shade.io import reraise_interrupt
 
 #: Samples per furnace estimate (standard error ~2e-4).
 N_FURNACE = 200_000
@@ -420,6 +421,7 @@ def run_checks(checks, progress=None) -> list[Row]:
         try:
             check.run(row)
         except Exception as exc:  # a crashing check is a failed row, not a crashed report
+            reraise_interrupt(exc)  # but Ctrl-C (that Dr.Jit may have wrapped) stops the run
             row.passed = False
             row.note += f" error: {type(exc).__name__}: {str(exc).splitlines()[-1] if str(exc) else ''}"
         row.seconds = time.perf_counter() - start
