@@ -391,3 +391,80 @@ def test_a_rasterized_frame_with_an_open_shutter_averages_stills_over_the_interv
     stills = [renderer.render("phong", "bsdf", time=0.2 + (j + 0.5) * 0.05) for j in range(8)]
     np.testing.assert_allclose(frame, np.mean(stills, axis=0), rtol=1e-6, atol=1e-7)
     assert np.abs(frame - renderer.render("phong", "bsdf", time=0.2)).max() > 1e-3
+
+
+# --- resume and the scene's files ------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The growing sphere as a PLY mesh whose BSDF lives in an included file: three files a frame depends on.
+SPLIT_SCENE = SCENE.replace('<shape type="sphere">', '<shape type="ply"><string name="filename" value="ball.ply"/>'
+                            ).replace("""        <bsdf type="diffuse">
+            <texture type="timevarying" name="reflectance">
+                <float name="start" value="0.05"/><float name="end" value="0.95"/>
+                <string name="curve" value="smoothstep"/>
+            </texture>
+        </bsdf>
+""", '        <ref id="skin"/>\n').replace('<default name="spp" value="4"/>',
+                                           '<default name="spp" value="4"/>\n    <include filename="skin.xml"/>')
+SKIN = """<scene version="3.0.0"><bsdf type="diffuse" id="skin">
+    <texture type="timevarying" name="reflectance"><float name="start" value="0.05"/>
+        <float name="end" value="{end}"/></texture></bsdf></scene>
+"""
+
+
+@pytest.fixture
+def split_scene(tmp_path):
+    folder = tmp_path / "scene"
+    folder.mkdir()
+    (folder / "ball.ply").write_bytes((ROOT / "scenes" / "meshes" / "icosphere2.ply").read_bytes())
+    (folder / "skin.xml").write_text(SKIN.format(end=0.95))
+    (folder / "growing.xml").write_text(SPLIT_SCENE)
+    return folder
+
+
+def test_resume_refuses_frames_of_an_edited_scene_mesh_or_included_file(split_scene, tmp_path, capsys):
+    """After the scene file, its mesh or its included XML was edited, --resume refuses in one line naming the
+    file (nothing touched); --force renders anew; an untouched file rewritten with the same bytes still resumes.
+    Catches: a manifest that compares only the settings and the path, so frames of the old scene are kept
+    and mixed with new ones (the edit is invisible in the settings)."""
+    scene, out = split_scene / "growing.xml", tmp_path / "frames"
+    assert cli(scene, "--frames", 2, "-o", out, "--spp", 2) == 0
+    manifest = json.loads((out / "animation.json").read_text())
+    assert sorted(Path(p).name for p in manifest["inputs"]) == ["ball.ply", "growing.xml", "skin.xml"]
+    # Negative control: the same bytes written again (a new mtime) are no edit.
+    for name in ("ball.ply", "skin.xml", "growing.xml"):
+        (split_scene / name).write_bytes((split_scene / name).read_bytes())
+    capsys.readouterr()
+    assert cli(scene, "--frames", 2, "-o", out, "--spp", 2, "--resume") == 0
+    assert "wrote 0 frame(s)" in capsys.readouterr().out
+    before = mtimes(out)
+    edits = {"skin.xml": lambda p: p.write_text(SKIN.format(end=0.5)),
+             "ball.ply": lambda p: p.write_bytes((ROOT / "scenes" / "meshes" / "icosphere3.ply").read_bytes()),
+             "growing.xml": lambda p: p.write_text(p.read_text().replace('value="16"', 'value="8"'))}
+    for name, edit in edits.items():
+        original = (split_scene / name).read_bytes()
+        edit(split_scene / name)
+        assert cli(scene, "--frames", 2, "-o", out, "--spp", 2, "--resume") == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "rendered from other file contents" in err, err
+        assert f"{name}' was edited" in err and "use --force" in err, err
+        assert mtimes(out) == before
+        (split_scene / name).write_bytes(original)
+    edits["skin.xml"](split_scene / "skin.xml")
+    assert cli(scene, "--frames", 2, "-o", out, "--spp", 2, "--force") == 0
+    assert all(mtimes(out)[n] > before[n] for n in before)
+    assert cli(scene, "--frames", 2, "-o", out, "--spp", 2, "--resume") == 0  # the new manifest matches
+
+
+def test_a_manifest_without_content_hashes_is_not_resumed(scene_file, tmp_path, capsys):
+    """A manifest written before the hashes were recorded cannot show the frames match the scene: refused.
+    Catches: a missing 'inputs' entry read as 'nothing changed'."""
+    out = tmp_path / "frames"
+    assert cli(scene_file, "--frames", 1, "-o", out, "--spp", 2) == 0
+    manifest = json.loads((out / "animation.json").read_text())
+    del manifest["inputs"]
+    (out / "animation.json").write_text(json.dumps(manifest))
+    capsys.readouterr()
+    assert cli(scene_file, "--frames", 1, "-o", out, "--spp", 2, "--resume") == 2
+    assert "records no content hashes" in capsys.readouterr().err

@@ -10,9 +10,10 @@ averages ``shutter_samples`` stills at the midpoints of equal sub-intervals.
 
 Frames are written to ``OUTDIR/frame_KKKK.exr`` (linear) and ``.png`` (sRGB)
 as each one finishes (atomically), beside ``animation.json``, the settings
-they were made with. An interrupted run keeps its finished frames; a re-run
-with ``resume`` renders only the missing ones and refuses when the settings
-differ. The sequence becomes a GIF or MP4 through imageio (and its ffmpeg
+they were made with, including a SHA-256 of the scene file and of every
+file it reads (meshes, textures, included XML). An interrupted run keeps its
+finished frames; a re-run with ``resume`` renders only the missing ones and
+refuses, naming what changed, when the settings or any of those files differ. The sequence becomes a GIF or MP4 through imageio (and its ffmpeg
 plugin), the optional ``anim`` extra.
 """
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -54,6 +56,14 @@ class Settings:
     defines: dict = field(default_factory=dict)
     resolution: list | None = None
     variant: str = "llvm_ad_rgb"
+    #: ``{file: SHA-256}`` of the scene file and every file it reads (:func:`mitsuba_shade.io.scene_file_hashes`):
+    #: an edit of the scene, a mesh, a texture or an included XML makes the finished frames stale.
+    #: ``None`` (the default): hashed from ``scene`` and ``defines`` when the settings are made.
+    inputs: dict | None = None
+
+    def __post_init__(self):
+        if self.inputs is None:
+            object.__setattr__(self, "inputs", io.scene_file_hashes(self.scene, self.defines))
 
     def as_json(self) -> dict:
         return asdict(self)
@@ -128,13 +138,45 @@ def plan(outdir, settings: Settings, force: bool = False, resume: bool = False) 
         except (OSError, ValueError):
             raise InputError(f"--resume: '{manifest}' is missing or unreadable, so the frames in '{outdir}' "
                              "cannot be matched to these settings; use --force to render them anew") from None
-        if stored != settings.as_json():
-            changed = sorted(k for k in set(stored) | set(settings.as_json())
-                             if stored.get(k) != settings.as_json().get(k))
+        if not isinstance(stored, dict):
+            raise InputError(f"--resume: '{manifest}' is not a manifest of frames; use --force to render them anew")
+        current = settings.as_json()
+        changed = sorted(k for k in set(stored) | set(current) if k != "inputs" and stored.get(k) != current.get(k))
+        if changed:
             raise InputError(f"--resume: the frames in '{outdir}' were made with other settings "
                              f"({', '.join(changed)} differ); use --force to render them anew")
+        edited = changed_inputs(stored.get("inputs"), current["inputs"])
+        if edited:
+            raise InputError(f"--resume: the frames in '{outdir}' were rendered from other file contents "
+                             f"({edited}); use --force to render them anew")
         todo = [k for k in todo if not all(_readable_image(p) for p in frame_paths(outdir, k))]
     return todo
+
+
+def changed_inputs(stored, current: dict, limit: int = 3) -> str:
+    """What differs between two ``Settings.inputs`` maps, for a message ('' when nothing does).
+
+    ``stored`` may be missing (a manifest written before the hashes were recorded): then the frames cannot be
+    shown to match, and that is said.
+    """
+    if not isinstance(stored, dict):
+        return f"'{MANIFEST}' records no content hashes of the scene's files"
+    def shown(name):  # relative to the working folder where that is shorter
+        relative = os.path.relpath(name)
+        return relative if len(relative) < len(name) else name
+
+    parts = []
+    for name in sorted(set(stored) | set(current), key=lambda n: (n not in current, n)):
+        before, after = stored.get(name), current.get(name)
+        if name not in stored:
+            parts.append(f"'{shown(name)}' is newly read")
+        elif name not in current:
+            parts.append(f"'{shown(name)}' is no longer read")
+        elif before != after:
+            parts.append(f"'{shown(name)}' " + ("is missing" if after is None else "was edited" if before else "appeared"))
+    if len(parts) > limit:
+        parts = parts[:limit] + [f"{len(parts) - limit} more"]
+    return "; ".join(parts)
 
 
 def _readable_image(path: Path) -> bool:

@@ -12,7 +12,8 @@ DESCRIPTION = ("Render SCENE.xml at N times t0 + k (t1 - t0) / (N - 1), each fra
                "at its time and stays open for --shutter (the frame averages the appearance over that interval), "
                "into OUTDIR/frame_KKKK.exr and .png, and the sequence as --gif or --mp4 (imageio, the 'anim' "
                "extra). Frames are kept as they finish: after an interruption, --resume renders only the missing "
-               "ones. --raster renders with the Dr.Jit rasterizer (model bsdf) at the frames' times instead.")
+               "ones, and refuses when the settings, the scene file or a file it reads (mesh, texture, included "
+               "XML) changed. --raster renders with the Dr.Jit rasterizer (model bsdf) at the frames' times instead.")
 
 
 def add_arguments(parser) -> None:
@@ -69,7 +70,7 @@ def run(args) -> int:
     settings = animate.Settings(scene=str(Path(scene_path).resolve()), frames=args.frames, t0=args.t0, t1=args.t1,
                                 shutter=args.shutter, spp=args.spp, seed=args.seed, raster=args.raster,
                                 defines=defines, resolution=list(resolution) if resolution else None,
-                                variant=args.variant)
+                                variant=args.variant)  # hashes the scene's files too
     outdir = Path(args.output)
     todo = animate.plan(outdir, settings, force=args.force, resume=args.resume)
     use_variant(args.variant, jit_only="rgb" if args.raster else False)
