@@ -373,3 +373,102 @@ if __name__ == "__main__":
     found = screenshot(Path(sys.argv[1]), Path(sys.argv[2]))
     print("\n".join(found) or f"{sys.argv[1]}: no problems; wrote {sys.argv[2]}")
     sys.exit(1 if found else 0)
+
+
+# ---------------------------------------------------------------------------
+# interruption: nothing half-published, a rerun not refused
+
+
+def _files(folder: Path) -> list[str]:
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*")) if folder.exists() else []
+
+
+@pytest.mark.parametrize("wrapped", [False, True], ids=["KeyboardInterrupt", "wrapped by Dr.Jit"])
+def test_an_interrupted_report_leaves_nothing_and_the_rerun_is_not_refused(results, tmp_path, monkeypatch, wrapped):
+    """Ctrl-C while a section is gathered (after an earlier section wrote its images): the output folder
+    holds no report file, and the same command then succeeds without --force.
+    Catches: sections written straight into OUT, so an interrupted run leaves a folder of images without an
+    index.html and the rerun is refused as 'an earlier report'; the staging folder left behind."""
+    out = tmp_path / "r"
+    sections = _sections(results)
+
+    def figures_then_ctrl_c(out_dir, force=False, variant=None):
+        (Path(out_dir) / "figures").mkdir()
+        (Path(out_dir) / "figures" / "half.png").write_bytes(b"written before the interrupt")
+        interrupt = KeyboardInterrupt()
+        if not wrapped:
+            raise interrupt
+        raise RuntimeError("drjit.custom(<_RenderOp>): error while performing a custom differentiable "
+                           "operation. (see above).") from interrupt
+
+    monkeypatch.setitem(report.GATHERERS, "figures", figures_then_ctrl_c)
+    with pytest.raises(KeyboardInterrupt if not wrapped else RuntimeError):
+        report.build_report(out, sections=[*sections, "figures"])
+    assert _files(out) == []
+    index = report.build_report(out, sections=sections)
+    assert index.is_file() and "images/tiny.reference.png" in index.read_text()
+    assert not [p for p in _files(out) if report.STAGE_PREFIX in p]
+
+
+def test_force_replaces_an_earlier_reports_folders_whole(results, tmp_path):
+    """--force over an earlier report: its section folders are replaced, so none of its stale files stay,
+    and files of the user's beside the report are kept. Catches: a publish that merges into old folders."""
+    out = tmp_path / "r"
+    report.build_report(out, sections=_sections(results))
+    (out / "images" / "stale.png").write_bytes(b"from an older report")
+    (out / "notes.txt").write_text("mine")
+    report.build_report(out, sections=_sections(results), force=True)
+    assert "images/stale.png" not in _files(out) and (out / "notes.txt").read_text() == "mine"
+    assert (out / "images" / "tiny.reference.png").is_file()
+    assert oct((out / "images").stat().st_mode & 0o777) != oct(0o700)  # not the private mode of a temp folder
+
+
+def _drjit_wrapped_ctrl_c():
+    """Raise Ctrl-C inside a real Dr.Jit custom operation, as it arrives during ``mi.render`` (a ``drjit.custom``
+    op): Dr.Jit re-raises it as ``RuntimeError: drjit.custom(...): error while performing a custom
+    differentiable operation``, the interrupt as its cause."""
+    import drjit as dr
+
+    class Interrupted(dr.CustomOp):
+        def eval(self, x):
+            raise KeyboardInterrupt
+
+    dr.custom(Interrupted, dr.llvm.ad.Float(1.0))
+
+
+def test_ctrl_c_wrapped_by_drjit_in_the_report_command_is_interrupted_exit_130(tmp_path, monkeypatch, capsys):
+    """``mitsuba-shade report`` stopped by a Ctrl-C that Dr.Jit wrapped (after one section wrote its files):
+    'interrupted', exit 130, no report files. Catches: that RuntimeError printed as 'unexpected RuntimeError'
+    with exit 1 (what a Ctrl-C during the report's regression renders gave)."""
+    from mitsuba_shade.cli import main
+
+    with pytest.raises(RuntimeError, match="drjit.custom") as caught:
+        _drjit_wrapped_ctrl_c()
+    assert isinstance(caught.value.__cause__, KeyboardInterrupt)  # the shape the CLI must recognise
+
+    def lobes(out_dir, force=False, variant=None):
+        (Path(out_dir) / "lobes").mkdir()
+        (Path(out_dir) / "lobes" / "a.png").write_bytes(b"done before the interrupt")
+        return report.Section("lobes", "lobes")
+
+    def regress(out_dir, force=False, variant=None):
+        _drjit_wrapped_ctrl_c()
+
+    monkeypatch.setitem(report.GATHERERS, "verify", lobes)
+    monkeypatch.setitem(report.GATHERERS, "regress", regress)
+    out = tmp_path / "r"
+    assert main(["report", "-o", str(out), "--variant", "llvm_ad_rgb"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "mitsuba-shade: interrupted" and "unexpected" not in err
+    assert _files(out) == []
+
+
+def test_verify_lets_a_wrapped_ctrl_c_through_its_per_check_catch():
+    """A crashing check is a failed row, but a Ctrl-C (wrapped by Dr.Jit) stops the battery.
+    Catches: the interrupt turned into a 'RuntimeError' failed row while the report runs on."""
+    from mitsuba_shade.compare import verify
+
+    crash = verify.Check("toon", "crashes", "none", lambda row: 1 / 0)
+    assert verify.run_checks([crash])[0].passed is False  # negative control: an ordinary error is a row
+    with pytest.raises(KeyboardInterrupt):
+        verify.run_checks([verify.Check("toon", "interrupted", "none", lambda row: _drjit_wrapped_ctrl_c())])

@@ -277,7 +277,8 @@ def check_output_folder(folder, label: str | None = None) -> Path:
     return folder
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's umask (read without changing it for longer than a call)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -304,15 +305,19 @@ def atomic_output(path, force: bool = False):
     os.close(fd)
     tmp = Path(name)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; outputs get the usual permissions
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp creates 0600; outputs get the usual permissions
         yield tmp
-        _publish(tmp, path, force)
+        publish(tmp, path, force)
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
 
 
-def _publish(tmp: Path, path: Path, force: bool) -> None:
+def publish(tmp: Path, path: Path, force: bool) -> None:
+    """Give the finished file ``tmp`` the name ``path`` in one step (see :func:`atomic_output`).
+
+    Without ``force`` an existing ``path`` is kept and :class:`InputError` raised.
+    """
     if force:
         os.replace(tmp, path)
         return

@@ -32,6 +32,7 @@ import math
 import os
 import platform
 import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -455,6 +456,10 @@ def _image_sources(out_dir: Path, force: bool):
     return src
 
 
+#: Prefix of the hidden folder inside ``OUT`` where a report is built before it is published.
+STAGE_PREFIX = ".report-partial-"
+
+
 def build_report(out_dir: Path, force: bool = False, progress=None, sections=None, *,
                  variant: str | None = None) -> Path:
     """Write the report page ``out_dir/index.html``; returns its path.
@@ -464,6 +469,13 @@ def build_report(out_dir: Path, force: bool = False, progress=None, sections=Non
     ``progress(done, total)`` is called after each section (e.g. a
     :class:`mitsuba_shade.commands._common.ProgressBar`). ``variant`` is named on
     the page (default: the active one); the gatherers run in the active variant.
+
+    The report is built in a hidden folder inside ``out_dir``
+    (``.report-partial-XXXXXXXX``) and published only when the page is done
+    (:func:`_publish`): each section folder is moved into ``out_dir`` whole,
+    ``index.html`` last. An interrupted or failed run leaves no report files
+    (the hidden folder is removed on any exit), so a rerun is not refused as an
+    earlier report; ``force`` replaces an earlier report's files whole.
     """
     out_dir = Path(out_dir)
     sections = list(SECTIONS if sections is None else sections)
@@ -473,12 +485,45 @@ def build_report(out_dir: Path, force: bool = False, progress=None, sections=Non
     names = [s for s in sections if isinstance(s, str)]
     index = check_report_output(out_dir, force, names)
 
-    done = []
-    for i, s in enumerate(sections):
-        done.append(s if isinstance(s, Section) else GATHERERS[s](out_dir, force=force, variant=variant))
-        if progress:
-            progress(i + 1, len(sections))
-    page = render_page(done, metadata(variant), _image_sources(out_dir, force))
-    with io.atomic_output(index, force) as tmp:
-        Path(tmp).write_text(page, encoding="utf-8")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(dir=out_dir, prefix=STAGE_PREFIX))
+    except OSError as exc:
+        raise io.InputError(f"cannot write the report into '{out_dir}': {exc.strerror or exc}") from None
+    try:
+        done = []
+        for i, s in enumerate(sections):
+            done.append(s if isinstance(s, Section) else GATHERERS[s](stage, force=force, variant=variant))
+            if progress:
+                progress(i + 1, len(sections))
+        page = render_page(done, metadata(variant), _image_sources(stage, force=False))
+        (stage / index.name).write_text(page, encoding="utf-8")
+        _publish(stage, out_dir, force)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return index
+
+
+def _publish(stage: Path, out_dir: Path, force: bool) -> None:
+    """Move the built report from ``stage`` into ``out_dir``: every folder and file whole, ``index.html`` last.
+
+    Without ``force`` an entry that appeared in ``out_dir`` meanwhile (another run) is kept and
+    :class:`InputError` raised; with it, an earlier report's folder is replaced whole (no stale files
+    of it stay). Each move is a rename on one file system.
+    """
+    mode = 0o777 & ~io.current_umask()
+    entries = sorted((p for p in stage.iterdir() if p.name != "index.html"), key=lambda p: p.name)
+    for entry in entries + [stage / "index.html"]:
+        target = out_dir / entry.name
+        if entry.is_dir():
+            os.chmod(entry, mode)  # mkdtemp-like folders are private; a published one gets the usual mode
+            if target.exists() or target.is_symlink():
+                if not force:
+                    raise io.InputError(f"output '{target}' was created by another process while the report was "
+                                        "built; it was kept: pass --force to replace it")
+                old = stage / f".replaced-{entry.name}"
+                os.replace(target, old)  # removed with the stage folder
+            os.replace(entry, target)
+        else:
+            os.chmod(entry, 0o666 & ~io.current_umask())
+            io.publish(entry, target, force)
