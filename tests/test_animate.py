@@ -468,3 +468,62 @@ def test_a_manifest_without_content_hashes_is_not_resumed(scene_file, tmp_path, 
     capsys.readouterr()
     assert cli(scene_file, "--frames", 1, "-o", out, "--spp", 2, "--resume") == 2
     assert "records no content hashes" in capsys.readouterr().err
+
+
+#: Samples per pixel of the interrupted run's frames: enough that a frame renders for seconds, so the SIGINT
+#: sent after the first frame lands inside ``mi.render`` of the second.
+SLOW_SPP = 200_000
+
+
+def test_ctrl_c_during_a_frame_render_is_interrupted_exit_130_and_keeps_the_finished_frames(scene_file, tmp_path):
+    """SIGINT to a real ``mitsuba-shade animate`` while a frame renders: 'interrupted', exit 130, the finished
+    frame kept, no partial frame. Catches: the signal's exit status or message lost, a half-written frame.
+    (Here the interrupt mostly arrives unwrapped; the wrapped form is the next test's.)"""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "frames"
+    process = subprocess.Popen([sys.executable, "-m", "mitsuba_shade.cli", "animate", str(scene_file), "--frames",
+                                "3", "-o", str(out), "--spp", str(SLOW_SPP), "--resolution", "8x8"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "frame_0000.png").exists() and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.05)
+        time.sleep(0.5)  # into the second frame's render
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 130, stderr
+    assert "mitsuba-shade: interrupted" in stderr and "unexpected" not in stderr and "Traceback" not in stderr
+    assert sorted(p.name for p in out.iterdir()) == ["animation.json", "frame_0000.exr", "frame_0000.png"]
+
+
+def test_a_ctrl_c_that_drjit_wrapped_during_a_frame_is_interrupted_exit_130(scene_file, tmp_path, monkeypatch,
+                                                                          capsys):
+    """The second frame's render raises Ctrl-C inside a real Dr.Jit custom op (as ``mi.render`` does, Dr.Jit
+    re-raises it as ``RuntimeError: drjit.custom(...)``): 'interrupted', exit 130, the first frame kept.
+    Catches: that RuntimeError reported as 'unexpected RuntimeError' with exit 1."""
+    import drjit as dr
+
+    class Interrupted(dr.CustomOp):
+        def eval(self, x):
+            raise KeyboardInterrupt
+
+    render_frame, calls = animate.render_frame, []
+
+    def interrupted_second_frame(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            dr.custom(Interrupted, dr.llvm.ad.Float(1.0))
+        return render_frame(*args, **kwargs)
+
+    monkeypatch.setattr(animate, "render_frame", interrupted_second_frame)
+    out = tmp_path / "frames"
+    assert cli(scene_file, "--frames", 3, "-o", out, "--spp", 2) == 130
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "mitsuba-shade: interrupted" and "unexpected" not in err
+    assert sorted(p.name for p in out.iterdir()) == ["animation.json", "frame_0000.exr", "frame_0000.png"]

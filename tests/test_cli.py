@@ -130,3 +130,24 @@ def test_demo_finds_time_varying_scenes_by_their_xml_not_their_spelling(tmp_path
     broken = tmp_path / "broken.xml"
     broken.write_text('<scene version="3.0.0"><texture type="timevarying">')
     assert demo._animated_scenes([quoted, still, broken]) == [quoted]
+
+
+def test_default_outputs_go_to_out_in_the_working_folder_never_beside_the_scene(scene_file, tmp_path,
+                                                                                 monkeypatch, capsys):
+    """``render`` and ``raster`` without -o write out/SCENE.exr and out/SCENE.raster.exr in the working folder;
+    the scene's folder gains nothing; --help names exactly those paths.
+    Catches: defaults derived from the scene path (files left in a repository's docs/), and a --help that
+    promises SCENE.exr while raster writes SCENE.raster.exr."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    scene_folder = sorted(p.name for p in scene_file.parent.iterdir())
+    stem = scene_file.stem
+    assert main(["render", str(scene_file), "--spp", "2"]) == 0
+    assert main(["raster", str(scene_file)]) == 0
+    assert f"wrote out/{stem}.raster.exr" in capsys.readouterr().out
+    assert sorted(p.name for p in (work / "out").iterdir()) == [f"{stem}.exr", f"{stem}.raster.exr"]
+    assert sorted(p.name for p in scene_file.parent.iterdir()) == scene_folder
+    for command, default in (("render", "out/SCENE.exr"), ("raster", "out/SCENE.raster.exr")):
+        assert main([command, "--help"]) == 0
+        assert default in " ".join(capsys.readouterr().out.split())
