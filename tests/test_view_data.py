@@ -264,9 +264,10 @@ def test_bad_values_are_refused_and_change_nothing(name, raw, message):
 
 
 def test_builtin_ranges_are_checked():
-    """roughplastic takes alpha = -1 silently; the viewer refuses it with the range; 0.3 is accepted."""
+    """roughplastic takes alpha = -1 silently; the viewer refuses it with the range its declaration gives
+    (the built-ins' table, through _registry.validate_spec); 0.3 is accepted."""
     v = viewer("roughplastic:alpha=0.2")
-    with pytest.raises(InputError, match=r"roughplastic: parameter 'alpha' is -1; allowed: \(0, 1\]"):
+    with pytest.raises(InputError, match=r"roughplastic: parameter 'alpha' is -1; allowed: finite values in \(0, 100\]"):
         v.set_param(0, "alpha", "-1")
     v.set_param(0, "alpha", "0.3")
     assert v.slots[0].spec["alpha"] == 0.3
@@ -290,8 +291,8 @@ def test_types_angles_and_colours():
     assert len(v.slots) == 1
 
 
-def test_parameter_tables_from_the_plugins_docstrings():
-    """The controls come from the plugins' own tables: kinds, defaults, choices and ranges. Catches a
+def test_parameter_controls_from_the_plugins_declarations():
+    """The controls come from the plugins' declarations: kinds, defaults, choices and ranges. Catches a
     cross-reference (``roughconductor``) offered as a value, and the exponent's slider on a linear scale."""
     phong = {c.name: c for c in params.parameter_specs("phong")}
     assert phong["lobe"].kind == "choice" and phong["lobe"].choices == ("blinn", "mirror")
@@ -306,24 +307,16 @@ def test_parameter_tables_from_the_plugins_docstrings():
 
 
 def test_a_plugins_filename_parameter_is_a_file_control():
-    """A plugin table row named filename (a merl-like plugin) becomes a file control, which goes through
-    the file rule: a string parameter is not read as free text. Catches a file parameter that bypasses
-    the --data rule because its table calls it a |string|."""
-    doc = """Measured (:monosp:`merl`)
+    """A parameter declared of kind file (a merl-like plugin) becomes a file control, which goes through
+    the file rule: a path parameter is not read as free text. Catches a file parameter that bypasses
+    the --data rule because it is a string to Mitsuba."""
+    from mitsuba_shade import declaration as d
 
-.. pluginparameters::
-
- * - filename
-   - |string|
-   - Path of a MERL ``.binary`` file.
-
- * - scale
-   - |float|
-   - A factor, in [0, 10]. (Default: 1)
-
-Text after the table.
-"""
-    controls = {c.name: c for c in params.parse_parameter_table(doc)}
+    declared = d.Declaration("measuredlike", "bsdf", "MeasuredLike", (
+        d.Parameter("filename", "file", None, required=True),
+        d.Parameter("scale", "float", 1.0, d.Range(0.0, 10.0)),
+    ))
+    controls = {c.name: c for c in params.controls_of(declared)}
     assert controls["filename"].kind == "file" and controls["scale"].kind == "float"
     assert (controls["scale"].low, controls["scale"].high, controls["scale"].default) == (0.0, 10.0, 1.0)
     with pytest.raises(InputError, match="refused to read"):
@@ -554,7 +547,8 @@ def test_page_angle_change_updates_only_the_views_of_the_angles():
 #: and "internal error: ValueError" (int("abc") on the menu); the scale fell back to linear silently and
 #: the 3D view and the light took any number.
 CRAFTED_WIDGET_VALUES = [
-    ("param_exponent_slider", 1e308, "slider of 'exponent' (log10) is 1e+308; allowed: [-0.30103, 4]",
+    # the exponent's slider: log10 over its declared fit range, [1e-2, 1e5]
+    ("param_exponent_slider", 1e308, "slider of 'exponent' (log10) is 1e+308; allowed: [-2, 5]",
      2.0, lambda page: page.viewer.slots[0].spec["exponent"] == pytest.approx(100.0)),
     ("param_exponent_slider", -1e308, "slider of 'exponent' (log10) is -1e+308; allowed:",
      1.0, lambda page: page.viewer.slots[0].spec["exponent"] == pytest.approx(10.0)),
@@ -613,7 +607,7 @@ def test_viewer_takes_page_values_only_in_range():
     slot, a scale index, a 3D view or sphere point out of range: InputError with the range; in range they
     apply (a log slider position p sets 10**p)."""
     v = viewer("phong:exponent=30", "toon")
-    for call, message in [(lambda: v.set_param_slider(0, "exponent", 400), "allowed: [-0.30103, 4]"),
+    for call, message in [(lambda: v.set_param_slider(0, "exponent", 400), "allowed: [-2, 5]"),
                           (lambda: v.set_param_slider(1, "bands", "1e308"), "slider of 'bands' is 1e+308"),
                           (lambda: v.set_param_slider(0, "exponent", "abc"), "is not a number"),
                           (lambda: v.slot_index("1.5"), "BSDF slot '1.5'; allowed: 0, 1"),
@@ -628,8 +622,8 @@ def test_viewer_takes_page_values_only_in_range():
     v.set_param_slider(1, "bands", 3.2)
     assert v.slots[0].spec["exponent"] == pytest.approx(100.0) and v.slots[1].spec["bands"] == 3
     assert v.slot_index("1") == 1
-    v.set_param_slider(0, "exponent", 4 + 1e-12)  # a browser's rounding a hair past the end: the end
-    assert v.slots[0].spec["exponent"] == pytest.approx(1e4)
+    v.set_param_slider(0, "exponent", 5 + 1e-12)  # a browser's rounding a hair past the end: the end
+    assert v.slots[0].spec["exponent"] == pytest.approx(1e5)
 
 
 def test_page_exports_csv_and_xml():
@@ -720,8 +714,8 @@ def merl_files(tmp_path_factory):
     return folder, inside, outside, source
 
 
-def test_merl_controls_come_from_the_plugins_table():
-    """merl's controls are read from plugins/merl.py's parameter table: filename a file control (through
+def test_merl_controls_come_from_the_plugins_declaration():
+    """merl's controls are read from plugins/merl.py's declaration: filename a file control (through
     the file rule), interpolation a menu of the two words the plugin accepts, trilinear first/default.
     Catches a misparse that turns the filename into free text (bypassing --data) or loses a choice."""
     controls = {c.name: c for c in params.parameter_specs("merl")}

@@ -268,7 +268,8 @@ class Page:
                     title = control.name
                 slider = Slider(title=title, start=start, end=end, step=step, value=position,
                                 name=f"{base}_slider", width=200, disabled=not slot.editable)
-                text = TextInput(value="" if value is None else f"{number:g}", name=f"{base}_text", width=100,
+                shown = "" if value is None else value if isinstance(value, str) else f"{number:g}"  # int_ior="bk7"
+                text = TextInput(value=shown, name=f"{base}_text", width=100,
                                  disabled=not slot.editable)
                 slider.on_change("value", self._guard(lambda a, o, n, c=control, t=text: self.on_slider(c, n, t)))
                 text.on_change("value", self._guard(
@@ -366,7 +367,10 @@ class Page:
         if self._syncing:
             return
         start = time.perf_counter()
+        before = self.viewer.slots[self.edited].controls
         how = (self.viewer.set_param_slider if slider else self.viewer.set_param)(self.edited, name, raw)
+        if self.viewer.slots[self.edited].controls != before:  # a setting that changes which parameters apply
+            self.build_controls()
         self.clear_error()
         self.update_fast(self.edited)
         self.timings.append(time.perf_counter() - start)

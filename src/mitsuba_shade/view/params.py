@@ -2,30 +2,43 @@
 
 Nothing here imports Bokeh; the functions are pure and unit-testable.
 
-Parameter tables
-    For the plugins (``phong``, ``toon``, ``cooktorrance``, and any other
-    plugin module in :mod:`mitsuba_shade.plugins` with a
-    ``.. pluginparameters::`` table) the table is read from the module's own
-    docstring (without executing it): names, types (|float|, |int|, |bool|,
-    |string|, |spectrum|), the default, the ``choice`` words of a string and a
-    stated range ``in [a, b]`` / ``(a, b]``. For Mitsuba's built-ins, whose
-    documentation is not shipped with the wheel, :data:`BUILTIN_PARAMETERS` is
-    a small table of the parameters worth a control. :data:`SLIDER_HINTS` gives
-    the slider ranges (and a log scale) of parameters whose useful range is
-    much smaller than what is allowed (an exponent allowed up to 1e6).
+Controls
+    Every control comes from the BSDF's declaration
+    (:func:`mitsuba_shade._registry.declaration`: a plugin module's
+    ``DECLARATION``, or the table of Mitsuba's built-ins in
+    :data:`mitsuba_shade.declaration.BUILTINS`), never from its prose: the
+    control's kind (:func:`control_kind`), default, allowed range, choices and
+    slider (:func:`slider_of`). A plugin file added to the plugins package is
+    offered by the page (:func:`offered_types`) with its controls, with no
+    edit here. A parameter allowed only with a setting (``only_with``:
+    cooktorrance's ``int_ior`` with ``fresnel=dielectric``) gets a control
+    only while that setting holds.
+
+Sliders
+    A number's slider is derived from its declaration by one rule
+    (:func:`slider_of`): a fitted parameter with a log mapping slides
+    log-uniformly over its fit bounds (the useful range, e.g. the phong
+    exponent over [1e-2, 1e5], though 1e6 is allowed; ``alpha_u`` as ``alpha``,
+    whose range it shares); a range spanning more
+    than :data:`LOG_RATIO` slides in log10 units (from :data:`LOG_DECADES`
+    decades below the top where the range starts at 0); an integer slides
+    linearly over at most :data:`INT_SLIDER_SPAN` values; any other range
+    slides linearly, one step inside an open end. The text field beside it
+    takes every allowed value.
 
 Values from the page
     Everything the page sends is text or a number and is parsed here
     (``float()``, a fixed list of choices); nothing is evaluated. NaN and Inf
-    are refused for every number. A value is then accepted only if the BSDF
-    loads with it (:func:`load_checked`): the plugins' own load-time checks
-    give their ``ParameterError`` message; for built-ins, which accept some
-    meaningless values silently (``roughplastic`` takes ``alpha = -1``), the
-    ranges of :data:`BUILTIN_PARAMETERS` are checked as well.
+    are refused for every number. A value is then accepted only if the spec
+    passes :func:`mitsuba_shade._registry.validate_spec` (the declared ranges
+    and choices: a built-in's meaningless value, ``roughplastic`` with
+    ``alpha = -1`` which Mitsuba takes silently, is refused as a plugin's is)
+    and the BSDF loads with it (:func:`load_checked`, the plugins' own
+    load-time checks and their ``ParameterError`` message).
 
 Files
-    :class:`FileRule`: a BSDF that reads a file (``measured``, ``merl``: any
-    ``filename`` parameter) may only read a file named on the command line or
+    :class:`FileRule`: a BSDF that reads a file (a parameter declared of kind
+    ``file``: ``measured``, ``merl``) may only read a file named on the command line or
     one inside a folder given with ``--data``; every other path (``..``,
     symbolic links leading out included, as paths are resolved first) is
     refused before Mitsuba opens it. A relative path is a command-line file
@@ -37,22 +50,41 @@ Files
 
 from __future__ import annotations
 
-import ast
-import importlib.util
+import math
 import re
 import xml.sax.saxutils
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mitsuba_shade.io import InputError
+import mitsuba as mi
+
+from mitsuba_shade import _registry
+from mitsuba_shade import declaration as _declaration
+from mitsuba_shade.io import InputError, mitsuba_error_message
+from mitsuba_shade.spec import to_number
 
 #: Kinds of control: a number slider (+ text), an integer slider, a colour (spectrum), a choice, a file, a boolean.
 KINDS = ("float", "int", "spectrum", "choice", "file", "bool", "text")
+#: A declared range whose high end is more than this many times its low end gets a log10 slider.
+LOG_RATIO = 100.0
+#: A range from 0 wider than the unit interval gets a log10 slider over the top this many decades.
+LOG_DECADES = 5
+#: An integer's slider spans at most this many values above its low end (toon's bands: 1 to 17 of 4096).
+INT_SLIDER_SPAN = 16
+#: Steps of a slider over its length.
+SLIDER_STEPS = 200
 
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter's control: ``kind`` (:data:`KINDS`), default, slider range and scale, choices."""
+    """One parameter's control: ``kind`` (:data:`KINDS`), default, allowed range, slider and choices.
+
+    ``low``/``high``/``low_open``: the declared range (``None``: none);
+    ``slider``: ``(low, high)`` of the slider in the value's units and
+    ``log`` its scale (:func:`slider_of`); ``parameter``: the declared
+    :class:`mitsuba_shade.declaration.Parameter` (``None`` for a parameter
+    of an undeclared type, given on the command line).
+    """
 
     name: str
     kind: str
@@ -62,18 +94,14 @@ class ParamSpec:
     low_open: bool = False
     log: bool = False
     choices: tuple = ()
-    doc: str = ""
+    slider: tuple | None = None
+    parameter: object = field(default=None, compare=False, repr=False)
 
     def slider_range(self) -> tuple[float, float]:
         """The slider's (low, high) in the value's units (the slider itself moves in log10 units when ``log``)."""
-        hint = SLIDER_HINTS.get(self.name)
-        if hint is not None:
-            return hint[0], hint[1]
-        low = 0.0 if self.low is None else self.low
-        high = 1.0 if self.high is None or self.high > 1e3 else self.high
-        if self.kind == "int" and self.high is not None and self.high > 64:
-            high = 16
-        return low, high
+        if self.slider is not None:
+            return self.slider
+        return (0.0 if self.low is None else self.low), (1.0 if self.high is None else self.high)
 
     def slider_scale(self) -> tuple[float, float, float, bool]:
         """``(start, end, step, log)`` of the slider itself: in log10 units where ``log`` (and the low end
@@ -82,8 +110,8 @@ class ParamSpec:
         low, high = self.slider_range()
         if self.log and low > 0:
             start, end = math.log10(low), math.log10(high)
-            return start, end, (end - start) / 200, True
-        return float(low), float(high), 1 if self.kind == "int" else (high - low) / 200, False
+            return start, end, (end - start) / SLIDER_STEPS, True
+        return float(low), float(high), 1 if self.kind == "int" else (high - low) / SLIDER_STEPS, False
 
     def slider_value(self, position) -> float | int:
         """The parameter value at a slider ``position`` the page sent; :class:`InputError` unless it is a
@@ -101,176 +129,112 @@ class ParamSpec:
 
 #: Slider positions this fraction of the slider's length past an end are taken as that end.
 SLIDER_SLACK = 1e-9
-#: name -> (slider low, slider high, log scale): the useful range of parameters allowed far beyond it.
-SLIDER_HINTS = {
-    "exponent": (0.5, 10000.0, True),
-    "alpha": (0.005, 1.0, True),
-    "alpha_u": (0.005, 1.0, True),
-    "alpha_v": (0.005, 1.0, True),
-    "roughness": (0.0, 1.0, False),
-    "bands": (1, 16, False),
-    "int_ior": (1.0, 3.0, False),
-    "ext_ior": (1.0, 3.0, False),
-    "eta": (1.0, 3.0, False),
-    "highlight_size": (0.01, 1.0, False),
-}
-
-#: Built-in BSDFs offered by the page, with the parameters given a control. Ranges are the physically
-#: meaningful ones (Mitsuba itself does not check them for every plugin).
-BUILTIN_PARAMETERS = {
-    "diffuse": (ParamSpec("reflectance", "spectrum", 0.5, 0.0, 1.0),),
-    "roughplastic": (ParamSpec("diffuse_reflectance", "spectrum", 0.5, 0.0, 1.0),
-                     ParamSpec("alpha", "float", 0.1, 0.0, 1.0, low_open=True, log=True),
-                     ParamSpec("distribution", "choice", "beckmann", choices=("beckmann", "ggx")),
-                     ParamSpec("int_ior", "float", 1.49, 1.0, 10.0),
-                     ParamSpec("nonlinear", "bool", False)),
-    "plastic": (ParamSpec("diffuse_reflectance", "spectrum", 0.5, 0.0, 1.0),
-                ParamSpec("int_ior", "float", 1.49, 1.0, 10.0),
-                ParamSpec("nonlinear", "bool", False)),
-    "roughconductor": (ParamSpec("alpha", "float", 0.1, 0.0, 100.0, low_open=True, log=True),
-                       ParamSpec("distribution", "choice", "beckmann", choices=("beckmann", "ggx")),
-                       ParamSpec("material", "choice", "none", choices=("none", "Cu", "Au", "Ag", "Al", "Cr")),
-                       ParamSpec("specular_reflectance", "spectrum", 1.0, 0.0, 1.0)),
-    "principled": (ParamSpec("base_color", "spectrum", 0.5, 0.0, 1.0),
-                   ParamSpec("roughness", "float", 0.5, 0.0, 1.0),
-                   ParamSpec("metallic", "float", 0.0, 0.0, 1.0),
-                   ParamSpec("specular", "float", 0.5, 0.0, 1.0)),
-    "measured": (ParamSpec("filename", "file", ""),),
-}
-
-#: Types the page offers in its BSDF menus, besides those named on the command line.
-def offered_types() -> list[str]:
-    from mitsuba_shade import _registry
-
-    return list(_registry.PLUGINS) + [t for t in BUILTIN_PARAMETERS if t not in _registry.PLUGINS]
 
 
-# ---------------------------------------------------------------------------
-# the plugins' own tables
-
-_TYPE_WORDS = re.compile(r"\|(\w+)\|")
-_RANGE = re.compile(r"in ([\[(])\s*(-?[\d.]+(?:e[+-]?\d+)?)\s*,\s*(-?[\d.]+(?:e[+-]?\d+)?|1/N)\s*([\])])")
-_DEFAULT = re.compile(r"\(Default:\s*([^)]*)\)")
-_CHOICE = re.compile(r"``(\w+)``")
-_CROSS_REFERENCE = re.compile(r"(\bas|'s) ``\w+``")
-
-
-def _plugin_docstring(plugin: str) -> str | None:
-    """The module docstring of ``mitsuba_shade.plugins.<plugin>``, read from the source, not executed."""
-    spec = importlib.util.find_spec(f"mitsuba_shade.plugins.{plugin}")
-    if spec is None or not spec.origin:
+def declared(bsdf_type: str) -> _declaration.Declaration | None:
+    """The declaration of ``bsdf_type`` (ours or a built-in's), or ``None`` for an undeclared type."""
+    try:
+        return _registry.declaration(bsdf_type)
+    except KeyError:
         return None
-    return ast.get_docstring(ast.parse(Path(spec.origin).read_text()))
 
 
-def parse_parameter_table(doc: str) -> tuple[ParamSpec, ...]:
-    """The rows of a ``.. pluginparameters::`` list-table as :class:`ParamSpec`\\ s.
+def offered_types() -> list[str]:
+    """The BSDF types the page offers in its menus (besides those named on the command line): every
+    declared BSDF, our plugins (as the registry discovers them) first, then Mitsuba's built-ins."""
+    return [name for name, d in _registry.declarations().items() if d.kind == "bsdf"]
 
-    A row is ``* - names`` / ``- |type| or |type|`` / ``- description (Default: x)``;
-    several comma-separated names share the row. The kind: ``choice`` for a
-    |string| whose description names its values as ``literal`` words (and no
-    |float|), ``spectrum`` for |spectrum|, else |float|, |int|, |bool|.
+
+def control_kind(p: _declaration.Parameter) -> str:
+    """The control of a declared parameter: a menu for a string with choices, a number for a ``texture``
+    (a scalar that may vary; the page sets a uniform value), else the declared kind."""
+    if p.choices is not None:
+        return "choice"
+    return {"texture": "float", "string": "text"}.get(p.kind, p.kind)
+
+
+def slider_of(p: _declaration.Parameter, declaration: _declaration.Declaration | None = None
+              ) -> tuple[tuple[float, float] | None, bool]:
+    """``((low, high), log)``: the slider of a declared number parameter (see the module docstring).
+
+    A parameter without a fit of its own takes the log fit of a parameter of
+    ``declaration`` with the same range and a number kind (the same quantity: ``alpha_u`` and
+    ``alpha_v`` slide as ``alpha`` does).
     """
-    _, marker, rest = doc.partition(".. pluginparameters::")
-    if not marker:
-        return ()
-    rows, current = [], None
-    for line in rest.splitlines():
-        stripped = line.strip()
-        if stripped.startswith("* - "):
-            current = [stripped[4:]]
-            rows.append(current)
-        elif stripped.startswith("- ") and current is not None:
-            current.append(stripped[2:])
-        elif stripped and current is not None and line.startswith("     "):
-            current[-1] += " " + stripped
-        elif stripped and not line.startswith(" "):
-            break  # the text after the table
-    specs = []
-    # Literal words that are parameter names, or follow "as" / "'s" ("as ``roughconductor``"), are
-    # cross-references, not a string's values.
-    not_choices = {n.strip() for row in rows for n in row[0].split(",")}
-    for row in rows:
-        if len(row) < 3:
-            continue
-        names = [n.strip() for n in row[0].split(",")]
-        types = set(_TYPE_WORDS.findall(row[1]))
-        text = row[2]
-        default_text = (_DEFAULT.search(text).group(1) if _DEFAULT.search(text) else "").strip()
-        described = _CROSS_REFERENCE.sub("", text.split("(Default")[0])
-        choices = tuple(w for w in dict.fromkeys(_CHOICE.findall(described)) if w not in not_choices)
-        if any(n == "filename" for n in names) or "file" in types or "filename" in types:
-            kind = "file"  # a file the BSDF reads (merl, measured): through the FileRule
-        elif "string" in types and "float" not in types and choices:
-            kind = "choice"
-        elif "spectrum" in types:
-            kind = "spectrum"
-        elif "float" in types:
-            kind = "float"
-        elif "int" in types:
-            kind = "int"
-        elif "bool" in types:
-            kind = "bool"
-        else:
-            kind = "text"
-        low = high = None
-        low_open = False
-        match = _RANGE.search(text)
-        if match:
-            low_open = match.group(1) == "("
-            low = float(match.group(2))
-            high = 1.0 if match.group(3) == "1/N" else float(match.group(3))
-        for name in names:
-            default = _default_value(kind, default_text, name, choices)
-            log = SLIDER_HINTS.get(name, (0, 0, False))[2]
-            specs.append(ParamSpec(name, kind, default, low, high, low_open, log,
-                                   choices if kind == "choice" else (), text))
-    return tuple(specs)
+    siblings = [q for q in (declaration.parameters if declaration else ())
+                if q.range == p.range and q.kind in ("float", "texture", "int")]
+    fits = [p.fit] + [q.fit for q in siblings]
+    fit = next((f for f in fits if f is not None and f.transform == "log"), None)
+    if fit is not None:
+        return (fit.low, fit.high), True
+    if p.range is None:
+        return None, False
+    low, high = p.range.low, p.range.high
+    if not math.isfinite(high):  # no upper end: a slider over the unit interval above its low end
+        high = max(low, 0.0) + 1.0
+    if p.kind == "int":  # integers slide linearly, each one a step, over at most INT_SLIDER_SPAN of them
+        low, high = math.ceil(low + p.range.low_open), math.floor(high - p.range.high_open)
+        return (low, min(high, low + INT_SLIDER_SPAN)), False
+    if low > 0 and high / low > LOG_RATIO:
+        return (low, high), True
+    if low == 0 and high > 10:
+        return (high * 10.0 ** -LOG_DECADES, high), True
+    step = (high - low) / SLIDER_STEPS
+    return (low + step if p.range.low_open else low, high - step if p.range.high_open else high), False
 
 
-def _default_value(kind, text, name, choices):
-    literal = _CHOICE.search(text)
-    if kind == "choice":
-        return literal.group(1) if literal else (choices[0] if choices else "")
-    if kind == "bool":
-        return text.lower().startswith("true")
-    number = re.search(r"-?\d+(?:\.\d+)?(?:e[+-]?\d+)?", text)
-    if kind in ("float", "spectrum", "int") and number and "none" not in text.lower().split(",")[0]:
-        value = float(number.group(0))
-        return int(value) if kind == "int" else value
-    return None
+def control_of(p: _declaration.Parameter, declaration: _declaration.Declaration | None = None) -> ParamSpec:
+    """The control of one declared parameter (of ``declaration``, whose fits may give its slider)."""
+    kind = control_kind(p)
+    slider, log = slider_of(p, declaration) if kind in ("float", "int") else (None, False)
+    low, high, low_open = (p.range.low, p.range.high, p.range.low_open) if p.range is not None else (None, None, False)
+    return ParamSpec(p.name, kind, p.default, low, high, low_open, log, tuple(p.choices or ()), slider, p)
+
+
+def controls_of(declaration: _declaration.Declaration, settings: dict | None = None) -> tuple[ParamSpec, ...]:
+    """The controls of a declaration, in declaration order, leaving out the parameters that are not
+    allowed with ``settings`` (a spec's string values; ``only_with``)."""
+    strings = {k: v for k, v in (settings or {}).items() if isinstance(v, str) and k != "type"}
+    return tuple(control_of(p, declaration) for p in declaration.parameters if declaration.applies(p.name, **strings))
 
 
 def parameter_specs(bsdf_type: str, given: dict | None = None) -> tuple[ParamSpec, ...]:
-    """The controls of a BSDF type, plus one for every parameter of ``given`` (a spec) that has none.
+    """The controls of a BSDF type, with the settings of ``given`` (a spec).
 
-    Plugins: their docstring table; built-ins: :data:`BUILTIN_PARAMETERS`;
-    a parameter only given on the command line gets a control guessed from its
-    value (number, colour, string, file).
+    A declared type: :func:`controls_of` its declaration (the spec's values
+    are checked against it where they are applied). An undeclared type named
+    on the command line: a control per parameter of ``given``, guessed from
+    its value (number, colour, string, file), since nothing else says what it takes.
     """
-    from mitsuba_shade import _registry
-
-    specs: list[ParamSpec] = []
-    if bsdf_type in _registry.PLUGINS:
-        doc = _plugin_docstring(bsdf_type)
-        specs = list(parse_parameter_table(doc or ""))
-    else:
-        specs = list(BUILTIN_PARAMETERS.get(bsdf_type, ()))
-    names = {s.name for s in specs}
+    declaration = declared(bsdf_type)
+    if declaration is not None:
+        return controls_of(declaration, given)
+    specs = []
     for name, value in (given or {}).items():
-        if name == "type" or name in names:
+        if name == "type":
             continue
         if name == "filename":
             specs.append(ParamSpec(name, "file", ""))
         elif isinstance(value, bool):
             specs.append(ParamSpec(name, "bool", value))
         elif isinstance(value, (int, float)):
-            specs.append(ParamSpec(name, "float", float(value), 0.0, max(1.0, 4 * abs(float(value)))))
+            specs.append(ParamSpec(name, "float", float(value), slider=(0.0, max(1.0, 4 * abs(float(value))))))
         elif isinstance(value, dict) and value.get("type") == "rgb":
             specs.append(ParamSpec(name, "spectrum", 0.5, 0.0, 1.0))
         elif isinstance(value, str):
             specs.append(ParamSpec(name, "text", value))
     return tuple(specs)
+
+
+def applicable(spec: dict) -> dict:
+    """``spec`` without the parameters its declaration no longer allows with its settings (``only_with``:
+    cooktorrance's ``int_ior`` once ``fresnel`` is no longer ``dielectric``); an undeclared type as it is."""
+    declaration = declared(spec.get("type"))
+    if declaration is None:
+        return dict(spec)
+    strings = {k: v for k, v in spec.items() if isinstance(v, str) and k != "type"}
+    return {k: v for k, v in spec.items()
+            if k not in declaration.names or declaration.applies(k, **strings)}
 
 
 # ---------------------------------------------------------------------------
@@ -283,8 +247,6 @@ def parse_number(name: str, text) -> float:
     The command line's number rule (:func:`mitsuba_shade.spec.to_number`): inf, nan and numbers too large
     for a float (``1e999``, a 400-digit integer) are refused with its message.
     """
-    from mitsuba_shade.spec import to_number
-
     return to_number(text, f"parameter '{name}'")
 
 
@@ -369,29 +331,23 @@ def parse_value(spec: ParamSpec, raw, files: "FileRule | None" = None):
     return str(raw)
 
 
-def check_builtin_range(bsdf_type: str, name: str, value) -> None:
-    """The range of a built-in's parameter (:data:`BUILTIN_PARAMETERS`), which Mitsuba does not check itself."""
-    spec = next((s for s in BUILTIN_PARAMETERS.get(bsdf_type, ()) if s.name == name), None)
-    if spec is None or spec.kind not in ("float", "spectrum", "int"):
-        return
-    values = value["value"] if isinstance(value, dict) else [value]
-    for v in values:
-        below = spec.low is not None and (v <= spec.low if spec.low_open else v < spec.low)
-        above = spec.high is not None and v > spec.high
-        if below or above:
-            bracket = "(" if spec.low_open else "["
-            raise InputError(f"{bsdf_type}: parameter '{name}' is {v:g}; allowed: {bracket}{spec.low:g}, {spec.high:g}]")
+def check_spec(spec: dict) -> dict:
+    """``spec`` checked against its type's declaration (:func:`mitsuba_shade._registry.validate_spec`):
+    the declared ranges, choices and kinds, the same for a built-in as for a plugin; :class:`InputError`
+    with its message (``"PLUGIN: parameter 'NAME' is V; allowed: ..."``). An undeclared type (named on the
+    command line) is left to Mitsuba's loader."""
+    if declared(spec.get("type")) is None:
+        return spec
+    try:
+        return _registry.validate_spec(spec)
+    except _declaration.SpecError as exc:
+        raise InputError(str(exc)) from None
 
 
 def load_checked(spec: dict):
-    """Load a ``mi.load_dict`` spec as plugin load does; :class:`InputError` with the plugin's message if refused."""
-    import mitsuba as mi
-
-    from mitsuba_shade.io import mitsuba_error_message
-
-    for name, value in spec.items():
-        if name != "type":
-            check_builtin_range(spec["type"], name, value)
+    """Load a ``mi.load_dict`` spec as plugin load does, after :func:`check_spec`; :class:`InputError`
+    with the declaration's or the plugin's message if refused."""
+    check_spec(spec)
     try:
         bsdf = mi.load_dict(spec)
     except Exception as exc:  # Mitsuba's loader wraps every plugin error in a RuntimeError
@@ -523,7 +479,7 @@ def with_param(spec: dict, name: str, value) -> dict:
     return out
 
 
-__all__ = ["BUILTIN_PARAMETERS", "FILE_SUFFIXES", "FileRule", "KINDS", "ParamSpec", "SLIDER_HINTS", "check_builtin_range",
-           "linear_to_srgb_hex", "load_checked", "named_files", "offered_types", "parameter_specs",
-           "parse_choice", "parse_in_range", "parse_number", "parse_parameter_table", "parse_spectrum", "parse_value", "with_param",
-           "xml_snippet"]
+__all__ = ["FILE_SUFFIXES", "FileRule", "KINDS", "LOG_DECADES", "LOG_RATIO", "ParamSpec", "applicable",
+           "check_spec", "control_kind", "control_of", "controls_of", "declared", "linear_to_srgb_hex",
+           "load_checked", "named_files", "offered_types", "parameter_specs", "parse_choice", "parse_in_range",
+           "parse_number", "parse_spectrum", "parse_value", "slider_of", "with_param", "xml_snippet"]

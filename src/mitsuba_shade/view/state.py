@@ -134,7 +134,11 @@ class Viewer:
                         and not isinstance(spec.get(control.name), bool):
                     spec[control.name] = float(spec[control.name])
             try:
-                bsdf = source.load() if source is not None and not complete else self._load(spec)
+                if source is not None and not complete:
+                    params.check_spec(spec)  # the values it gives directly; nested ones are Mitsuba's to check
+                    bsdf = source.load()
+                else:
+                    bsdf = self._load(spec)
             except InputError as exc:
                 if source is None or str(exc).startswith("could not load"):
                     raise
@@ -206,15 +210,19 @@ class Viewer:
         """Set one parameter from its raw page value; returns 'warm' (same kernels) or 'new' (a new BSDF).
 
         The value is parsed (:func:`params.parse_value`: numbers finite, choices from the list, files by
-        the :class:`params.FileRule`), then the BSDF is loaded with it exactly as at plugin load; only if
+        the :class:`params.FileRule`), checked against the type's declaration (:func:`params.check_spec`),
+        then the BSDF is loaded with it exactly as at plugin load; only if
         that succeeds does the page's BSDF change. Where the loaded BSDF has the same parameter layout,
         the new values are copied into the page's BSDF through ``mi.traverse`` so the kernels compiled
-        for it are reused.
+        for it are reused. A new choice (a setting such as cooktorrance's ``fresnel``) drops the
+        parameters the declaration no longer allows with it and gives the slot the controls it now has.
         """
         control = self.control(index, name)
         slot = self.slots[index]
         value = params.parse_value(control, raw, self.files)
         spec = params.with_param(slot.spec, name, value)
+        if control.kind == "choice":  # a setting: parameters it no longer allows go, controls follow
+            spec = params.applicable(spec)
         bsdf = params.load_checked(spec)
         how = "new"
         if slot.bsdf is not None and _copy_parameters(bsdf, slot.bsdf, name):
@@ -222,6 +230,8 @@ class Viewer:
         else:
             slot.bsdf, slot.sphere = bsdf, None
         slot.spec = spec
+        if control.kind == "choice":
+            slot.controls = params.parameter_specs(slot.type, spec)
         return how
 
     def set_angles(self, theta_i=None, phi_i=None) -> None:
