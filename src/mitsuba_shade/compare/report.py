@@ -3,6 +3,7 @@
 The page (``OUT/index.html``) gathers
 
 * the verification battery (:mod:`mitsuba_shade.compare.verify`) as a table,
+  and every plugin the registry discovers with its verify rows (:func:`plugins_table`),
 * the regression renders (:mod:`mitsuba_shade.compare.regress`) as a table and
   reference / render / difference thumbnails,
 * the ready-made BRDF lobe comparisons (:func:`mitsuba_shade.compare.lobes.demo_comparisons`)
@@ -36,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from mitsuba_shade import io
+from mitsuba_shade import _registry, io
 
 #: The sections of a full report, in page order.
 SECTIONS = ("verify", "regress", "lobes", "figures")
@@ -259,6 +260,28 @@ def verify_section(rows, variant: str | None = None, seconds: float | None = Non
     return Section("verify", "Verification (mitsuba-shade verify)", text + ".", tables=[table])
 
 
+def plugins_table(rows, plugins=None) -> Table:
+    """One row per BSDF plugin the registry discovers (``plugins``: only these), from its declaration:
+    its parameters and capabilities, and how many of the verify ``rows`` are its own. A plugin without a
+    verify row, or with a failed one, is marked failed: the page shows a plugin that ``verify`` does not
+    check yet instead of leaving it out."""
+    mine: dict[str, list] = {}
+    for r in rows:
+        mine.setdefault(r.plugin, []).append(bool(r.passed))
+    table_rows, passed = [], []
+    for name, decl in _registry.declarations().items():
+        if decl.builtin or decl.kind != "bsdf" or (plugins and name not in plugins):
+            continue
+        checks = mine.get(name, [])
+        capabilities = [k for k, v in vars(decl.capabilities).items() if v is True]
+        table_rows.append([name, ", ".join(decl.names), ", ".join(capabilities) or "-", str(len(checks)),
+                           "pass" if checks and all(checks) else "FAIL",
+                           "" if checks else "no verify configuration"])
+        passed.append(bool(checks) and all(checks))
+    return Table(["plugin", "parameters", "capabilities", "verify rows", "result", "note"], table_rows, passed,
+                 caption="The plugins the registry discovers (their declarations) and their verify rows")
+
+
 def regression_section(rows) -> Section:
     """The regression table and, per row that has them, reference / render / difference thumbnails.
 
@@ -353,7 +376,9 @@ def gather_verify(out_dir: Path, force: bool = False, variant: str | None = None
     checks = [c for c in verify.all_checks() if not plugins or c.plugin in plugins]
     start = time.perf_counter()
     rows = verify.run_checks(checks)
-    return verify_section(rows, variant, time.perf_counter() - start)
+    section = verify_section(rows, variant, time.perf_counter() - start)
+    section.tables.append(plugins_table(rows, plugins))
+    return section
 
 
 def gather_regress(out_dir: Path, force: bool = False, variant: str | None = None) -> Section:
