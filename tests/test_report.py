@@ -320,6 +320,32 @@ def test_sections_of_the_other_tools_read_their_fields(results, tmp_path):
     assert page.count('<tr class="fail">') == 1 and "a against b" in page and "Mach bands" in page
 
 
+def test_every_discovered_plugin_has_a_row_ward_included(results, tmp_path):
+    """The verify section lists every BSDF plugin the registry discovers (ward, added as one file,
+    included) with its declared parameters and its verify rows; a plugin without rows is marked failed,
+    not left out. Negative control: toon with only its passing rows passes; with the crashing check it fails.
+    Catches a report whose plugin list is written by hand (a new plugin missing from it)."""
+    from mitsuba_shade import _registry
+
+    rows, _ = results
+    table = report.plugins_table(rows)
+    listed = {r[0]: (r, ok) for r, ok in zip(table.rows, table.passed)}
+    assert set(listed) == {n for n, d in _registry.declarations().items() if not d.builtin and d.kind == "bsdf"}
+    assert "ward" in listed and "timevarying" not in listed  # a texture plugin
+    ward, _ = listed["ward"]
+    assert ward[1] == ", ".join(_registry.declaration("ward").names)
+    toon, toon_ok = listed["toon"]
+    assert toon[3] == str(sum(r.plugin == "toon" for r in rows)) and not toon_ok  # the crashing check
+    assert report.plugins_table([r for r in rows if r.passed]).passed[list(listed).index("toon")] is True
+    for name, (row, ok) in listed.items():
+        if not any(r.plugin == name for r in rows):
+            assert not ok and row[-1] == "no verify configuration"
+    only = report.plugins_table(rows, plugins=["ward"])
+    assert [r[0] for r in only.rows] == ["ward"]
+    page = report.build_report(tmp_path / "r", sections=[report.Section("verify", "v", tables=[table])]).read_text()
+    assert "<td>ward</td>" in page
+
+
 def _cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "mitsuba_shade.cli", *args], capture_output=True, text=True,
                           cwd=cwd, timeout=120)
@@ -374,28 +400,3 @@ if __name__ == "__main__":
     print("\n".join(found) or f"{sys.argv[1]}: no problems; wrote {sys.argv[2]}")
     sys.exit(1 if found else 0)
 
-
-def test_every_discovered_plugin_has_a_row_ward_included(results, tmp_path):
-    """The verify section lists every BSDF plugin the registry discovers (ward, added as one file,
-    included) with its declared parameters and its verify rows; a plugin without rows is marked failed,
-    not left out. Negative control: toon with only its passing rows passes; with the crashing check it fails.
-    Catches a report whose plugin list is written by hand (a new plugin missing from it)."""
-    from mitsuba_shade import _registry
-
-    rows, _ = results
-    table = report.plugins_table(rows)
-    listed = {r[0]: (r, ok) for r, ok in zip(table.rows, table.passed)}
-    assert set(listed) == {n for n, d in _registry.declarations().items() if not d.builtin and d.kind == "bsdf"}
-    assert "ward" in listed and "timevarying" not in listed  # a texture plugin
-    ward, _ = listed["ward"]
-    assert ward[1] == ", ".join(_registry.declaration("ward").names)
-    toon, toon_ok = listed["toon"]
-    assert toon[3] == str(sum(r.plugin == "toon" for r in rows)) and not toon_ok  # the crashing check
-    assert report.plugins_table([r for r in rows if r.passed]).passed[list(listed).index("toon")] is True
-    for name, (row, ok) in listed.items():
-        if not any(r.plugin == name for r in rows):
-            assert not ok and row[-1] == "no verify configuration"
-    only = report.plugins_table(rows, plugins=["ward"])
-    assert [r[0] for r in only.rows] == ["ward"]
-    page = report.build_report(tmp_path / "r", sections=[report.Section("verify", "v", tables=[table])]).read_text()
-    assert "<td>ward</td>" in page
