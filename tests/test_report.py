@@ -399,4 +399,3 @@ if __name__ == "__main__":
     found = screenshot(Path(sys.argv[1]), Path(sys.argv[2]))
     print("\n".join(found) or f"{sys.argv[1]}: no problems; wrote {sys.argv[2]}")
     sys.exit(1 if found else 0)
-
