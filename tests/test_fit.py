@@ -216,24 +216,28 @@ def test_xml_snippet_loads_as_the_fitted_model():
 
 @pytest.mark.parametrize("kwargs,message", [
     ({"init": "roughness=0.2"}, "unknown parameter 'roughness'; this model fits: alpha, eta, k"),
-    ({"fix": "alpha,beta"}, "--fix: unknown parameter 'beta'; this model fits: alpha, eta, k"),
+    ({"fix": "alpha,beta"}, "fix: unknown parameter 'beta'; this model fits: alpha, eta, k"),
     ({"fix": "alpha,eta,k"}, "every parameter (alpha, eta, k) is fixed"),
     ({"fix": "eta"}, "eta and k are fitted as one pair (F0 and edge tint); fix both or neither"),
-    ({"init": "alpha=0"}, "--init alpha: [0.0]; allowed: values in (0.001, 10)"),
-    ({"init": "alpha=1:2:3"}, "--init alpha: one number, not 3"),
+    ({"init": "alpha=0"}, "init: alpha: [0.0]; allowed: values in (0.001, 10)"),
+    ({"init": "alpha=1:2:3"}, "init: alpha: one number, not 3"),
     ({"init": "alpha"}, "'alpha' is not name=value"),
     ({"init": "eta=1:x:2"}, "must be a number or R:G:B"),
     ({"init": "alpha=nan"}, "give one finite number or three"),
-    ({"metric": "l1"}, "--metric 'l1'; choose one of: ngan, l2, log"),
-    ({"iterations": -1}, "--iterations -1"),
-    ({"model": "ward"}, "--model 'ward' cannot be fitted; choose one of: phong, cooktorrance"),
+    ({"metric": "l1"}, "metric: 'l1'; choose one of: ngan, l2, log"),
+    ({"iterations": -1}, "iterations: -1"),
+    # A built-in declares no Fit mapping: it is no model (the models are the declarations that have one).
+    ({"model": "roughconductor"}, "model: 'roughconductor' cannot be fitted; choose one of: cooktorrance, phong"),
     ({"model": "cooktorrance:alpha=0.2"}, "'alpha' is not a setting of the fit; allowed settings: distribution"),
     ({"model": "cooktorrance:fresnel=glass"}, "fresnel 'glass'; allowed: conductor, dielectric, schlick"),
+    ({"model": "cooktorrance:int_ior=1.5"}, "int_ior only applies with fresnel=dielectric"),
+    ({"model": "ward:alpha_u=0.1"}, "ward: 'alpha_u' is not a setting of the fit; allowed settings: "),
     ({"model": "phong", "init": "diffuse_reflectance=0.8,specular_reflectance=0.5"},
      "specular_reflectance + diffuse_reflectance <= 1"),
 ])
 def test_bad_options_name_what_is_allowed(kwargs, message):
-    """Each bad option is refused before the target is evaluated, naming what is allowed.
+    """Each bad option is refused before the target is evaluated, naming what is allowed, and the
+    option by its keyword argument (a command maps it to its flag), never by a flag.
 
     The target is a file that does not exist: an option check that ran after loading it would
     report the file instead.
@@ -242,6 +246,7 @@ def test_bad_options_name_what_is_allowed(kwargs, message):
     with pytest.raises(InputError) as info:
         fit.fit("/nonexistent/target.binary", **kwargs)
     assert message in str(info.value)
+    assert "--" not in str(info.value)
 
 
 @pytest.mark.variant("scalar_rgb")
@@ -292,3 +297,57 @@ def test_iterations_reuse_the_compiled_kernels():
     # scales an output that is thrown away, so the test stays deterministic in what it checks.
     fresh = 2.0 + secrets.randbelow(10 ** 9) * 1e-9
     assert _compiled_kernels(lambda: literal(fresh)) > 0
+
+
+# --------------------------------------------------------------------------- models come from the declarations
+
+def test_models_and_parameters_are_the_declarations():
+    """The fit's models, parameters, bounds and starts are read from the plugins' declarations.
+
+    Catches a second table of models or ranges in fit drifting from the declaration (ward's alpha
+    is fitted in its own (1e-3, 1], not the microfacet (1e-3, 10)), and a changed parameter order
+    (the single-channel shape parameter first, so phong's results and messages keep their order).
+    """
+    from mitsuba_shade import _registry
+
+    assert {"phong", "cooktorrance", "ward"} <= set(fit.MODELS)
+    assert "roughconductor" not in fit.MODELS  # a built-in without Fit mappings is no model
+    for name in fit.MODELS:
+        declared = {p.name: p.fit for p in _registry.declaration(name).fittable()}
+        for p in fit.model_parameters({"type": name}):
+            assert (p.transform, p.low, p.high, p.default) == (declared[p.name].transform, declared[p.name].low,
+                                                              declared[p.name].high, declared[p.name].start)
+    assert [p.name for p in fit.model_parameters({"type": "phong"})] == [
+        "exponent", "diffuse_reflectance", "specular_reflectance"]
+    assert [p.name for p in fit.model_parameters({"type": "ward"})] == [
+        "alpha", "diffuse_reflectance", "specular_reflectance"]
+    assert fit.model_parameters({"type": "ward"})[0].high == 1.0
+
+
+#: Ward's slope distribution exp(-tan^2 theta_h / alpha^2) is Beckmann's, so on a roughconductor (F = 1,
+#: "none") ward's alpha lands on the target's; its normalisation and missing shadowing leave a residual of
+#: 2.8% (measured: alpha 0.1 -> 0.09986). 2% on alpha leaves room for another CPU's rounding.
+WARD_ALPHA_TOLERANCE = 0.02
+
+
+def test_ward_is_fitted_by_its_declaration_alone():
+    """``--model ward`` fits (no fit code names ward): ward's own parameters are recovered exactly,
+    and a roughconductor's roughness is found within 2%.
+
+    Catches a model list or parameter table that misses a new plugin, a budget mapping (specular
+    within 1 - diffuse) applied to the wrong partner, and ward's alpha range. The negative control,
+    alpha held far from the truth, must fail on the same target.
+    """
+    target = {"type": "ward", "alpha": 0.15, "diffuse_reflectance": {"type": "rgb", "value": [0.5, 0.3, 0.1]},
+              "specular_reflectance": {"type": "rgb", "value": [0.3, 0.3, 0.3]}}
+    exact = fit.fit(target, "ward")
+    assert exact.success and exact.relative_error < 1e-4
+    assert exact.parameters["alpha"] == pytest.approx(0.15, rel=EXACT_TOLERANCE)
+    np.testing.assert_allclose(exact.parameters["diffuse_reflectance"], [0.5, 0.3, 0.1], rtol=1e-2)
+    np.testing.assert_allclose(exact.parameters["specular_reflectance"], [0.3, 0.3, 0.3], rtol=1e-2)
+    metal = fit.fit("roughconductor:alpha=0.1", "ward", iterations=40)
+    print(metal.summary())
+    assert metal.success
+    assert metal.parameters["alpha"] == pytest.approx(0.1, rel=WARD_ALPHA_TOLERANCE)
+    control = fit.fit("roughconductor:alpha=0.1", "ward", init="alpha=0.5", fix="alpha", iterations=10)
+    assert not control.success and control.relative_error > 0.5

@@ -1,4 +1,4 @@
-"""``mitsuba-shade fit``: fit phong or cooktorrance to a BSDF or a measured MERL table by autodiff."""
+"""``mitsuba-shade fit``: fit an analytic model (a plugin with fittable parameters) to a BSDF or a MERL table."""
 
 from __future__ import annotations
 
@@ -9,9 +9,13 @@ from pathlib import Path
 from mitsuba_shade.commands._common import (PROG, ProgressBar, add_force_argument, add_variant_argument, bounded_int,
                                             finite_float, use_variant)
 
-HELP = "fit phong or cooktorrance to a BSDF or a MERL file (gradient-based, Dr.Jit autodiff)"
+HELP = "fit an analytic model (phong, cooktorrance, ...) to a BSDF or a MERL file (gradient-based, Dr.Jit autodiff)"
 METRIC_NAMES = ("ngan", "l2", "log")  # fit.METRICS (not imported: --help stays light)
 OPTIMIZER_NAMES = ("lm", "adam")  # fit.OPTIMIZERS
+#: The library's option names (its OptionError messages) -> this command's flags.
+FLAGS = {"model": "--model", "init": "--init", "fix": "--fix", "metric": "--metric", "iterations": "--iterations",
+         "threshold": "--threshold", "optimizer": "--optimizer", "learning_rate": "--learning-rate",
+         "out_dir": "-o", "force": "--force", "workers": "--workers", "scheduler": "--scheduler"}
 DESCRIPTION = (
     "Fit an analytic model to each TARGET by Levenberg-Marquardt steps on Jacobians that Dr.Jit's\n"
     "forward-mode autodiff takes through the model plugin (--optimizer adam: plain gradient descent,\n"
@@ -20,12 +24,12 @@ DESCRIPTION = (
     "  FOLDER                 every *.binary file in it\n"
     "  TYPE:name=value,...    any plugin or built-in, e.g. roughconductor:alpha=0.15,material=Cu\n"
     "  FILE.xml | FILE.json   a <bsdf> snippet or a mi.load_dict dictionary\n"
-    "--model phong | cooktorrance, optionally with settings that choose its form:\n"
-    "  phong:lobe=mirror, cooktorrance:distribution=ggx,fresnel=schlick\n"
-    "Fitted: phong exponent, diffuse_reflectance, specular_reflectance (their sum <= 1);\n"
-    "cooktorrance alpha with eta, k (fresnel=conductor, the default), f0, diffuse_reflectance\n"
-    "(schlick) or specular_reflectance, diffuse_reflectance (dielectric). --init name=value sets a\n"
-    "start (R:G:B for a colour), --fix name holds it there.\n"
+    "--model: any plugin whose declaration has fittable parameters, optionally with settings that\n"
+    "choose its form: phong:lobe=mirror, cooktorrance:distribution=ggx,fresnel=schlick\n"
+    "Fitted: what the model declares, e.g. phong exponent, diffuse_reflectance, specular_reflectance\n"
+    "(their sum <= 1); cooktorrance alpha with eta, k (fresnel=conductor, the default), f0,\n"
+    "diffuse_reflectance (schlick) or specular_reflectance, diffuse_reflectance (dielectric).\n"
+    "--init name=value sets a start (R:G:B for a colour), --fix name holds it there.\n"
     "Metrics: ngan (default; Ngan, Durand, Matusik 2005): the solid-angle weighted L2 of f.cos, pairs\n"
     "beyond 80 degrees excluded; l2: of f itself; log: of log(1 + f.cos). A fit succeeds when its\n"
     "error relative to the target's own norm is at most --threshold; exit status 1 if one does not.\n"
@@ -41,7 +45,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("targets", nargs="+", metavar="TARGET",
                         help="FILE.binary, FOLDER of .binary files, TYPE:name=value,..., FILE.xml or FILE.json")
     parser.add_argument("--model", default="cooktorrance", metavar="MODEL[:setting=value,...]",
-                        help="phong or cooktorrance (default cooktorrance), optionally with settings")
+                        help="a plugin with fittable parameters (default cooktorrance), optionally with settings")
     parser.add_argument("--init", metavar="name=value,...", help="starting values (R:G:B for a colour)")
     parser.add_argument("--fix", metavar="name,...", help="parameters held at their starting values")
     parser.add_argument("--metric", default="ngan", choices=METRIC_NAMES, help="error metric (default ngan)")
@@ -76,15 +80,22 @@ def _write_json(args, results) -> None:
 
 
 def run(args) -> int:
-    from mitsuba_shade import fit, io
+    from mitsuba_shade import fit
+
+    with fit.flag_names(FLAGS):
+        return _run(args, fit)
+
+
+def _run(args, fit) -> int:
+    from mitsuba_shade import io
 
     if not args.threshold > 0:
         raise io.InputError(f"--threshold must be positive, got {args.threshold:g}")
     fit.check_optimizer(args.optimizer, args.learning_rate)
     targets = fit.expand_targets(args.targets)
     model = fit.parse_model(args.model)
-    fit.check_options(fit.model_parameters(model), fit.parse_assignments(args.init, "--init"),
-                      fit.parse_names(args.fix, "--fix"))
+    fit.check_options(fit.model_parameters(model), fit.parse_assignments(args.init, "init"),
+                      fit.parse_names(args.fix))
     if args.json:
         io.check_output(args.json, args.force, extensions=(".json",))
     if args.output:
@@ -98,7 +109,7 @@ def run(args) -> int:
 
         plotting.pyplot("the fit's lobe comparison")  # a missing `plot` extra is refused before any work
     use_variant(args.variant, jit_only="rgb")
-    fit._check_variant()
+    fit.check_variant()
     options = {"model": model, "init": args.init, "fix": args.fix, "metric": args.metric,
                "iterations": args.iterations, "threshold": args.threshold, "optimizer": args.optimizer,
                "learning_rate": args.learning_rate}
