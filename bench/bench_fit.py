@@ -46,7 +46,7 @@ def peer(path, model):
 
     t0 = time.perf_counter()
     problem = fit.prepare(str(path), model)
-    solution = least_squares(problem.residual, problem.start, bounds=(-fit._LOGIT_CLAMP, fit._LOGIT_CLAMP),
+    solution = least_squares(problem.residual, problem.start, bounds=(-fit.LATENT_BOUND, fit.LATENT_BOUND),
                              diff_step=1e-3, x_scale="jac", max_nfev=2000)
     seconds = time.perf_counter() - t0
     return seconds, float(solution.cost * 2) ** 0.5
@@ -80,7 +80,7 @@ def main() -> None:
                 seconds, peer_error = peer(path, model)
                 theirs.append(seconds)
             a, b = statistics.median(ours), statistics.median(theirs)
-            values = ", ".join(f"{k}={fit._format_value(v)}" for k, v in result.parameters.items())
+            values = ", ".join(f"{k}={fit.format_value(v)}" for k, v in result.parameters.items())
             print(f"{label:56s} {a:9.3f} {b:10.3f} {a / b:6.2f}  {result.error:10.4g} {peer_error:10.4g}  {values}")
 
 

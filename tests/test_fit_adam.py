@@ -103,7 +103,7 @@ def test_reverse_mode_gradient_matches_the_forward_jacobian():
 
 @pytest.mark.parametrize("kwargs,message", [
     ({"optimizer": "sgd"}, "choose one of: lm, adam"),
-    ({"optimizer": "adam", "learning_rate": float("nan")}, "--learning-rate"),
+    ({"optimizer": "adam", "learning_rate": float("nan")}, "learning_rate: nan"),  # the option, not a flag
     ({"optimizer": "adam", "learning_rate": -0.1}, "(0, 10]"),
 ])
 def test_bad_optimizer_options_are_refused(kwargs, message):

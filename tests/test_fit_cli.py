@@ -24,7 +24,7 @@ def test_cli_fit_writes_the_report(tmp_path, capsys):
                  "--json", str(table)]) == 0
     printed = capsys.readouterr().out
     assert "alpha=0.15," in printed and "success" in printed and " s, " in printed and "F0 = (0.952" in printed
-    paths = fit.report_paths(out, fit._safe_name(CU))
+    paths = fit.report_paths(out, fit.report_name(CU))
     for path in paths.values():
         assert path.is_file(), path
     metrics = json.loads(paths["metrics"].read_text())["metrics"]
@@ -109,14 +109,17 @@ def empty_folder(tmp_path):
     (["fit", CU, "--init", "roughness=0.2"], "--init: unknown parameter 'roughness'; this model fits: alpha, eta, k"),
     (["fit", CU, "--model", "phong", "--fix", "alpha"],
      "--fix: unknown parameter 'alpha'; this model fits: exponent, diffuse_reflectance, specular_reflectance"),
-    (["fit", CU, "--model", "ward"], "--model 'ward' cannot be fitted; choose one of: phong, cooktorrance"),
+    (["fit", CU, "--model", "roughconductor"], "--model: 'roughconductor' cannot be fitted; choose one of: "),
+    (["fit", CU, "--model", "ward", "--init", "alpha=2"], "--init: alpha: [2.0]; allowed: values in (0.001, 1)"),
     # A setting the model plugin refuses: before the fix, an 'unexpected RuntimeError' with the plugin's
     # traceback and exit status 1, raised inside the first job.
-    (["fit", CU, "--model", "phong:lobe=bad"], "--model phong:lobe=bad': phong: parameter 'lobe' is 'bad'"),
+    (["fit", CU, "--model", "phong:lobe=bad"], "--model: phong: lobe 'bad'; allowed: blinn, mirror"),
     (["fit", CU, "--model", "cooktorrance:fresnel=dielectric,int_ior=-1"], "parameter 'int_ior' is -1"),
     (["fit", CU, "--metric", "l1"], "invalid choice: 'l1'"),
     (["fit", CU, "--iterations", "-1"], "--iterations: must be from 0 to"),
     (["fit", CU, "--threshold", "0"], "--threshold must be positive"),
+    # The library names its option (learning_rate); the command says which flag that is.
+    (["fit", CU, "--optimizer", "adam", "--learning-rate", "20"], "--learning-rate: 20.0: a number in (0, 10]"),
     (["fit", CU, "--threshold", "nan"], "--threshold: must be a finite number"),
     (["fit", "{tmp}/missing.binary"], "MERL file '{tmp}/missing.binary' does not exist"),
     (["fit", "{empty}"], "holds no MERL .binary file"),
@@ -168,7 +171,7 @@ def test_a_spec_target_that_does_not_load_stops_the_run_before_any_fit(monkeypat
 
     calls = []
     real_job = fit.fit_job
-    monkeypatch.setattr(fit, "fit_job", lambda job: calls.append(job) or real_job(job))
+    monkeypatch.setattr(fit.jobs, "fit_job", lambda job: calls.append(job) or real_job(job))
     targets = fit.expand_targets(["diffuse:reflectance=0.4", "roughconductor:alpha=abc"])
     with pytest.raises(InputError, match="could not load BSDF 'roughconductor:alpha=abc'"):
         fit.fit_many(targets, model="phong", iterations=3)
@@ -198,7 +201,7 @@ def test_ctrl_c_keeps_the_finished_fits_of_a_batch(tmp_path, workers):
     assert 1 <= len(rows) < len(BATCH)
     kept = {row["target"] for row in rows}
     for text in BATCH:
-        paths = fit.report_paths(out, fit._safe_name(text)).values()
+        paths = fit.report_paths(out, fit.report_name(text)).values()
         assert all(p.is_file() for p in paths) if text in kept else not any(p.exists() for p in paths), text
     for row in rows:  # each kept fit is a finished one: its own alpha recovered
         assert row["parameters"]["alpha"] == pytest.approx(float(row["target"].split("alpha=")[1].split(",")[0]),
