@@ -7,6 +7,7 @@ base of (0.6, 0.35, 0.15); every fit starts far from it (alpha 0.08, grey 0.2).
 
 import functools
 import json
+import math
 from pathlib import Path
 
 import mitsuba as mi
@@ -311,7 +312,7 @@ def test_range_clamp_is_in_the_parameters_own_units():
     target = raster_image(phong_scene(TRUE_EXPONENT))
     result = fit_image.fit(phong_scene(START_EXPONENT), target, ["ball.bsdf.exponent.value"], 40, LR)
     (exponent,) = result.values["ball.bsdf.exponent.value"]
-    assert fit_image.value_range("ball.bsdf.exponent.value")[0] <= exponent < 5.0, exponent
+    assert fit_image.value_range("ball.bsdf.exponent.value", "phong")[0] <= exponent < 5.0, exponent
     assert result.best_loss < 0.01 * result.losses[0]
 
 
@@ -419,3 +420,20 @@ def test_vertex_values_are_written_without_json(files, tmp_path, capsys):
     assert len(positions) == np.asarray(vertices).size and np.all(np.isfinite(positions))
     assert 'see "parameters" in fitted.json' in (out / "fitted.xml").read_text()
 
+
+
+# Catches: fit-image keeping a range table of its own beside the plugins' declarations (alpha was kept in
+# [1e-3, 1] while the declaration fits [1e-3, 10]; ward's alpha is declared within (0, 1]); and a built-in's
+# parameter left unbounded because its class name was not matched to its declaration.
+def test_ranges_are_the_declared_fit_bounds():
+    from mitsuba_shade import _registry
+
+    for plugin, name in (("cooktorrance", "alpha"), ("ward", "alpha"), ("phong", "exponent")):
+        declared = _registry.declaration(plugin).parameter(name).fit
+        assert fit_image.value_range(f"ball.bsdf.{name}.value", plugin) == (declared.low, declared.high)
+    assert fit_image.value_range("ball.bsdf.alpha.value", "ward")[1] == 1.0
+    assert fit_image.value_range("light.intensity.value") == (0.0, math.inf)
+    assert fit_image.value_range("ball.bsdf.alpha.value") == (-math.inf, math.inf)  # control: no owner known
+    for spec, plugin in (({"type": "roughconductor"}, "roughconductor"), ({"type": "diffuse"}, "diffuse"),
+                         ({"type": "plastic"}, "plastic"), ({"type": "cooktorrance"}, "cooktorrance")):
+        assert fit_image.plugin_of(mi.load_dict(spec)) == plugin

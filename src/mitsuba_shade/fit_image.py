@@ -11,7 +11,10 @@ the path tracer's render of the fitted scene checks the fit.
 Each parameter is optimised in units of its own scale (its starting
 magnitude; 1 for roughness and reflectances), so that one learning rate suits
 an exponent of 30 and a roughness of 0.3, and it is clamped to its range
-after every step (:data:`RANGES`, in the parameter's own units).
+after every step, in the parameter's own units (:func:`value_range`): a BSDF
+parameter within the bounds its plugin's declaration gives a fit
+(:func:`mitsuba_shade.fit.fit_bounds`: the ``Fit`` bounds, else the declared
+range), a light's or the vertices' values within :data:`SCENE_RANGES`.
 
 The fit keeps the best iterate, not the last: Adam is not monotone, so the
 scene is given the values of the lowest loss evaluated (the values after the
@@ -33,41 +36,67 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade import _registry
+from mitsuba_shade import declaration as _declaration
+from mitsuba_shade.fit.jobs import is_interrupt
+from mitsuba_shade.fit.parameters import fit_bounds
 from mitsuba_shade.io import InputError
 
 RENDERERS = ("raster", "prb")
 
-#: Ranges a fitted parameter is kept in, by the end of its key (the first match counts).
-RANGES = (
-    ("alpha.value", (1e-3, 1.0)), ("alpha", (1e-3, 1.0)), ("alpha_u.value", (1e-3, 1.0)), ("alpha_v.value", (1e-3, 1.0)),
-    ("reflectance.value", (0.0, 1.0)), ("reflectance", (0.0, 1.0)),
-    ("exponent.value", (1e-2, 1e6)),
-    ("intensity.value", (0.0, math.inf)), ("irradiance.value", (0.0, math.inf)), ("radiance.value", (0.0, math.inf)),
-    ("vertex_color", (0.0, 1.0)),
-)
+#: Ranges of fitted values that no plugin declares (lights, vertex colours), by parameter name, from the
+#: declaration module's table of ranges.
+SCENE_RANGES = {"intensity": _declaration.NONNEGATIVE, "irradiance": _declaration.NONNEGATIVE,
+                "radiance": _declaration.NONNEGATIVE, "vertex_color": _declaration.REFLECTANCE}
 #: Keys optimised in units of 1 (their natural scale); others in units of their starting magnitude.
 UNIT_SCALE = ("alpha.value", "alpha", "alpha_u.value", "alpha_v.value", "reflectance.value", "reflectance",
               "vertex_color", "position", "vertex_positions", "vertex_normals")
 
 
-def is_interrupt(exc: BaseException) -> bool:
-    """Whether ``exc`` is Ctrl-C: a ``KeyboardInterrupt``, or an error whose cause or context chain holds one
-    (Dr.Jit raises ``RuntimeError: drjit.custom(<_RenderOp>) ...`` from a render that was interrupted)."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
+def parameter_name(key: str) -> str:
+    """The parameter a ``mi.traverse`` key names: ``sphere.bsdf.alpha.value`` -> ``alpha``."""
+    parts = key.split(".")
+    return parts[-2] if parts[-1] == "value" and len(parts) > 1 else parts[-1]
 
 
-def value_range(key: str):
-    """(low, high) of a fitted parameter (-inf, inf where nothing is known)."""
-    for suffix, bounds in RANGES:
-        if key == suffix or key.endswith("." + suffix):
-            return bounds
+def value_range(key: str, plugin: str | None = None):
+    """(low, high) of a fitted parameter: from the declaration of ``plugin`` (the BSDF that owns the key,
+    :func:`bsdf_plugins`) when it declares the parameter, else :data:`SCENE_RANGES`; (-inf, inf) where
+    nothing is known."""
+    name = parameter_name(key)
+    if plugin is not None:
+        declaration = _registry.declaration(plugin)
+        if name in declaration.names:
+            return fit_bounds(declaration.parameter(name))
+    if name in SCENE_RANGES:
+        return (SCENE_RANGES[name].low, SCENE_RANGES[name].high)
     return (-math.inf, math.inf)
+
+
+def plugin_of(bsdf) -> str | None:
+    """The declared plugin name of a loaded BSDF: ours by its ``plugin_name``; a Mitsuba built-in by its C++
+    class name, which is the plugin's name in CamelCase, with ``Smooth`` before the smooth ones'
+    (``RoughConductor`` -> roughconductor, ``SmoothDiffuse`` -> diffuse); ``None`` if undeclared."""
+    name = getattr(bsdf, "plugin_name", None)
+    if name:
+        return name
+    known = _registry.declarations()
+    lower = bsdf.class_name().lower()
+    return next((n for n in (lower, lower.removeprefix("smooth")) if n in known), None)
+
+
+def bsdf_plugins(scene, params) -> dict:
+    """``{key: plugin name}`` for the keys of ``params`` that belong to a shape's BSDF (or its textures)."""
+    owners = {}
+    for shape in scene.shapes():
+        bsdf = shape.bsdf()
+        if bsdf is None:
+            continue
+        inner = mi.traverse(bsdf)
+        plugin = plugin_of(bsdf)
+        owners[id(bsdf)] = plugin
+        owners.update({id(inner.properties[k][2]): plugin for k in inner.keys()})
+    return {k: owners[id(params.properties[k][2])] for k in params.keys() if id(params.properties[k][2]) in owners}
 
 
 def _scale(key: str, value) -> float:
@@ -234,6 +263,8 @@ def fit(scene, target, keys, iterations: int = 100, lr: float = 0.05, shading: s
     rasterizer = Renderer(raster_scene) if renderer == "raster" else None
     integrator = mi.load_dict({"type": "prb", "max_depth": 2}) if renderer == "prb" else None
     scales = {k: _scale(k, params[k]) for k in keys}
+    plugins = bsdf_plugins(scene, params)
+    ranges = {k: value_range(k, plugins.get(k)) for k in keys}
     start = {k: _as_list(params[k]) for k in keys}
     optimizer = mi.ad.Adam(lr=lr)
     for key in keys:
@@ -273,7 +304,7 @@ def fit(scene, target, keys, iterations: int = 100, lr: float = 0.05, shading: s
             dr.backward(loss)
             optimizer.step()
             for key in keys:  # the range is in the parameter's units; the optimiser's are divided by its scale
-                low, high = value_range(key)
+                low, high = ranges[key]
                 optimizer[key] = dr.clip(optimizer[key], low / scales[key], high / scales[key])
             dr.eval(optimizer)
             result.losses.append(value)
