@@ -9,7 +9,7 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from mitsuba_shade import io
+from mitsuba_shade import demo, io
 from mitsuba_shade.cli import main
 from mitsuba_shade.compare import bsdf_checks as bc
 from mitsuba_shade.compare import lobes
@@ -227,19 +227,20 @@ def test_csv_holds_the_plotted_numbers(tmp_path):
 
 
 def test_an_undefined_metric_is_null_in_valid_json_and_exit_1(tmp_path, capsys):
-    """``roughconductor:alpha=0`` as the reference is 0 at every quadrature node: its relative L2 has no value.
+    """``roughconductor:alpha=0.0001`` (Mitsuba's smallest alpha; 0 itself is refused by the declaration)
+    as the reference is 0 at every quadrature node: its relative L2 has no value.
     Before the fix the command printed ``nan``, wrote the bare word ``NaN`` into metrics.json (which a
     strict JSON parser refuses) and exited 0. Now: printed as undefined, ``null`` in the JSON, a blank
     cell in the CSV, a note, exit status 1. The control (a defined pair) stays a number and exits 0."""
     out, table = tmp_path / "l.png", tmp_path / "l.csv"
-    args = ["lobes", "roughconductor:alpha=0", "diffuse", "--view", "polar", "--theta", "0,40", "-o", str(out)]
+    args = ["lobes", "roughconductor:alpha=0.0001", "diffuse", "--view", "polar", "--theta", "0,40", "-o", str(out)]
     assert main(args + ["--csv", str(table)]) == 1
     captured = capsys.readouterr()
     assert "nan" not in captured.out.lower() and "θi=0°: undefined, θi=40°: undefined" in captured.out
     assert "undefined at θi = 0°, 40°" in captured.err
     text = lobes.metrics_path(out).read_text()
     strict = json.loads(text, parse_constant=lambda word: pytest.fail(f"{word} in metrics.json"))
-    assert strict["metrics"] == {"diffuse vs roughconductor:alpha=0": {"0.0": None, "40.0": None}}
+    assert strict["metrics"] == {"diffuse vs roughconductor:alpha=0.0001": {"0.0": None, "40.0": None}}
     assert [r["value"] for r in lobes.read_csv(table) if r["view"] == "metric"] == [None, None]
     control = tmp_path / "c.png"
     assert main(["lobes", "roughconductor:alpha=0.3", "diffuse", "--view", "polar", "--theta", "40",
@@ -334,7 +335,7 @@ def test_demo_materials_come_from_the_scene_files(tmp_path):
     """Change the roughconductor's alpha in a copy of its scene: cooktorrance vs roughconductor, identical
     before, now differs; the labels show the scene's values. Catches materials written as constants."""
     folder = _scene_copy(tmp_path)
-    materials = {name: bsdfs for name, _, bsdfs in lobes.demo_comparison_materials(folder)}
+    materials = {name: bsdfs for name, _, bsdfs in demo.demo_comparison_materials(folder)}
     assert set(materials) == {"phong_vs_roughplastic", "cooktorrance_vs_roughconductor", "toon_vs_diffuse"}
     ct = materials["cooktorrance_vs_roughconductor"]
     labels = list(ct)
@@ -350,7 +351,7 @@ def test_demo_materials_come_from_the_scene_files(tmp_path):
     start = text.index('<bsdf type="roughconductor">')
     changed = text[:start] + text[start:].replace('value="0.2"', 'value="0.3"', 1)
     path.write_text(changed)
-    ct = dict(lobes.demo_comparison_materials(folder)[1][2])
+    ct = dict(demo.demo_comparison_materials(folder)[1][2])
     labels = list(ct)
     assert "alpha=0.3" in labels[0]
     assert min(lobes.relative_l2(ct[labels[1]], ct[labels[0]], (0, 60)).values()) > 0.05
@@ -361,12 +362,12 @@ def test_demo_names_a_missing_material(tmp_path):
     path = folder / "cooktorrance_vs_roughconductor.xml"
     path.write_text(path.read_text().replace('<string name="shadowing" value="vcavity"/>', ""))
     with pytest.raises(io.InputError, match="no shape with a cooktorrance, shadowing=vcavity BSDF"):
-        lobes.demo_comparison_materials(folder)
+        demo.demo_comparison_materials(folder)
     with pytest.raises(io.InputError, match="exists; pass --force"):
         out = tmp_path / "out"
         out.mkdir()
         (out / "lobes_toon_vs_diffuse.csv").write_text("keep")
-        lobes.demo_comparisons(ROOT / "scenes", out)
+        demo.demo_comparisons(ROOT / "scenes", out)
     assert not (out / "lobes_phong_vs_roughplastic.png").exists()  # refused before writing anything
 
 

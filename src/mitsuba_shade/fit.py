@@ -173,7 +173,7 @@ def directions(grid=GRID, max_theta_deg: float = MAX_THETA_DEG) -> Directions:
     ``grid``: cell counts ``(n_theta_h, n_theta_d, n_phi_d)``; the default
     (32, 16, 16) keeps about 5100 pairs below 80 degrees.
     """
-    from mitsuba_shade.compare.lobes import rusinkiewicz_directions
+    from mitsuba_shade.brdf.rusinkiewicz import directions_numpy as rusinkiewicz_directions
 
     n_h, n_d, n_p = (int(g) for g in grid)
     if min(n_h, n_d, n_p) < 1:

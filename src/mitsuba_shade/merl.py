@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mitsuba_shade import measure
 from mitsuba_shade.brdf import merl as merl_math
 from mitsuba_shade.io import InputError
 
@@ -234,7 +235,7 @@ def normal_incidence_albedo(table: MERLTable) -> np.ndarray:
     return directional_albedo(table.values, 0.0)
 
 
-#: Quadrature of :func:`directional_albedo`: midpoints in cos(theta_o) and in phi_o.
+#: Quadrature nodes of :func:`directional_albedo` (cos(theta_o) x phi_o).
 ALBEDO_QUADRATURE = (64, 128)
 
 
@@ -242,19 +243,14 @@ def directional_albedo(values, theta_i: float, quadrature=ALBEDO_QUADRATURE) -> 
     """``integral f cos dwo`` over the upper hemisphere at incident polar angle ``theta_i`` (radians).
 
     ``values``: (90, 90, 180, c) table (no data counts as 0), looked up as the
-    ``nearest`` interpolation does, on a midpoint rule in ``cos(theta_o)`` and
-    ``phi_o``. Returns (c,) float64.
+    ``nearest`` interpolation does, integrated by :func:`mitsuba_shade.measure.albedo`'s quadrature
+    (``quadrature`` nodes in ``cos(theta_o)`` x ``phi_o``; its error is stated there). Returns (c,) float64.
     """
-    n_mu, n_phi = quadrature
-    mu = (np.arange(n_mu) + 0.5) / n_mu
-    phi = (np.arange(n_phi) + 0.5) * (2 * math.pi / n_phi)
-    mu, phi = np.meshgrid(mu, phi, indexing="ij")
-    sin_o = np.sqrt(1 - mu * mu)
-    wo = np.stack([sin_o * np.cos(phi), sin_o * np.sin(phi), mu], -1).reshape(-1, 3)
-    wi = np.broadcast_to([math.sin(theta_i), 0.0, math.cos(theta_i)], wo.shape)
-    f = values[merl_math.nearest_indices_numpy(*merl_math.half_diff_angles_numpy(wi, wo))]
-    f = np.where(f >= 0, f, 0.0)
-    return (f * wo[:, 2:3]).sum(axis=0) * (2 * math.pi / (n_mu * n_phi))
+    def fcos(wi, wo):
+        f = values[merl_math.nearest_indices_numpy(*merl_math.half_diff_angles_numpy(wi, wo))]
+        return np.where(f >= 0, f, 0.0) * wo[:, 2:3]
+
+    return measure.albedo(fcos, theta_i, "quadrature", nodes=quadrature).value
 
 
 # ---------------------------------------------------------------------------

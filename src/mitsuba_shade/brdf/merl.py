@@ -57,6 +57,10 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+# The angles have one implementation (Dr.Jit and NumPy twins); their names stay importable here.
+from mitsuba_shade.brdf.rusinkiewicz import (directions, half_diff_angles, half_diff_angles_numpy,  # noqa: F401
+                                             theta_h_of)
+
 #: Samples in theta_h, theta_d and phi_d, the order of the file.
 THETA_H_RES, THETA_D_RES, PHI_D_RES = 90, 90, 180
 DIMENSIONS = (THETA_H_RES, THETA_D_RES, PHI_D_RES)
@@ -68,44 +72,6 @@ INTERPOLATIONS = ("trilinear", "nearest")
 
 # ---------------------------------------------------------------------------
 # angles
-
-
-def half_diff_angles(wi, wo):
-    """``(theta_h, theta_d, phi_d)`` of direction pairs, ``phi_d`` folded into ``[0, pi]``.
-
-    ``wi``, ``wo``: Vector3f in the local frame. The result is undefined
-    (possibly NaN) where ``wi + wo = 0``; callers mask those lanes.
-    """
-    h = dr.normalize(wi + wo)
-    sin_h = dr.sqrt(h.x * h.x + h.y * h.y)
-    theta_h = dr.atan2(sin_h, h.z)  # as theta_h_of: accurate near the normal
-    # cos and sin of phi_h straight from h (no atan2 and sincos); phi_h = 0 where h is the normal
-    on_axis = sin_h == 0
-    inv_sin_h = dr.rcp(dr.select(on_axis, 1.0, sin_h))
-    cos_phi = dr.select(on_axis, 1.0, h.x * inv_sin_h)
-    sin_phi = dr.select(on_axis, 0.0, h.y * inv_sin_h)
-    # R_z(-phi_h) wi
-    x = cos_phi * wi.x + sin_phi * wi.y
-    y = cos_phi * wi.y - sin_phi * wi.x
-    # R_y(-theta_h): z' = z cos + x sin, x' = x cos - z sin
-    d_x = h.z * x - sin_h * wi.z
-    d_z = h.z * wi.z + sin_h * x
-    theta_d = dr.safe_acos(d_z)
-    phi_d = dr.atan2(y, d_x)
-    phi_d = dr.select(phi_d < 0, phi_d + dr.pi, phi_d)
-    return theta_h, theta_d, phi_d
-
-
-def directions(theta_h, theta_d, phi_d):
-    """``(wi, wo)`` (Vector3f) of the angles, with ``phi_h = 0``: the inverse of :func:`half_diff_angles`."""
-    sin_d, cos_d = dr.sincos(theta_d)
-    sin_p, cos_p = dr.sincos(phi_d)
-    sin_h, cos_h = dr.sincos(theta_h)
-    d = mi.Vector3f(sin_d * cos_p, sin_d * sin_p, cos_d)
-    wi = mi.Vector3f(cos_h * d.x + sin_h * d.z, d.y, cos_h * d.z - sin_h * d.x)  # R_y(theta_h) d
-    h = mi.Vector3f(sin_h, 0.0, cos_h)
-    wo = 2 * dr.dot(wi, h) * h - wi
-    return wi, wo
 
 
 def sample_angles(i, j, k):
@@ -134,11 +100,6 @@ def continuous_indices(theta_h, theta_d, phi_d):
     return u_h, u_d, u_phi
 
 
-def theta_h_of(h):
-    """Polar angle of a unit vector, accurate near the normal (float32 ``acos(h.z)`` is not)."""
-    return dr.atan2(dr.sqrt(h.x * h.x + h.y * h.y), h.z)
-
-
 def theta_h_cell(theta_h):
     """The theta_h index of MERL's reference reader: ``floor(u_h)`` clamped to [0, 89] (Int32)."""
     u_h = dr.safe_sqrt(theta_h * (2 / dr.pi)) * THETA_H_RES
@@ -162,23 +123,6 @@ def theta_h_edges() -> np.ndarray:
 # the same mapping in NumPy float64, for statistics of a table at load time
 # (a Python loop over the scalar variants' types would take seconds); the
 # test suite checks that both give the same indices.
-
-
-def half_diff_angles_numpy(wi, wo):
-    """:func:`half_diff_angles` for (n, 3) float64 NumPy arrays: ``(theta_h, theta_d, phi_d)``, each (n,)."""
-    h = wi + wo
-    h = h / np.linalg.norm(h, axis=-1, keepdims=True)
-    sin_h = np.hypot(h[..., 0], h[..., 1])
-    theta_h = np.arctan2(sin_h, h[..., 2])
-    phi_h = np.arctan2(h[..., 1], h[..., 0])
-    cos_phi, sin_phi = np.cos(phi_h), np.sin(phi_h)
-    x = cos_phi * wi[..., 0] + sin_phi * wi[..., 1]
-    y = cos_phi * wi[..., 1] - sin_phi * wi[..., 0]
-    d_x = h[..., 2] * x - sin_h * wi[..., 2]
-    d_z = h[..., 2] * wi[..., 2] + sin_h * x
-    theta_d = np.arccos(np.clip(d_z, -1, 1))
-    phi_d = np.arctan2(y, d_x)
-    return theta_h, theta_d, np.where(phi_d < 0, phi_d + np.pi, phi_d)
 
 
 def nearest_indices_numpy(theta_h, theta_d, phi_d):

@@ -27,12 +27,13 @@ DEMO_ANIMATION_FPS = 6.0
 
 def _lobe_outputs(scenes_dir: Path, out: Path) -> list:
     """The lobe comparisons' outputs, or none when the folder lacks a scene they read their materials from."""
+    from mitsuba_shade import demo
     from mitsuba_shade.compare import lobes
 
-    if not all((scenes_dir / scene).is_file() for _, _, scene, _ in lobes.DEMO_COMPARISONS):
+    if not all((scenes_dir / scene).is_file() for _, _, scene, _ in demo.DEMO_COMPARISONS):
         return []
     outputs = []
-    for name, *_ in lobes.DEMO_COMPARISONS:
+    for name, *_ in demo.DEMO_COMPARISONS:
         figure = out / f"lobes_{name}.png"
         outputs += [figure, lobes.metrics_path(figure), out / f"lobes_{name}.csv"]
     return outputs
@@ -71,9 +72,9 @@ def run(args) -> int:
         io.check_output(path, args.force, extensions=(path.suffix,))
     use_variant(args.variant)
     if lobe_outputs:  # a scene without a material the lobe comparisons need: refused before rendering
-        from mitsuba_shade.compare import lobes
+        from mitsuba_shade import demo
 
-        lobes.demo_comparison_materials(folder)
+        demo.demo_comparison_materials(folder)
     loaded = [(io.load_scene(scene_path), scene_path, *outputs) for scene_path, *outputs in targets]
     for scene, *_ in loaded:  # every memory estimate before the first render
         io.pass_size(scene, args.spp)
@@ -144,14 +145,14 @@ def _demo_raster_row(scene):
 
 
 def _demo_lobe_figures(scenes_dir: Path, out: Path, force: bool) -> None:
-    """The ready-made lobe comparisons, each material read from its scene file (``lobes.demo_comparisons``)."""
+    """The ready-made lobe comparisons, each material read from its scene file (``demo.demo_comparisons``)."""
     try:
         import matplotlib  # noqa: F401  (optional: the `plot` extra)
     except ImportError:
         print("skipped the lobe figures: matplotlib is not installed (pip install 'mitsuba-shade[plot]')",
               file=sys.stderr)
         return
-    from mitsuba_shade.compare import lobes
+    from mitsuba_shade import demo
 
-    for comparison in lobes.demo_comparisons(scenes_dir, out, force, echo=print):
+    for comparison in demo.demo_comparisons(scenes_dir, out, force, echo=print):
         print(f"wrote {comparison.figure}, {comparison.metrics_json} and {comparison.csv}")

@@ -87,7 +87,7 @@ def run(args) -> int:
     thetas = parse_angles(args.theta)
     if len(args.bsdfs) > MAX_BSDFS:
         raise io.InputError(f"at most {MAX_BSDFS} BSDFs (one panel each), got {len(args.bsdfs)}")
-    sources = [lobes.read_bsdf_argument(text) for text in args.bsdfs]
+    sources = [lobes.read_checked(text) for text in args.bsdfs]  # parsed and checked against its declaration
     lobes.check_outputs(args.output, args.csv, args.force, with_metrics=len(sources) >= 2)
     plotting.pyplot("lobe plots")  # a missing `plot` extra is refused before any work
     check_variant(args.variant)  # an unknown name first: the sphere's need below assumes a real variant
@@ -109,5 +109,5 @@ def run(args) -> int:
     for pair, thetas in undefined.items():
         print(f"mitsuba-shade lobes: the relative L2 of {pair} is undefined at θi = "
               f"{', '.join(f'{t:g}°' for t in thetas)}: the reference is 0 at every quadrature node or not finite "
-              "there (a lobe too sharp to integrate, e.g. alpha = 0); written as null", file=sys.stderr)
+              "there (a lobe too sharp to integrate, e.g. alpha = 1e-4); written as null", file=sys.stderr)
     return 1 if undefined else 0

@@ -20,6 +20,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade import measure
 from mitsuba_shade.compare import references as ref
 
 # ---------------------------------------------------------------------------
@@ -479,19 +480,13 @@ def directional_albedo(bsdf, theta_i: float, n: int = 1_000_000, seed: int = 0, 
     ``method="uniform"`` averages ``eval / (1 / 2 pi)`` over uniform
     hemisphere directions (independent of the sampler, noisier for sharp lobes).
 
-    Returns ``(albedo (c,), standard_error (c,))`` as float64 arrays.
+    Returns ``(albedo (c,), standard_error (c,))`` as float64 arrays:
+    :func:`mitsuba_shade.measure.albedo`'s ``mc`` method (``strategy`` ``bsdf`` / ``uniform``).
     """
-    ctx = ctx or mi.BSDFContext()
-    wi = spherical_to_vector(theta_i).astype(np.float32)
-    s1, s2 = uniform_samples(n, seed)
-    if method == "sample":
-        values = sample(bsdf, wi, s1, s2, ctx)["weight"]
-    elif method == "uniform":
-        wo = np.array(mi.warp.square_to_uniform_hemisphere(mi.Point2f(np.ascontiguousarray(s2.T))), dtype=np.float32).T
-        values = evaluate(bsdf, np.broadcast_to(wi, wo.shape).copy(), wo, ctx)["eval"] * (2 * np.pi)
-    else:
+    if method not in ("sample", "uniform"):
         raise ValueError(f"method must be 'sample' or 'uniform', got '{method}'")
-    return values.mean(axis=0), values.std(axis=0) / np.sqrt(n)
+    return measure.albedo(bsdf, theta_i, "mc", samples=n, seed=seed, ctx=ctx,
+                          strategy="bsdf" if method == "sample" else "uniform")
 
 
 # ---------------------------------------------------------------------------

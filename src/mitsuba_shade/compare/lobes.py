@@ -27,7 +27,8 @@ here too). The views (:data:`VIEWS`):
     With two or more BSDFs: ``log10(f / f_reference)`` on a diverging scale.
 ``albedo``
     the directional albedo ``integral f cos dwo`` against the incident angle,
-    by the quadrature of :func:`hemisphere_quadrature`.
+    by :func:`mitsuba_shade.measure.albedo` (quadrature, 64 x 128 nodes; its
+    error is stated there).
 ``sphere``
     a unit sphere rendered by the rasterizer's ``bsdf`` model (the BSDF
     evaluated per fragment, Phong frequency) under one directional light;
@@ -37,6 +38,11 @@ With two or more BSDFs :func:`relative_l2` gives each one's cosine-weighted
 relative L2 difference from the first at every incident angle; it is printed,
 drawn in a panel of its own, and written beside the figure as JSON (``null``
 where it is undefined: :func:`undefined_metrics`).
+
+The numbers come from :mod:`mitsuba_shade.measure.lobes` (no plotting; its
+names are importable from here too); this module draws them, writes the
+figure, the metrics JSON and the CSV. The demo's ready-made comparisons are
+in :mod:`mitsuba_shade.demo`.
 """
 
 from __future__ import annotations
@@ -46,301 +52,26 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade import _registry, io
 from mitsuba_shade.compare import plotting
+from mitsuba_shade.declaration import SpecError
 from mitsuba_shade.io import InputError
+# The numbers behind the views are measured in mitsuba_shade.measure.lobes; the view module, the fit
+# report, the verify MERL check, the benches and tests read them under these names too.
+from mitsuba_shade.measure.lobes import (LOBE3D_RES, SLICE_RES, SPHERE_BACKGROUND,  # noqa: F401
+                                         SPHERE_LIGHT_DIRECTION, SPHERE_LIGHT_IRRADIANCE, SPHERE_RES, VIEWS,
+                                         albedo_curve, compute_views, describe, format_metric,
+                                         hemisphere_quadrature, lobe3d_angle, lobe_curves, lobe_surface,
+                                         relative_l2, rusinkiewicz_directions, slice_image, sphere_image,
+                                         undefined_metrics)
 # BSDF specs (text, XML snippet, JSON dictionary) have one parser, mitsuba_shade.spec; its names stay importable here.
-from mitsuba_shade.spec import SPEC_FILE_SUFFIXES, BSDFSource, parse_bsdf_spec, read_bsdf_argument  # noqa: F401
+from mitsuba_shade.spec import SPEC_FILE_SUFFIXES, BSDFSource, parse_bsdf_spec, read_bsdf_argument, shown  # noqa: F401
 
-VIEWS = ("polar", "3d", "slice", "albedo", "sphere")
-#: Gauss-Legendre nodes in cos(theta_o) and uniform nodes in phi_o of :func:`hemisphere_quadrature`.
-QUADRATURE_MU, QUADRATURE_PHI = 128, 256
-#: Resolution of the slice image (theta_h x theta_d), of the 3D lobe (theta_o x phi_o) and of the sphere.
-SLICE_RES, LOBE3D_RES, SPHERE_RES = 90, (31, 73), 96
 #: The log views show this many decades below the peak.
 LOG_DECADES = 4
-
-
-def describe(bsdf) -> str:
-    """A short label naming a loaded BSDF's type and its scalar parameters, e.g. ``roughconductor(alpha=0.2)``.
-
-    Choices of the plugins (lobe, distribution, shadowing, material) come from
-    their attributes; numbers from ``mi.traverse`` (single values and colours;
-    long spectra such as a conductor's eta and k are left out).
-    """
-    import mitsuba as mi
-
-    name = type(bsdf).__name__
-    if name == "BSDF":  # a built-in: its C++ class name
-        name = bsdf.class_name()
-    name = name.removesuffix("BSDF").lower()
-    parts = []
-    for attribute in ("m_lobe", "m_distribution", "m_shadowing", "m_material", "m_bands", "m_smooth"):
-        value = getattr(bsdf, attribute, None)
-        if isinstance(value, (str, int, float)) and not isinstance(value, bool):
-            parts.append(f"{attribute[2:]}={value:.3g}" if isinstance(value, float) else f"{attribute[2:]}={value}")
-    params = mi.traverse(bsdf)
-    for key in params.keys():
-        if key.split(".")[0] in ("eta", "k"):
-            continue
-        value = np.asarray(params[key], dtype=np.float64).ravel()
-        short = key.removesuffix(".value")
-        if value.size == 1:
-            parts.append(f"{short}={value[0]:.3g}")
-        elif value.size == 3:
-            parts.append(f"{short}=({', '.join(f'{v:.2g}' for v in value)})")
-    return f"{name}({', '.join(parts)})" if parts else name
-
-
-# ---------------------------------------------------------------------------
-# the numbers behind the views
-
-
-def _eval(bsdf, wi, wo) -> np.ndarray:
-    """Channel-averaged ``f cos(theta_o)`` for direction arrays (n, 3) (float64); one ``wi`` (3,) is broadcast."""
-    from mitsuba_shade.compare import bsdf_checks as bc
-
-    wi = np.ascontiguousarray(np.broadcast_to(wi, wo.shape), dtype=np.float32)
-    return bc.evaluate(bsdf, wi, np.ascontiguousarray(wo, dtype=np.float32))["eval"].mean(axis=1).astype(np.float64)
-
-
-def _incident(theta_i_deg: float, phi_i_deg: float = 0.0) -> np.ndarray:
-    from mitsuba_shade.compare import bsdf_checks as bc
-
-    if not (math.isfinite(theta_i_deg) and 0 <= theta_i_deg < 90):
-        raise InputError(f"incident angle {theta_i_deg} must be in [0, 90) degrees")
-    if not math.isfinite(phi_i_deg):
-        raise InputError(f"incident azimuth {phi_i_deg} must be a finite number of degrees")
-    return bc.spherical_to_vector(np.radians(theta_i_deg), np.radians(phi_i_deg)).astype(np.float64)
-
-
-def lobe_curves(bsdfs: dict, theta_i_deg, samples: int = 721, phi_i_deg: float = 0.0):
-    """In-plane ``f cos`` of each BSDF.
-
-    Parameters
-    ----------
-    bsdfs : {label: loaded BSDF}
-    theta_i_deg : sequence of incident polar angles in degrees, each in [0, 90)
-    samples : int, number of outgoing angles in [-90, 90] degrees
-    phi_i_deg : azimuth of ``wi`` and of the plane of incidence (0: the x-z plane); it matters
-        only for anisotropic BSDFs
-
-    Returns
-    -------
-    theta_o_deg : (samples,) float64
-    curves : {label: (len(theta_i_deg), samples) float64}, channel-averaged
-    """
-    from mitsuba_shade.compare import bsdf_checks as bc
-
-    theta_o = np.linspace(-90.0, 90.0, samples)
-    # Positive theta_o lies on the mirror side (azimuth pi from wi at azimuth 0).
-    phi = np.radians(phi_i_deg)
-    wo = bc.spherical_to_vector(np.radians(np.abs(theta_o)), np.where(theta_o >= 0, np.pi + phi, phi))
-    incident = [_incident(t, phi_i_deg) for t in theta_i_deg]
-    return theta_o, {label: np.array([_eval(bsdf, wi, wo) for wi in incident]) for label, bsdf in bsdfs.items()}
-
-
-def hemisphere_quadrature(n_mu: int = QUADRATURE_MU, n_phi: int = QUADRATURE_PHI):
-    """Nodes and weights of a fixed product rule on the upper hemisphere.
-
-    ``integral g(wo) dwo = integral_0^1 dmu integral_0^2pi dphi g``: Gauss-Legendre
-    in ``mu = cos(theta_o)`` (``n_mu`` nodes, none at the horizon) times the
-    periodic trapezoid rule in ``phi`` (``n_phi`` nodes, exact for
-    trigonometric polynomials of degree < ``n_phi``). Returns ``(wo (n, 3),
-    mu (n,), weight (n,))`` with ``sum(weight) = 2 pi``.
-    """
-    x, w = np.polynomial.legendre.leggauss(n_mu)
-    mu, w_mu = 0.5 * (x + 1), 0.5 * w
-    phi = (np.arange(n_phi) + 0.5) * (2 * np.pi / n_phi)
-    mu_grid, phi_grid = np.meshgrid(mu, phi, indexing="ij")
-    sin_theta = np.sqrt(np.maximum(0.0, 1 - mu_grid ** 2))
-    wo = np.stack([sin_theta * np.cos(phi_grid), sin_theta * np.sin(phi_grid), mu_grid], axis=-1).reshape(-1, 3)
-    weight = np.repeat(w_mu, n_phi) * (2 * np.pi / n_phi)
-    return wo, mu_grid.ravel(), weight
-
-
-def relative_l2(bsdf, reference, theta_i_deg, n_mu: int = QUADRATURE_MU, n_phi: int = QUADRATURE_PHI,
-                phi_i_deg: float = 0.0) -> dict:
-    """Cosine-weighted relative L2 difference of ``bsdf`` from ``reference`` at each incident angle.
-
-    ``e(theta_i) = sqrt( integral (f - f_ref)^2 cos(theta_o) dwo / integral f_ref^2 cos(theta_o) dwo )``
-    over the upper hemisphere of ``wo``, ``f`` the channel-averaged BSDF value
-    (``eval / cos(theta_o)``) at ``wi = (sin theta_i, 0, cos theta_i)``. It is 0
-    for identical BSDFs, and ``|c - 1|`` for ``f = c f_ref``; 1 means a
-    difference as large as the reference itself. Integrated with
-    :func:`hemisphere_quadrature` (128 x 256 nodes), not sampled, so it is
-    deterministic. Accuracy, measured by doubling both node counts: for the
-    demo's smooth lobes (Blinn and mirror phong n = 30, roughplastic alpha =
-    0.25, GGX alpha = 0.2 with Smith or V-cavity shadowing) it changes by less
-    than 1e-3 relative; for toon's hard band edges (a discontinuous
-    integrand) by up to 5% at theta_i = 80 degrees, 0.7% below; a much sharper
-    lobe (alpha < 0.05, n > 1000) needs more nodes. Values below ~1e-6 are
-    float32 noise of ``eval`` (identical BSDFs give ~2e-7).
-
-    Returns ``{theta_i_deg: e}`` (floats). ``e`` is undefined, and returned as
-    ``nan``, where the reference is 0 at every node (a lobe too sharp for the
-    quadrature, ``roughconductor`` with ``alpha = 0``) or either integral is
-    not finite; :func:`undefined_metrics` lists those, the JSON says ``null``.
-    """
-    wo, mu, weight = hemisphere_quadrature(n_mu, n_phi)
-    out = {}
-    with np.errstate(over="ignore", invalid="ignore"):
-        for theta in theta_i_deg:
-            wi = _incident(theta, phi_i_deg)
-            f = _eval(bsdf, wi, wo) / mu
-            f_ref = _eval(reference, wi, wo) / mu
-            numerator = np.sum((f - f_ref) ** 2 * mu * weight)
-            denominator = np.sum(f_ref ** 2 * mu * weight)
-            defined = np.isfinite(numerator) and np.isfinite(denominator) and denominator > 0
-            out[float(theta)] = float(np.sqrt(numerator / denominator)) if defined else math.nan
-    return out
-
-
-def undefined_metrics(metrics: dict) -> dict:
-    """``{pair: [theta_i_deg, ...]}`` of the metrics (as :func:`compute_views` gives them) that are undefined."""
-    out = {pair: [t for t, v in values.items() if not math.isfinite(v)] for pair, values in metrics.items()}
-    return {pair: thetas for pair, thetas in out.items() if thetas}
-
-
-def format_metric(value) -> str:
-    """A relative L2 for print: ``0.1234``, or ``undefined`` where it has no value (see :func:`relative_l2`)."""
-    return f"{value:.4g}" if value is not None and math.isfinite(value) else "undefined"
-
-
-def albedo_curve(bsdf, theta_i_deg, n_mu: int = 64, n_phi: int = 128, phi_i_deg: float = 0.0) -> np.ndarray:
-    """Directional albedo ``integral f cos dwo`` at each incident angle, by :func:`hemisphere_quadrature`."""
-    wo, _, weight = hemisphere_quadrature(n_mu, n_phi)
-    return np.array([np.sum(_eval(bsdf, _incident(t, phi_i_deg), wo) * weight) for t in theta_i_deg])
-
-
-def rusinkiewicz_directions(theta_h, theta_d, phi_d=np.pi / 2, phi_h=0.0):
-    """``(wi, wo)`` for half/difference angles (Rusinkiewicz 1998): arrays broadcast together, each (..., 3).
-
-    ``h = (sin theta_h cos phi_h, sin theta_h sin phi_h, cos theta_h)``; ``wi``
-    is ``d = (sin theta_d cos phi_d, sin theta_d sin phi_d, cos theta_d)``
-    rotated from the frame of ``h`` into the shading frame (by ``theta_h``
-    about y, then ``phi_h`` about z), and ``wo`` is ``wi`` reflected about ``h``.
-    """
-    theta_h, theta_d = np.broadcast_arrays(np.asarray(theta_h, float), np.asarray(theta_d, float))
-    d = np.stack([np.sin(theta_d) * np.cos(phi_d), np.sin(theta_d) * np.sin(phi_d), np.cos(theta_d)], axis=-1)
-    ch, sh = np.cos(theta_h), np.sin(theta_h)
-    x = ch * d[..., 0] + sh * d[..., 2]
-    z = -sh * d[..., 0] + ch * d[..., 2]
-    y = d[..., 1]
-    wi = np.stack([np.cos(phi_h) * x - np.sin(phi_h) * y, np.sin(phi_h) * x + np.cos(phi_h) * y, z], axis=-1)
-    h = np.stack([sh * np.cos(phi_h), sh * np.sin(phi_h), ch], axis=-1)
-    wo = 2 * np.sum(wi * h, axis=-1, keepdims=True) * h - wi
-    return wi, wo
-
-
-def slice_image(bsdf, res: int = SLICE_RES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``f`` over ``theta_h`` x ``theta_d`` in [0, 90] degrees at ``phi_d = 90`` degrees.
-
-    Returns ``(theta_h_deg (res,), theta_d_deg (res,), f (res_d, res_h))``:
-    row ``j`` is ``theta_d[j]``, column ``i`` is ``theta_h[i]`` (cell centres);
-    NaN where ``wi`` or ``wo`` is below the surface (no cell at ``phi_d = 90`` degrees).
-    """
-    centres = (np.arange(res) + 0.5) * (90.0 / res)
-    th, td = np.meshgrid(np.radians(centres), np.radians(centres), indexing="xy")  # rows: theta_d
-    wi, wo = rusinkiewicz_directions(th, td)
-    wi, wo = wi.reshape(-1, 3), wo.reshape(-1, 3)
-    above = (wi[:, 2] > 1e-6) & (wo[:, 2] > 1e-6)
-    f = np.full(len(wi), np.nan)
-    if above.any():
-        f[above] = _eval(bsdf, wi[above], wo[above]) / wo[above, 2]
-    return centres, centres.copy(), f.reshape(res, res)
-
-
-def lobe_surface(bsdf, theta_i_deg: float, res=LOBE3D_RES, phi_i_deg: float = 0.0):
-    """``f cos`` over the hemisphere of ``wo`` at one incident angle (azimuth ``phi_i_deg`` of ``wi``).
-
-    Returns ``(theta_o_deg (m,), phi_o_deg (k,), fcos (m, k))``, ``phi_o`` from
-    0 to 360 degrees in the surface's own frame (0: the x axis, the side of ``wi``
-    when ``phi_i_deg`` is 0), so the lobe turns with ``wi``.
-    """
-    theta_o = np.linspace(0.0, 90.0, res[0])
-    phi_o = np.linspace(0.0, 360.0, res[1])
-    t, p = np.meshgrid(np.radians(theta_o), np.radians(phi_o), indexing="ij")
-    wo = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], axis=-1).reshape(-1, 3)
-    return theta_o, phi_o, _eval(bsdf, _incident(theta_i_deg, phi_i_deg), wo).reshape(t.shape)
-
-
-#: The sphere view's light: it travels along this direction (it comes from the upper right, in front), irradiance pi
-#: so that a white Lambertian surface facing it shows radiance 1.
-SPHERE_LIGHT_DIRECTION = (-1.0, -1.0, -1.5)
-SPHERE_LIGHT_IRRADIANCE = math.pi
-SPHERE_BACKGROUND = 0.02
-
-
-def sphere_image(bsdf, res: int = SPHERE_RES) -> np.ndarray:
-    """A unit icosphere (trimesh, 4 subdivisions) rendered by the rasterizer's ``bsdf`` model, Phong frequency.
-
-    One directional light (:data:`SPHERE_LIGHT_DIRECTION`, irradiance
-    :data:`SPHERE_LIGHT_IRRADIANCE`), no ambient light, camera on +z.
-    Returns the linear RGB image (res, res, 3) float32.
-    """
-    import trimesh
-
-    from mitsuba_shade import raster
-
-    mesh = raster.mesh_from_trimesh(trimesh.creation.icosphere(subdivisions=4), "sphere", use_normals=True)
-    camera = raster.Camera.look_at([0, 0, 4.0], [0, 0, 0], [0, 1, 0], 40.0, res, res)
-    light = raster.Light("directional", SPHERE_LIGHT_DIRECTION, SPHERE_LIGHT_IRRADIANCE)
-    # A dark grey background: the unlit side of the sphere stays black and its outline visible.
-    scene = raster.RasterScene([mesh], [raster.Material(bsdf=bsdf)], [light], camera,
-                               background=np.full(3, SPHERE_BACKGROUND))
-    return np.asarray(raster.Renderer(scene).render("phong", "bsdf"), dtype=np.float32)
-
-
-def compute_views(bsdfs: dict, views=VIEWS, theta_i_deg=(0, 30, 60, 80)) -> dict:
-    """The numbers behind every view (see the module docstring), and the metrics with two or more BSDFs.
-
-    Returns a dict with one entry per view and ``"metrics"``:
-    ``polar``: ``{"theta_o_deg", "curves": {label: (n_theta_i, m)}}``;
-    ``3d``: ``{"theta_i_deg", "theta_o_deg", "phi_o_deg", "surfaces": {label: (m, k)}}``;
-    ``slice``: ``{"theta_h_deg", "theta_d_deg", "images": {label: (res_d, res_h)}}``;
-    ``albedo``: ``{"theta_i_deg", "curves": {label: (n,)}}``;
-    ``sphere``: ``{"images": {label: (res, res, 3)}}``;
-    ``metrics``: ``{"label vs reference": {theta_i: relative L2}}``.
-    """
-    unknown = [v for v in views if v not in VIEWS]
-    if unknown:
-        raise InputError(f"unknown view {', '.join(map(repr, unknown))}; choose from {', '.join(VIEWS)}")
-    if not bsdfs:
-        raise InputError("give at least one BSDF")
-    theta_i_deg = [float(t) for t in theta_i_deg]
-    for t in theta_i_deg:
-        _incident(t)
-    data = {}
-    if "polar" in views:
-        theta_o, curves = lobe_curves(bsdfs, theta_i_deg)
-        data["polar"] = {"theta_i_deg": theta_i_deg, "theta_o_deg": theta_o, "curves": curves}
-    if "3d" in views:
-        theta_3d = lobe3d_angle(theta_i_deg)
-        surfaces = {}
-        for label, bsdf in bsdfs.items():
-            theta_o, phi_o, surfaces[label] = lobe_surface(bsdf, theta_3d)
-        data["3d"] = {"theta_i_deg": theta_3d, "theta_o_deg": theta_o, "phi_o_deg": phi_o, "surfaces": surfaces}
-    if "slice" in views:
-        images = {}
-        for label, bsdf in bsdfs.items():
-            theta_h, theta_d, images[label] = slice_image(bsdf)
-        data["slice"] = {"theta_h_deg": theta_h, "theta_d_deg": theta_d, "images": images}
-    if "albedo" in views:
-        angles = np.linspace(0.0, 88.0, 23)
-        data["albedo"] = {"theta_i_deg": angles, "curves": {k: albedo_curve(b, angles) for k, b in bsdfs.items()}}
-    if "sphere" in views:
-        data["sphere"] = {"images": {label: sphere_image(bsdf) for label, bsdf in bsdfs.items()}}
-    labels = list(bsdfs)
-    data["metrics"] = {f"{label} vs {labels[0]}": relative_l2(bsdfs[label], bsdfs[labels[0]], theta_i_deg)
-                       for label in labels[1:]}
-    return data
-
-
-def lobe3d_angle(theta_i_deg) -> float:
-    """The incident angle of the 3D view: the requested one nearest 45 degrees (lobes lean visibly there)."""
-    return float(min(theta_i_deg, key=lambda t: abs(t - 45)))
 
 
 # ---------------------------------------------------------------------------
@@ -755,8 +486,6 @@ def metrics_path(figure) -> Path:
 
 def check_outputs(out, csv=None, force: bool = False, with_metrics: bool = True) -> list[Path]:
     """Refuse (before any work) existing outputs without ``force``, unwritable folders, bad extensions."""
-    from mitsuba_shade import io
-
     paths = [io.check_output(out, force, extensions=(".png", ".pdf", ".svg"))]
     if with_metrics:
         paths.append(io.check_output(metrics_path(out), force, extensions=(".json",)))
@@ -767,16 +496,38 @@ def check_outputs(out, csv=None, force: bool = False, with_metrics: bool = True)
     return paths
 
 
-def _as_bsdf(label, value):
-    """A loaded BSDF as is; a ``mi.load_dict`` dictionary or a spec string / file name (:func:`read_bsdf_argument`) loaded."""
-    import mitsuba as mi
+def checked(source: BSDFSource) -> BSDFSource:
+    """``source`` (a spec or a JSON dictionary) checked against its plugin's declaration, ours or a
+    built-in's (:func:`mitsuba_shade._registry.validate_spec`), before anything is loaded: so
+    ``roughplastic:alpha=-1``, which Mitsuba accepts and turns into NaN lobes, is refused as our plugins'
+    bad values are, with the plugin, the parameter and what is allowed. A type without a declaration
+    (``twosided``, ``principled``...) and an XML snippet are left to Mitsuba's loader.
+    """
+    if source.kind in ("spec", "json") and isinstance(source.content, dict):
+        try:
+            _registry.declaration(source.content.get("type"))
+        except KeyError:
+            return source
+        try:
+            _registry.validate_spec(source.content)
+        except SpecError as exc:
+            raise InputError(f"BSDF '{shown(source.text)}': {exc}") from None
+    return source
 
+
+def read_checked(text: str) -> BSDFSource:
+    """One BSDF argument read (:func:`mitsuba_shade.spec.read_bsdf_argument`) and :func:`checked`."""
+    return checked(read_bsdf_argument(text))
+
+
+def _as_bsdf(label, value):
+    """A loaded BSDF as is; a ``mi.load_dict`` dictionary or a spec string / file name, :func:`checked`, loaded."""
     if isinstance(value, mi.BSDF):
         return value
     if isinstance(value, dict):
-        return BSDFSource(label, "json", value).load()
+        return checked(BSDFSource(label, "json", value)).load()
     if isinstance(value, (str, Path)):
-        return read_bsdf_argument(str(value)).load()
+        return read_checked(str(value)).load()
     raise InputError(f"BSDF '{label}' must be a loaded mi.BSDF, a load_dict dictionary or a spec, "
                      f"not {type(value).__name__}")
 
@@ -791,8 +542,6 @@ def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), lo
     or spec strings / file names as on the command line.
     ``echo``: a ``print``-like callable for the metric lines (None: silent).
     """
-    from mitsuba_shade import io
-
     out = Path(out)
     csv = Path(csv) if csv is not None else None
     with_metrics = len(bsdfs) >= 2
@@ -817,115 +566,3 @@ def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), lo
         for pair, values in data["metrics"].items():
             echo(f"relative L2, {pair}: " + ", ".join(f"θi={t:g}°: {format_metric(v)}" for t, v in values.items()))
     return Comparison(name or out.stem, title, out, csv, data["metrics"], json_path, data)
-
-
-# ---------------------------------------------------------------------------
-# the demo's comparisons, materials read from the scenes
-
-#: Each demo comparison: (name, title, scene file, [(label, selector)], reference first). A selector picks
-#: a shape's BSDF in the scene: the plugin/class name (as :func:`describe` spells it) and attribute values;
-#: among several matches the leftmost shape (smallest bounding-box centre x) is taken.
-DEMO_COMPARISONS = (
-    ("phong_vs_roughplastic", "phong (Blinn and mirror lobes) against roughplastic at the equivalent roughness",
-     "phong_vs_roughplastic.xml",
-     [("roughplastic", ("roughplastic", {})),
-      ("phong, Blinn lobe", ("phong", {"m_lobe": "blinn"})),
-      ("phong, mirror lobe", ("phong", {"m_lobe": "blinn"}, "mirror"))]),
-    ("cooktorrance_vs_roughconductor", "cooktorrance (Smith, V-cavity) against roughconductor",
-     "cooktorrance_vs_roughconductor.xml",
-     [("roughconductor", ("roughconductor", {})),
-      ("cooktorrance, Smith", ("cooktorrance", {"m_shadowing": "smith"})),
-      ("cooktorrance, V-cavity", ("cooktorrance", {"m_shadowing": "vcavity"}))]),
-    ("toon_vs_diffuse", "toon bands against diffuse", "toon_bands.xml",
-     [("diffuse", ("smoothdiffuse", {})),
-      ("toon, 4 hard bands", ("toon", {"m_bands": 4})),
-      ("toon, 3 smooth bands", ("toon", {"m_bands": 3}))]),
-)
-
-
-def _scene_bsdfs(scene):
-    """``[(centre_x, type_name, bsdf)]`` of the scene's shapes, type names as :func:`describe` spells them."""
-    out = []
-    for shape in scene.shapes():
-        extent = np.asarray(shape.bbox().extents(), dtype=np.float64)
-        if extent.min() <= 1e-6:  # a flat shape: the stage's floor, not one of the material samples
-            continue
-        bsdf = shape.bsdf()
-        name = type(bsdf).__name__
-        name = (bsdf.class_name() if name == "BSDF" else name).removesuffix("BSDF").lower()
-        out.append((float(shape.bbox().center().x), name, bsdf))
-    return sorted(out, key=lambda item: item[0])
-
-
-def find_bsdf(scene, kind: str, attributes: dict, scene_path=""):
-    """The BSDF of the leftmost shape whose BSDF is ``kind`` with these plugin attributes.
-
-    The scenes' shapes carry no ids, so the BSDF is recognised by its type and
-    its parameters; the leftmost (smallest bounding-box centre x) among equal
-    matches. Flat shapes (the floor the samples stand on) are not considered.
-    """
-    for _, name, bsdf in _scene_bsdfs(scene):
-        if name == kind and all(getattr(bsdf, a, None) == v for a, v in attributes.items()):
-            return bsdf
-    wanted = kind + "".join(f", {a[2:]}={v}" for a, v in attributes.items())
-    raise InputError(f"scene '{scene_path}' has no shape with a {wanted} BSDF; "
-                     "add one or choose another scene folder")
-
-
-def _with_lobe(bsdf, lobe: str):
-    """A phong BSDF with every parameter of ``bsdf`` (read from the scene), only its lobe changed."""
-    import mitsuba as mi
-
-    params = mi.traverse(bsdf)
-    spec = {"type": "phong", "lobe": lobe}
-    for key in ("diffuse_reflectance", "specular_reflectance", "exponent"):
-        value = np.asarray(params[f"{key}.value"], dtype=np.float64).ravel()
-        spec[key] = {"type": "rgb", "value": value.tolist()} if value.size == 3 else float(value[0])
-    return mi.load_dict(spec)
-
-
-def demo_comparison_materials(scenes_dir) -> list:
-    """``[(name, title, {label: bsdf})]`` of :data:`DEMO_COMPARISONS`, each BSDF loaded from its scene file.
-
-    The mirror-lobe phong is the scene's Blinn phong with only its lobe
-    switched (same reflectances and exponent), as the scene shows one lobe.
-    Labels end with the parameters the scene gave (:func:`describe`).
-    """
-    from mitsuba_shade import io
-
-    scenes_dir = Path(scenes_dir)
-    out = []
-    for name, title, scene_file, selectors in DEMO_COMPARISONS:
-        path = io.check_scene_path(scenes_dir / scene_file)
-        scene = io.load_scene(path)
-        bsdfs = {}
-        for label, selector in selectors:
-            bsdf = find_bsdf(scene, selector[0], selector[1], path)
-            if len(selector) > 2:
-                bsdf = _with_lobe(bsdf, selector[2])
-            bsdfs[f"{label}: {describe(bsdf)}"] = bsdf
-        out.append((name, f"{title} ({scene_file})", bsdfs))
-    return out
-
-
-#: The demo's views and incident angles.
-DEMO_VIEWS = ("polar", "slice", "albedo", "sphere")
-DEMO_THETAS = (0, 30, 60, 80)
-
-
-def demo_comparisons(scenes_dir: Path, out_dir: Path, force: bool = False, echo=None) -> list[Comparison]:
-    """The ready-made comparisons (:data:`DEMO_COMPARISONS`) from the scene files in ``scenes_dir``.
-
-    Writes ``out_dir/lobes_NAME.png``, ``.metrics.json`` beside it and
-    ``lobes_NAME.csv``; every output is checked before anything is computed.
-    """
-    out_dir = Path(out_dir)
-    targets = [(out_dir / f"lobes_{name}.png", out_dir / f"lobes_{name}.csv") for name, *_ in DEMO_COMPARISONS]
-    for figure, csv in targets:
-        check_outputs(figure, csv, force)
-    materials = demo_comparison_materials(scenes_dir)
-    results = []
-    for (name, title, bsdfs), (figure, csv) in zip(materials, targets):
-        results.append(compare(bsdfs, figure, DEMO_VIEWS, DEMO_THETAS, csv=csv, title=title, force=force,
-                               name=name, echo=echo))
-    return results

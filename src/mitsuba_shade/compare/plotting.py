@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mitsuba_shade.brdf import colour
 from mitsuba_shade.io import InputError
 
 
@@ -26,5 +27,4 @@ def pyplot(purpose: str = "figures"):
 
 def srgb(linear) -> np.ndarray:
     """Linear radiance, clipped to [0, 1], encoded with the sRGB transfer curve for display (``imshow``)."""
-    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return colour.encode(linear)

@@ -89,6 +89,9 @@ import numpy as np
 
 from mitsuba_shade.compare import parallel
 from mitsuba_shade.io import InputError
+# The rasterizer's frequencies and models, declared once there: the modes of a raster regression.
+from mitsuba_shade.raster.api import FREQUENCIES
+from mitsuba_shade.raster.shade import MODELS
 
 #: The documented folder of the stored references (EXR files and index.json).
 REFERENCES = Path(__file__).resolve().parents[3] / "scenes" / "references"
@@ -121,8 +124,6 @@ DEFAULT_THRESHOLDS = {"significance": SIGNIFICANCE, "max_off_fraction": MAX_OFF_
                       "raster_tolerance": RASTER_TOLERANCE}
 THRESHOLD_RANGES = {"significance": (0.0, 1.0), "max_off_fraction": (-1e-300, 1.0), "raster_tolerance": (0.0, 1e6)}
 
-FREQUENCIES = ("flat", "gouraud", "phong")
-MODELS = ("classic", "toon", "bsdf")
 #: The stored path-traced reference: the mean and the variance of one batch mean, per channel.
 PATH_CHANNELS = ["R", "G", "B", "batchvar.R", "batchvar.G", "batchvar.B"]
 

@@ -5,7 +5,7 @@ The page (``OUT/index.html``) gathers
 * the verification battery (:mod:`mitsuba_shade.compare.verify`) as a table,
 * the regression renders (:mod:`mitsuba_shade.compare.regress`) as a table and
   reference / render / difference thumbnails,
-* the ready-made BRDF lobe comparisons (:func:`mitsuba_shade.compare.lobes.demo_comparisons`)
+* the ready-made BRDF lobe comparisons (:func:`mitsuba_shade.demo.demo_comparisons`)
   with their metrics,
 * the teaching figures (:mod:`mitsuba_shade.compare.figures`),
 
@@ -371,10 +371,10 @@ def gather_regress(out_dir: Path, force: bool = False, variant: str | None = Non
 def gather_lobes(out_dir: Path, force: bool = False, variant: str | None = None) -> Section:
     """The demo's lobe comparisons, written into ``OUT/lobes``."""
     title = "BRDF lobe comparisons (mitsuba-shade lobes)"
-    lobes = importlib.import_module("mitsuba_shade.compare.lobes")  # exists today; demo_comparisons may not
-    if not hasattr(lobes, "demo_comparisons"):
-        return Section("lobes", title, unavailable="mitsuba_shade.compare.lobes has no demo_comparisons")
-    return lobes_section(lobes.demo_comparisons(SCENES_DIR, Path(out_dir) / SECTION_FOLDERS["lobes"], force=force))
+    demo = importlib.import_module("mitsuba_shade.demo")
+    if not hasattr(demo, "demo_comparisons"):
+        return Section("lobes", title, unavailable="mitsuba_shade.demo has no demo_comparisons")
+    return lobes_section(demo.demo_comparisons(SCENES_DIR, Path(out_dir) / SECTION_FOLDERS["lobes"], force=force))
 
 
 def gather_figures(out_dir: Path, force: bool = False, variant: str | None = None) -> Section:

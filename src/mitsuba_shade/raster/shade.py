@@ -27,6 +27,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade import measure
 from mitsuba_shade.brdf import classic
 from mitsuba_shade.brdf.phong import half_vector
 from mitsuba_shade.io import InputError
@@ -288,7 +289,8 @@ def _coefficient(constant, texture, points: ShadingPoints, time=0.0):
 
 def albedo_table(bsdf, size: int = ALBEDO_TABLE_SIZE, samples: int = ALBEDO_TABLE_SAMPLES,
                  time: float = 0.0) -> np.ndarray:
-    """Directional albedo ``integral f cos dwo`` of ``bsdf`` at ``size`` values of cos(theta_i), at ``time``.
+    """Directional albedo ``integral f cos dwo`` of ``bsdf`` at ``size`` values of cos(theta_i), at ``time``:
+    :func:`mitsuba_shade.measure.albedo`'s ``qmc`` method (its error is stated there).
 
     Returns
     -------
@@ -319,38 +321,8 @@ def albedo_table_device(bsdf, size: int = ALBEDO_TABLE_SIZE, samples: int = ALBE
     (the sampled directions are held fixed: the derivative of the estimate, not
     of the sampling).
     """
-    points = _halton_points(samples)
-    n = size * samples
-    index = dr.arange(mi.UInt32, n)
-    row, k = index // samples, index % samples
-    mu = dr.maximum(mi.Float(row) * (1.0 / (size - 1)), 1e-4)  # grazing: keep wi strictly above the horizon
-    si = dr.zeros(mi.SurfaceInteraction3f, n)
-    si.wi = mi.Vector3f(dr.safe_sqrt(1 - mu * mu), 0.0, mu)
-    si.uv = mi.Point2f(0.5, 0.5)
-    si.time = _opaque_time(time)
-    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
-    sample1 = dr.gather(mi.Float, points[2], k)
-    sample2 = mi.Point2f(dr.gather(mi.Float, points[0], k), dr.gather(mi.Float, points[1], k))
-    _, weight = bsdf.sample(mi.BSDFContext(), si, sample1, sample2)
-    weight = mi.Color3f(weight)
-    return [dr.block_sum(weight[c], samples) * (1.0 / samples) for c in range(3)]
-
-
-def _radical_inverse(k: np.ndarray, base: int) -> np.ndarray:
-    """The van der Corput radical inverse of the integers ``k`` in ``base`` (the Halton sequence's coordinate)."""
-    k = k.astype(np.int64).copy()
-    result, scale = np.zeros(k.shape), 1.0 / base
-    while np.any(k > 0):
-        result += (k % base) * scale
-        k //= base
-        scale /= base
-    return result
-
-
-def _halton_points(samples: int):
-    """The first ``samples`` Halton points in bases 2, 3, 5 as three mi.Float (index 0 skipped: it is the origin)."""
-    k = np.arange(1, samples + 1)
-    return [mi.Float(np.minimum(_radical_inverse(k, base), 1 - 2 ** -24).astype(np.float32)) for base in (2, 3, 5)]
+    mu = dr.arange(mi.Float, size) * (1.0 / (size - 1))  # row j at cos(theta_i) = j / (size - 1)
+    return measure.albedo_device(bsdf, mu, samples, time)
 
 
 def _lookup_albedo(table, cos_theta):

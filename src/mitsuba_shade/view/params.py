@@ -44,6 +44,7 @@ import xml.sax.saxutils
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mitsuba_shade.brdf import colour
 from mitsuba_shade.io import InputError
 
 #: Kinds of control: a number slider (+ text), an integer slider, a colour (spectrum), a choice, a file, a boolean.
@@ -326,7 +327,7 @@ def parse_spectrum(name: str, text) -> object:
 
 def srgb_to_linear(c: float) -> float:
     """The sRGB decoding curve (IEC 61966-2-1) of one channel in [0, 1]."""
-    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+    return float(colour.decode(c))
 
 
 def linear_to_srgb_hex(value) -> str:
@@ -334,11 +335,7 @@ def linear_to_srgb_hex(value) -> str:
     values = [float(value)] * 3 if isinstance(value, (int, float)) else list(value.get("value", [0.5] * 3)) \
         if isinstance(value, dict) else [0.5] * 3
 
-    def encode(c):
-        c = min(max(c, 0.0), 1.0)
-        return 12.92 * c if c <= 0.0031308 else 1.055 * c ** (1 / 2.4) - 0.055
-
-    return "#" + "".join(f"{round(255 * encode(c)):02x}" for c in values)
+    return "#" + "".join(f"{round(255 * float(colour.encode(c))):02x}" for c in values)
 
 
 def parse_value(spec: ParamSpec, raw, files: "FileRule | None" = None):
