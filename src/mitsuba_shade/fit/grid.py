@@ -47,8 +47,7 @@ from dataclasses import dataclass
 import drjit as dr
 import numpy as np
 
-# Hemisphere geometry still lives beside the lobe plots; it moves to the measurement module when that exists.
-from mitsuba_shade.compare.lobes import rusinkiewicz_directions
+from mitsuba_shade.brdf.rusinkiewicz import directions_numpy as rusinkiewicz_directions
 from mitsuba_shade.fit.options import OptionError
 
 #: The metrics, the default first.

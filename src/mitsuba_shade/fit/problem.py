@@ -35,8 +35,7 @@ import numpy as np
 
 from mitsuba_shade.brdf import fresnel
 from mitsuba_shade.compare import bsdf_checks as bc
-# compare.lobes is being split (measurement, plots); describe() is read from its current place until then.
-from mitsuba_shade.compare.lobes import describe
+from mitsuba_shade.measure.lobes import describe
 from mitsuba_shade.fit import grid as _grid
 from mitsuba_shade.fit import latents as _latents
 from mitsuba_shade.fit import optimizers as _optimizers

@@ -60,6 +60,7 @@ import mitsuba as mi
 
 from mitsuba_shade import _registry
 from mitsuba_shade import declaration as _declaration
+from mitsuba_shade.brdf import colour
 from mitsuba_shade.io import InputError, mitsuba_error_message
 from mitsuba_shade.spec import to_number
 
@@ -288,7 +289,7 @@ def parse_spectrum(name: str, text) -> object:
 
 def srgb_to_linear(c: float) -> float:
     """The sRGB decoding curve (IEC 61966-2-1) of one channel in [0, 1]."""
-    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+    return float(colour.decode(c))
 
 
 def linear_to_srgb_hex(value) -> str:
@@ -296,11 +297,7 @@ def linear_to_srgb_hex(value) -> str:
     values = [float(value)] * 3 if isinstance(value, (int, float)) else list(value.get("value", [0.5] * 3)) \
         if isinstance(value, dict) else [0.5] * 3
 
-    def encode(c):
-        c = min(max(c, 0.0), 1.0)
-        return 12.92 * c if c <= 0.0031308 else 1.055 * c ** (1 / 2.4) - 0.055
-
-    return "#" + "".join(f"{round(255 * encode(c)):02x}" for c in values)
+    return "#" + "".join(f"{round(255 * float(colour.encode(c))):02x}" for c in values)
 
 
 def parse_value(spec: ParamSpec, raw, files: "FileRule | None" = None):
