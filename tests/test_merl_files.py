@@ -241,9 +241,11 @@ def test_cli_tabulate_writes_what_tabulate_writes(tmp_path, capsys):
     (["merl", "tabulate", "phong", "-o", "{tmp}/x.binary", "--variant", "scalar_rgb"], "needs a JIT variant"),
     (["merl", "tabulate", "phong", "-o", "{tmp}/x.binary", "--variant", "llvm_ad_mono"], "needs an RGB JIT"),
     (["merl", "tabulate", "phong:exponent", "-o", "{tmp}/x.binary"], "'exponent' is not name=value"),
-    # Zero at every sample: before the fix, written as a black table with exit 0 (Mitsuba's
-    # roughconductor takes alpha=nan and evaluates to 0; conductor is a delta lobe only).
-    (["merl", "tabulate", "roughconductor:alpha=nan", "-o", "{tmp}/x.binary"], "evaluates to 0 at every one"),
+    # Zero at every sample: before the fix, written as a black table with exit 0 (a black diffuse
+    # evaluates to 0 everywhere; conductor is a delta lobe only).
+    (["merl", "tabulate", "diffuse:reflectance=0", "-o", "{tmp}/x.binary"], "evaluates to 0 at every one"),
+    # Mitsuba's roughconductor takes alpha=nan (and evaluates to 0): the one spec parser refuses it first.
+    (["merl", "tabulate", "roughconductor:alpha=nan", "-o", "{tmp}/x.binary"], "is nan"),
     (["merl", "tabulate", "conductor", "-o", "{tmp}/x.binary"], "a delta-only or black BSDF"),
     (["merl", "tabulate", "nosuch:a=1", "-o", "{tmp}/x.binary"], "could not load BSDF 'nosuch:a=1'"),
     (["merl", "tabulate", "phong"], "the following arguments are required: -o/--output"),
