@@ -663,3 +663,32 @@ def info(rgl: RGLFile, albedo: bool = True) -> dict:
             values = values.mean(axis=1, keepdims=True)
         summary["albedo"] = {f"{t:g}": [round(float(v), 5) for v in row] for t, row in zip(ALBEDO_THETA_DEG, values)}
     return summary
+
+
+#: Random direction pairs of :func:`tabulation_error` (upper hemisphere, uniform in solid angle), and its floor.
+ERROR_PAIRS = 100_000
+ERROR_FLOOR = 1e-3
+
+
+def tabulation_error(source, tabulated, n: int = ERROR_PAIRS, seed: int = 0) -> dict:
+    """How far ``tabulated`` (e.g. ``measured`` on a file) is from ``source``, on ``n`` random pairs.
+
+    Returns ``l1`` = sum |f_tab - f_src| / sum |f_src| (of eval, all channels:
+    the error of the light a render receives), ``albedo_ratio`` = sum f_tab /
+    sum f_src, and ``median``/``p90`` of the per-pair relative error where the
+    source's eval is above :data:`ERROR_FLOOR` times its mean. Both BSDFs
+    are of the active RGB JIT variant.
+    """
+    from mitsuba_shade.compare import bsdf_checks
+
+    wi, wo = bsdf_checks.upper_hemisphere_pairs(n, seed=seed)
+    a = bsdf_checks.evaluate(source, wi, wo)["eval"].astype(np.float64)
+    b = bsdf_checks.evaluate(tabulated, wi, wo)["eval"].astype(np.float64)
+    total = float(np.abs(a).sum())
+    lum_a, lum_b = a.mean(axis=1), b.mean(axis=1)
+    lit = lum_a > ERROR_FLOOR * max(float(lum_a.mean()), 1e-30)
+    relative = np.abs(lum_b[lit] - lum_a[lit]) / lum_a[lit]
+    return {"pairs": int(n), "l1": float(np.abs(b - a).sum() / total) if total > 0 else float("nan"),
+            "albedo_ratio": float(b.sum() / total) if total > 0 else float("nan"),
+            "median": float(np.median(relative)) if relative.size else float("nan"),
+            "p90": float(np.quantile(relative, 0.9)) if relative.size else float("nan")}

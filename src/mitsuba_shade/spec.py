@@ -21,6 +21,11 @@ Spec or path (:func:`looks_like_spec`)
     ``.xml`` or ``.json`` is a spec file; a bare name (``diffuse``) is a spec
     without parameters.
 
+RGL files (``measured:filename=FILE.bsdf``)
+    are read and checked (:func:`mitsuba_shade.rgl.read`) where the argument
+    is read, and again, with the variant (RGB data needs an RGB variant,
+    spectra a spectral one), when it is loaded.
+
 Every refusal is an :class:`~mitsuba_shade.io.InputError` of one line that
 shows the offending text (control characters escaped, long text shortened).
 """
@@ -159,6 +164,11 @@ class BSDFSource:
 
         from mitsuba_shade.io import mitsuba_error_message
 
+        measured = self.measured_file()
+        if measured is not None:  # checked again here: the file may have changed since the argument was read
+            from mitsuba_shade import rgl
+
+            rgl.check_variant(rgl.read(measured), mi.variant())
         try:
             if self.kind == "xml":
                 bsdf = mi.load_string(self.content)
@@ -169,6 +179,18 @@ class BSDFSource:
         if not isinstance(bsdf, mi.BSDF):
             raise InputError(f"BSDF '{shown(self.text)}' is a {type(bsdf).__name__}, not a BSDF")
         return bsdf
+
+
+    def measured_file(self) -> str | None:
+        """The ``filename`` of a ``measured`` BSDF (an RGL file), else ``None``."""
+        if self.kind == "xml":
+            root = ElementTree.fromstring(self.content)
+            if root.get("type") != "measured":
+                return None
+            return next((e.get("value") for e in root if e.get("name") == "filename"), None)
+        if self.content.get("type") == "measured" and isinstance(self.content.get("filename"), str):
+            return self.content["filename"]
+        return None
 
 
 def _dict_label(spec: dict) -> str:
@@ -190,7 +212,16 @@ def read_bsdf_argument(text: str) -> BSDFSource:
     type=...>``, a JSON value other than an object with a ``"type"``, or a
     number that breaks the number rule in any of them.
     """
-    text = str(text)
+    source = _read_source(str(text))
+    measured = source.measured_file()
+    if measured is not None:  # an RGL file is checked where the spec is read, before Mitsuba sees it
+        from mitsuba_shade import rgl
+
+        rgl.read(measured)
+    return source
+
+
+def _read_source(text: str) -> BSDFSource:
     if looks_like_spec(text) or Path(text).suffix.lower() not in SPEC_FILE_SUFFIXES:
         return BSDFSource(text, "spec", parse_bsdf_spec(text))
     path = Path(text)
