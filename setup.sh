@@ -33,7 +33,7 @@ fi
 
 echo "setup.sh: installing mitsuba-shade and its dependencies into .venv" >&2
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e '.[test,plot,bench,cluster,anim,view,flip]'
+.venv/bin/python -m pip install --quiet -e '.[test,plot,bench,cluster,anim,view,flip,tone,denoise]'
 
 echo "setup.sh: rendering the demo scenes" >&2
 .venv/bin/mitsuba-shade demo --scenes scenes --output out/demo --force

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from mitsuba_shade import io
+from mitsuba_shade.tone import ViewTransform
 from mitsuba_shade.io import InputError
 
 MANIFEST = "animation.json"
@@ -56,6 +57,11 @@ class Settings:
     defines: dict = field(default_factory=dict)
     resolution: list | None = None
     variant: str = "llvm_ad_rgb"
+    #: The PNGs' view transform (``tone.VIEWS`` key) and exposure in stops, and whether they are denoised
+    #: (path tracing only; the EXRs never are).
+    view: str = "aces"
+    exposure: float = 0.0
+    denoise: bool = False
     #: ``{file: SHA-256}`` of the scene file and every file it reads (:func:`mitsuba_shade.io.scene_file_hashes`):
     #: an edit of the scene, a mesh, a texture or an included XML makes the finished frames stale.
     #: ``None`` (the default): hashed from ``scene`` and ``defines`` when the settings are made.
@@ -289,16 +295,27 @@ def render_animation(scene, outdir, settings: Settings, todo, progress=None, rep
     done = settings.frames - len(todo)
     if progress is not None:
         progress(done, settings.frames)
+    view = ViewTransform(settings.view, settings.exposure)
     for k in todo:
         image = render_frame(scene, times[k], settings.shutter, settings.spp, settings.seed, settings.raster,
                              renderer)
         exr, png = frame_paths(outdir, k)
         io.write_image(exr, image, force=replace)
-        io.write_image(png, image, force=replace)
+        io.write_image(png, display_image(scene, image, settings), force=replace, view=view)
         done += 1
         if progress is not None:
             progress(done, settings.frames)
     return [frame_paths(outdir, k)[1] for k in range(settings.frames)]
+
+
+def display_image(scene, image, settings: Settings) -> np.ndarray:
+    """The linear image a frame's PNG shows: ``image`` itself, or denoised (``settings.denoise``, path tracing)
+    with the scene's albedo and normal AOVs at the frame's time (the scene's shutter is already set there)."""
+    if not settings.denoise or settings.raster is not None:
+        return image
+    from mitsuba_shade import denoise
+
+    return denoise.denoise_render(scene, image, seed=settings.seed)
 
 
 def strip_indices(frames: int, count: int = 5) -> list[int]:

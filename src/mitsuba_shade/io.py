@@ -42,7 +42,7 @@ import numpy as np
 from mitsuba_shade.meshcheck import (SCENE_PARAMETER, check_scene_meshes, scene_input_files, scene_parameters,
                                      substitute)
 
-#: Output formats by extension: EXR keeps linear float data, PNG is sRGB 8-bit.
+#: Output formats by extension: EXR keeps linear float data, PNG is 8-bit through a view transform (tone.py).
 IMAGE_EXTENSIONS = (".exr", ".png")
 
 
@@ -379,8 +379,8 @@ def to_numpy_image(image) -> np.ndarray:
     return array
 
 
-def write_image(path, image, force: bool = False) -> Path:
-    """Write a linear float image: EXR as is, PNG converted to sRGB 8-bit.
+def write_image(path, image, force: bool = False, view=None) -> Path:
+    """Write a linear float image: EXR as is, PNG through a view transform to 8 bits.
 
     Parameters
     ----------
@@ -389,6 +389,10 @@ def write_image(path, image, force: bool = False) -> Path:
     force : bool. Replace an existing ``path``; without it an existing file
         (even one created by another process during this call) is kept and
         :class:`InputError` raised.
+    view : :class:`mitsuba_shade.tone.ViewTransform` or None. The PNG's view
+        transform (OpenColorIO), recorded in the PNG's ``view_transform`` text
+        chunk; ``None``: Mitsuba's plain sRGB encoding, recorded as such. An EXR
+        ignores it: EXRs stay linear.
 
     Refuses (``InputError``) an image with NaN or Inf pixels instead of writing it.
     Written through :func:`atomic_output`: an interrupted or concurrent write
@@ -399,17 +403,19 @@ def write_image(path, image, force: bool = False) -> Path:
     bad = ~np.isfinite(array)
     if bad.any():
         raise InputError(f"refusing to write '{path}': {int(bad.any(axis=-1).sum())} pixels are NaN or Inf")
-    bitmap = mi.Bitmap(array)
     if path.suffix.lower() == ".png":
-        bitmap = bitmap.convert(mi.Bitmap.PixelFormat.RGB if array.shape[-1] >= 3 else mi.Bitmap.PixelFormat.Y,
-                                mi.Struct.Type.UInt8, srgb_gamma=True)
+        from mitsuba_shade import tone
+
+        bitmap = tone.png_bitmap(array, view)
+    else:
+        bitmap = mi.Bitmap(array)
     with atomic_output(path, force) as tmp:
         bitmap.write(str(tmp))
     return path
 
 
 def read_image(path) -> np.ndarray:
-    """Read an EXR/PNG written by :func:`write_image` as linear ``(h, w, c) float32``."""
+    """Read an EXR (linear) or PNG (sRGB-decoded; a tone-mapped PNG is not linear data) as ``(h, w, c) float32``."""
     bitmap = mi.Bitmap(str(path))
     bitmap = bitmap.convert(component_format=mi.Struct.Type.Float32, srgb_gamma=False)
     return to_numpy_image(bitmap)

@@ -217,3 +217,36 @@ def one_line(exc: BaseException) -> str:
         if text.startswith(prefix):
             text = text[len(prefix):]
     return text or type(exc).__name__
+
+
+def add_picture_arguments(parser, denoise: bool | None = None) -> None:
+    """``--view`` and ``--exposure`` (the PNGs' view transform, ``mitsuba_shade.tone``); with ``denoise``
+    not None also ``--denoise`` / ``--no-denoise`` (OIDN on path-traced PNGs), defaulting to ``denoise``."""
+    parser.add_argument("--view", choices=("aces", "standard"), default="aces",
+                        help="PNG view transform (OpenColorIO studio config, sRGB display): aces = ACES 2.0 SDR "
+                             "(highlights roll off), standard = un-tone-mapped sRGB (default: aces; EXRs stay linear)")
+    parser.add_argument("--exposure", type=finite_float, default=0.0, metavar="STOPS",
+                        help="scale the PNGs' linear image by 2^STOPS before the view transform (default: 0)")
+    if denoise is not None:
+        parser.add_argument("--denoise", action=argparse.BooleanOptionalAction, default=denoise,
+                            help="denoise path-traced PNGs with Intel Open Image Denoise guided by albedo and "
+                                 f"normal AOVs (the 'denoise' extra; EXRs stay the raw estimate; default: "
+                                 f"{'on' if denoise else 'off'})")
+
+
+def picture_settings(args, pngs: bool = True):
+    """The ``ViewTransform`` of ``args`` (``--view``, ``--exposure``), after checking the optional packages
+    the pictures need (OpenColorIO; pyoidn with ``--denoise``): a one-line error before any work.
+    ``pngs`` false (the command writes no PNG): nothing is required."""
+    from mitsuba_shade import denoise, tone
+    from mitsuba_shade.io import InputError
+
+    if not pngs:
+        return None
+    try:
+        tone.require()
+        if getattr(args, "denoise", False):
+            denoise.require()
+        return tone.ViewTransform(args.view, args.exposure)
+    except (tone.ToneError, denoise.DenoiseError) as exc:
+        raise InputError(str(exc)) from None

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_variant_argument,
-                                            bounded_int, finite_float, use_variant)
+from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_picture_arguments,
+                                            add_variant_argument, bounded_int, finite_float, picture_settings,
+                                            use_variant)
 
 HELP = "render frames of a time-varying scene over [t0, t1] (EXR + PNG, GIF or MP4)"
 DESCRIPTION = ("Render SCENE.xml at N times t0 + k (t1 - t0) / (N - 1), each frame through a shutter that opens "
@@ -43,6 +44,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--resolution", metavar="WxH", help="override the film resolution")
     parser.add_argument("-D", dest="defines", action="append", default=[], metavar="name=value",
                         help="set the scene parameter $name (repeatable)")
+    add_picture_arguments(parser, denoise=False)
     add_variant_argument(parser)
     parser.add_argument("--resume", action="store_true", help="keep the finished frames in OUTDIR, render the rest")
     add_force_argument(parser, "existing frames and video")
@@ -56,6 +58,7 @@ def run(args) -> int:
         raise io.InputError("-o/--output is empty; give the folder for the frames")
     if not 0 < args.fps <= 1000:
         raise io.InputError(f"--fps is {args.fps:g}; allowed: a number in (0, 1000]")
+    view = picture_settings(args)  # OpenColorIO (and pyoidn with --denoise), before any work
     video = args.gif or args.mp4
     animate.require_imageio(video)
     # --resume finishes this sequence: its video and strip may be replaced, as its frames are.
@@ -70,7 +73,8 @@ def run(args) -> int:
     settings = animate.Settings(scene=str(Path(scene_path).resolve()), frames=args.frames, t0=args.t0, t1=args.t1,
                                 shutter=args.shutter, spp=args.spp, seed=args.seed, raster=args.raster,
                                 defines=defines, resolution=list(resolution) if resolution else None,
-                                variant=args.variant)  # hashes the scene's files too
+                                variant=args.variant, view=args.view, exposure=args.exposure,
+                                denoise=bool(args.denoise and args.raster is None))  # hashes the scene's files too
     outdir = Path(args.output)
     todo = animate.plan(outdir, settings, force=args.force, resume=args.resume)
     use_variant(args.variant, jit_only="rgb" if args.raster else False)
@@ -94,7 +98,12 @@ def run(args) -> int:
         print(f"wrote {video}")
     if args.strip is not None:
         chosen = animate.strip_indices(args.frames, args.strip_frames)
-        images = [io.read_image(animate.frame_paths(outdir, k)[0]) for k in chosen]
-        io.write_image(args.strip, animate.frame_strip(images), force=replace)
+        times = animate.frame_times(args.frames, args.t0, args.t1)
+        images = []
+        for k in chosen:  # from the linear EXR frames, denoised as their PNGs were
+            if settings.denoise:
+                animate.set_shutter(scene, times[k], args.shutter)
+            images.append(animate.display_image(scene, io.read_image(animate.frame_paths(outdir, k)[0]), settings))
+        io.write_image(args.strip, animate.frame_strip(images), force=replace, view=view)
         print(f"wrote {args.strip} (frames {', '.join(map(str, chosen))})")
     return 0

@@ -5,8 +5,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_scene_arguments, bounded_int,
-                                            default_output_path, finite_float, prepare_scene)
+from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_picture_arguments, add_scene_arguments,
+                                            bounded_int, default_output_path, finite_float, picture_settings,
+                                            prepare_scene)
 
 HELP = "rasterize a scene with flat, Gouraud or Phong shading (Dr.Jit)"
 DESCRIPTION = ("Rasterize SCENE.xml with the Dr.Jit rasterizer: the frequency (--shading) says where the "
@@ -35,6 +36,7 @@ def add_arguments(parser) -> None:
                         help="also path-trace the scene and write the render and a difference image")
     parser.add_argument("--spp", type=bounded_int(1, MAX_UINT32), default=64,
                         help="samples per pixel of the --compare render (default: 64)")
+    add_picture_arguments(parser)
 
 
 #: The default output's suffix: out/SCENE.raster.exr, so a path-traced out/SCENE.exr is not overwritten.
@@ -53,6 +55,7 @@ def run(args) -> int:
 
     if args.crease_angle is not None and not 0 <= args.crease_angle <= 180:
         raise io.InputError(f"--crease-angle must be in [0, 180] degrees, got {args.crease_angle}")
+    view = picture_settings(args, pngs=str(args.output or "").lower().endswith(".png") or args.compare)
     output = Path(args.output) if args.output else default_output_path(Path(args.scene).stem + RASTER_SUFFIX)
     extra = [sibling(output, "pt"), sibling(output, "diff")] if args.compare else []
     for path in extra:  # refuse before any work, like the main output
@@ -67,13 +70,13 @@ def run(args) -> int:
     renderer = Renderer(from_mitsuba(scene), args.normals, args.crease_angle)
     image = renderer.render(args.shading, args.model, args.ssaa, args.cull_backfaces)
     elapsed = time.perf_counter() - start
-    io.write_image(output, image, force=args.force)
+    io.write_image(output, image, force=args.force, view=view)
     print(f"wrote {output} ({args.shading} x {args.model}, {elapsed * 1000:.0f} ms)")
     if args.compare:
         with ProgressBar("path trace") as progress:
             reference = io.render(scene, spp=args.spp, progress=progress)
         difference = abs(image - reference)
-        io.write_image(extra[0], reference, force=args.force)
-        io.write_image(extra[1], difference, force=args.force)
+        io.write_image(extra[0], reference, force=args.force, view=view)
+        io.write_image(extra[1], difference, force=args.force)  # a difference: plain sRGB, no tone curve
         print(f"wrote {extra[0]} and {extra[1]}; mean |raster - path traced| = {difference.mean():.4g}")
     return 0

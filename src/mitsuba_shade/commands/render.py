@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from mitsuba_shade.commands._common import MAX_UINT32, ProgressBar, add_scene_arguments, bounded_int, prepare_scene
+from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_picture_arguments, add_scene_arguments,
+                                            bounded_int, picture_settings, prepare_scene)
 
 HELP = "path-trace a scene with Mitsuba (plugins registered)"
 DESCRIPTION = ("Path-trace SCENE.xml with its own integrator and write the image. It renders in passes "
@@ -15,15 +16,22 @@ def add_arguments(parser) -> None:
     parser.add_argument("--spp", type=bounded_int(1, MAX_UINT32),
                         help="samples per pixel (default: the scene's sampler)")
     parser.add_argument("--seed", type=bounded_int(0, MAX_UINT32), default=0, help="random seed (default: 0)")
+    add_picture_arguments(parser, denoise=False)
 
 
 def run(args) -> int:
     from mitsuba_shade import io
 
+    png = str(args.output or "").lower().endswith(".png")
+    view = picture_settings(args, pngs=png)  # the optional packages the PNG needs, before any work
     scene, output = prepare_scene(args)
     io.pass_size(scene, args.spp)  # the memory estimate, before any sample is traced
     with ProgressBar("render") as progress:
         image = io.render(scene, spp=args.spp, seed=args.seed, progress=progress)
-    io.write_image(output, image, force=args.force)
+    if args.denoise and output.suffix.lower() == ".png":  # never an EXR: data stays the unbiased estimate
+        from mitsuba_shade import denoise
+
+        image = denoise.denoise_render(scene, image, seed=args.seed)
+    io.write_image(output, image, force=args.force, view=view)
     print(f"wrote {output}")
     return 0
