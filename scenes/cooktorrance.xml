@@ -6,7 +6,8 @@
          Parameters ($name, -D name=value): spp (64), res_x (320), res_y (240),
          alpha (0.2), distribution (ggx: ggx or beckmann), material (Au: Cu,
          Au, Ag, Al, Cr, ... of Mitsuba's IOR tables), shadowing (smith: smith
-         or vcavity). -->
+         or vcavity). Lighting: key (40: the point light's intensity), environment (constant, studio or sunsky),
+         ambient (0.05: the constant sky's radiance), env_scale (1). -->
     <default name="spp" value="64"/>
     <default name="res_x" value="320"/>
     <default name="res_y" value="240"/>
@@ -14,6 +15,10 @@
     <default name="distribution" value="ggx"/>
     <default name="material" value="Au"/>
     <default name="shadowing" value="smith"/>
+    <default name="key" value="40"/>
+    <default name="environment" value="constant"/>
+    <default name="ambient" value="0.05"/>
+    <default name="env_scale" value="1"/>
 
     <integrator type="path">
         <integer name="max_depth" value="6"/>
@@ -36,11 +41,11 @@
 
     <emitter type="point">
         <point name="position" x="2.5" y="4" z="5"/>
-        <rgb name="intensity" value="40"/>
+        <rgb name="intensity" value="$key"/>
     </emitter>
-    <emitter type="constant">
-        <rgb name="radiance" value="0.05"/>
-    </emitter>
+    <!-- The environment: environments/$environment.xml (constant: the grey sky of radiance $ambient;
+         studio: softboxes over a gradient; sunsky: Mitsuba's sun and sky), scaled by $env_scale. -->
+    <include filename="environments/$environment.xml"/>
 
     <shape type="ply">
         <string name="filename" value="meshes/icosphere4.ply"/>

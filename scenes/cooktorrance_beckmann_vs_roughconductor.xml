@@ -7,12 +7,17 @@
          shadowing, darker only where light or view graze the surface. The GGX
          twin of this scene is cooktorrance_vs_roughconductor.xml.
          Parameters ($name, -D name=value): spp (64), res_x (480), res_y (270),
-         alpha (0.2), material (Cu). -->
+         alpha (0.2), material (Cu). Lighting: key (60: the point light's intensity), environment (constant, studio or sunsky),
+         ambient (0.25: the constant sky's radiance), env_scale (1). -->
     <default name="spp" value="64"/>
     <default name="res_x" value="480"/>
     <default name="res_y" value="270"/>
     <default name="alpha" value="0.2"/>
     <default name="material" value="Cu"/>
+    <default name="key" value="60"/>
+    <default name="environment" value="constant"/>
+    <default name="ambient" value="0.25"/>
+    <default name="env_scale" value="1"/>
 
     <integrator type="path">
         <integer name="max_depth" value="6"/>
@@ -35,11 +40,11 @@
 
     <emitter type="point">
         <point name="position" x="2.5" y="4" z="7"/>
-        <rgb name="intensity" value="60"/>
+        <rgb name="intensity" value="$key"/>
     </emitter>
-    <emitter type="constant">
-        <rgb name="radiance" value="0.25"/>
-    </emitter>
+    <!-- The environment: environments/$environment.xml (constant: the grey sky of radiance $ambient;
+         studio: softboxes over a gradient; sunsky: Mitsuba's sun and sky), scaled by $env_scale. -->
+    <include filename="environments/$environment.xml"/>
 
     <shape type="ply">
         <string name="filename" value="meshes/icosphere4.ply"/>

@@ -16,11 +16,16 @@
          -D time=T; an animation: mitsuba-shade animate (it opens the shutter
          at each frame's time).
          Parameters ($name, -D name=value): spp (64), res_x (320), res_y (180),
-         time (0.6: the moment of the still, the sensor's shutter time). -->
+         time (0.6: the moment of the still, the sensor's shutter time). Lighting: key (45: the point light's intensity), environment (constant, studio or sunsky),
+         ambient (0.25: the constant sky's radiance), env_scale (1). -->
     <default name="spp" value="64"/>
     <default name="res_x" value="320"/>
     <default name="res_y" value="180"/>
     <default name="time" value="0.6"/>
+    <default name="key" value="45"/>
+    <default name="environment" value="constant"/>
+    <default name="ambient" value="0.25"/>
+    <default name="env_scale" value="1"/>
 
     <integrator type="path">
         <integer name="max_depth" value="4"/>
@@ -45,11 +50,11 @@
 
     <emitter type="point">
         <point name="position" x="2.0" y="3.5" z="5.5"/>
-        <rgb name="intensity" value="45"/>
+        <rgb name="intensity" value="$key"/>
     </emitter>
-    <emitter type="constant">
-        <rgb name="radiance" value="0.25"/>
-    </emitter>
+    <!-- The environment: environments/$environment.xml (constant: the grey sky of radiance $ambient;
+         studio: softboxes over a gradient; sunsky: Mitsuba's sun and sky), scaled by $env_scale. -->
+    <include filename="environments/$environment.xml"/>
 
     <texture type="timevarying" id="roughening">
         <float name="start" value="0.03"/>

@@ -8,11 +8,16 @@
          Bottom: `toon` with 2, 3, 4, 5, 6 and 8 hard bands, then 4 bands with
          smooth = 0.1.
          Parameters ($name, -D name=value): spp (64), res_x (480), res_y (270),
-         alpha (0.15). -->
+         alpha (0.15). Lighting: key (160: the point light's intensity), environment (constant, studio or sunsky),
+         ambient (0.15: the constant sky's radiance), env_scale (1). -->
     <default name="spp" value="64"/>
     <default name="res_x" value="480"/>
     <default name="res_y" value="270"/>
     <default name="alpha" value="0.15"/>
+    <default name="key" value="160"/>
+    <default name="environment" value="constant"/>
+    <default name="ambient" value="0.15"/>
+    <default name="env_scale" value="1"/>
 
     <integrator type="path">
         <integer name="max_depth" value="6"/>
@@ -35,11 +40,11 @@
 
     <emitter type="point">
         <point name="position" x="4" y="6" z="9"/>
-        <rgb name="intensity" value="160"/>
+        <rgb name="intensity" value="$key"/>
     </emitter>
-    <emitter type="constant">
-        <rgb name="radiance" value="0.15"/>
-    </emitter>
+    <!-- The environment: environments/$environment.xml (constant: the grey sky of radiance $ambient;
+         studio: softboxes over a gradient; sunsky: Mitsuba's sun and sky), scaled by $env_scale. -->
+    <include filename="environments/$environment.xml"/>
 
     <!-- conductor Cu -->
     <shape type="ply">

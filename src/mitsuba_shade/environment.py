@@ -1,0 +1,82 @@
+"""Environments that show materials: a studio map and Mitsuba's sun and sky, as emitters for ``mi.load_dict``.
+
+A metal reflects its surroundings: under one point light and a uniform grey
+sky, copper looks like pink satin and gold like olive plastic. These
+environments give a metal something to reflect:
+
+* ``studio``: :func:`studio_map`, a photographer's studio as a
+  latitude-longitude map in Mitsuba's ``envmap`` convention (u runs over the
+  azimuth phi = 2 pi u, v over the polar angle theta = pi v from +Y down; a
+  texel's direction is (sin phi sin theta, cos theta, -cos phi sin theta), so
+  u = 0.5 looks along +Z, towards the cameras of the scenes, which sit on +Z
+  and look at the origin): a gradient (a soft warm-grey ceiling over a horizon
+  and a dark floor, so a metal sphere shows a horizon line) and three softboxes
+  with soft edges, a large key above-left in front, a weaker fill to the right
+  and a narrow rim strip behind. A glossy sphere shows them as shaped
+  highlights (rounded rectangles), not as one clipped disc. The map is
+  closed-form (no random numbers); ``scenes/textures/make_studio.py`` writes
+  it as ``scenes/textures/studio.exr`` for the scenes' XML.
+* ``sunsky``: Mitsuba's analytic ``sunsky`` emitter (Mitsuba >= 3.9.1), the
+  sun 40 degrees above the horizon, front left.
+
+:func:`environment_emitter` returns either as a ``load_dict`` dictionary (the
+studio map passed as a ``mi.Bitmap``, so no file is needed), for a scene built
+in Python (the viewer's and ``lobes``' spheres, ``fit``'s report spheres).
+The XML scenes include ``scenes/environments/NAME.xml`` (``-D environment=studio``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: The environments :func:`environment_emitter` knows.
+ENVIRONMENTS = ("studio", "sunsky")
+#: The sun's direction of the ``sunsky`` environment (towards the sun), as in scenes/environments/sunsky.xml.
+SUN_DIRECTION = (-0.55, 0.64, 0.53)
+WIDTH, HEIGHT = 256, 128
+#: (centre phi, centre theta, half width in phi, half height in theta, edge softness, RGB radiance); angles in degrees.
+SOFTBOXES = (
+    (180 + 40, 50, 22, 16, 3.0, (6.0, 5.9, 5.6)),    # key: front left, above (x < 0 is phi in (180, 360))
+    (180 - 55, 65, 14, 12, 3.0, (2.5, 2.5, 2.6)),    # fill: front right, lower, weaker
+    (10, 30, 40, 4, 2.0, (4.0, 4.0, 4.2)),            # rim: a long strip behind the subject, high
+)
+CEILING, HORIZON, FLOOR = (0.45, 0.44, 0.42), (0.25, 0.25, 0.26), (0.04, 0.04, 0.04)
+
+
+def _smooth_box(x, half, softness):
+    """1 inside |x| < half, 0 outside, with a smoothstep edge `softness` wide (degrees)."""
+    t = np.clip((half + softness / 2 - np.abs(x)) / softness, 0, 1)
+    return t * t * (3 - 2 * t)
+
+
+def studio_map(width: int = WIDTH, height: int = HEIGHT) -> np.ndarray:
+    """The studio map, ``(height, width, 3) float32`` linear radiance, texel centres."""
+    v, u = (np.mgrid[0:height, 0:width] + 0.5) / np.array([height, width])[:, None, None]
+    phi, theta = 360 * u, 180 * v
+    elevation = 90 - theta  # +90 straight up, -90 straight down
+    up = np.clip(elevation / 90, 0, 1)[..., None]
+    down = np.clip(-elevation / 8, 0, 1)[..., None]  # the floor darkens within 8 degrees below the horizon
+    sky = np.asarray(HORIZON) + (np.asarray(CEILING) - np.asarray(HORIZON)) * np.sqrt(up)
+    image = sky * (1 - down) + np.asarray(FLOOR) * down
+    for c_phi, c_theta, half_phi, half_theta, soft, rgb in SOFTBOXES:
+        d_phi = (phi - c_phi + 180) % 360 - 180  # wraps around in phi
+        mask = _smooth_box(d_phi, half_phi, soft) * _smooth_box(theta - c_theta, half_theta, soft)
+        image = image * (1 - mask[..., None]) + np.asarray(rgb) * mask[..., None]
+    return image.astype(np.float32)
+
+
+
+
+def environment_emitter(kind: str = "studio", scale: float = 1.0) -> dict:
+    """An environment emitter for ``mi.load_dict`` (a Mitsuba variant must be set): ``kind`` in
+    :data:`ENVIRONMENTS`, its radiance times ``scale``."""
+    import mitsuba as mi
+
+    if kind not in ENVIRONMENTS:
+        raise ValueError(f"environment '{kind}' is not one of {', '.join(ENVIRONMENTS)}")
+    if not np.isfinite(scale) or scale < 0:
+        raise ValueError(f"environment scale must be a finite number >= 0, got {scale}")
+    if kind == "studio":
+        return {"type": "envmap", "bitmap": mi.Bitmap(studio_map()), "scale": float(scale)}
+    return {"type": "sunsky", "sun_direction": mi.ScalarVector3f(*SUN_DIRECTION), "turbidity": 3.0,
+            "sun_scale": float(scale), "sky_scale": float(scale)}
