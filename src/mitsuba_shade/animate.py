@@ -343,6 +343,14 @@ def srgb8(image) -> np.ndarray:
     return np.array(bitmap.convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.UInt8, srgb_gamma=True), copy=True)
 
 
+def display8(image, view=None) -> np.ndarray:
+    """A linear ``(h, w, 3)`` image as display ``uint8`` through ``view`` (a ``tone.ViewTransform``; ``None``:
+    plain sRGB, :func:`srgb8`), as its PNG would show it: a video's frames match the PNGs."""
+    if view is None:
+        return srgb8(image)
+    return np.round(view.apply(np.asarray(image, np.float32)[..., :3]) * 255).astype(np.uint8)
+
+
 def read_png_frames(paths) -> list[np.ndarray]:
     import mitsuba as mi
 

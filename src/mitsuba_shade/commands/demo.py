@@ -5,8 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_variant_argument,
-                                            bounded_int, default_output_path, use_variant)
+from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_picture_arguments,
+                                            add_variant_argument, bounded_int, default_output_path,
+                                            picture_settings, use_variant)
 
 HELP = "render every demo scene and write the pictures"
 DESCRIPTION = ("Path-trace each scene in SCENES (default: ./scenes) to OUT as EXR and PNG, rasterize it (flat, "
@@ -23,6 +24,11 @@ DEMO_RASTER_PANELS = [("flat", "classic"), ("gouraud", "classic"), ("phong", "cl
 DEMO_ANIMATION_FRAMES = 12
 DEMO_ANIMATION_RESOLUTION = (160, 90)
 DEMO_ANIMATION_FPS = 6.0
+#: How the demo lights its path-traced stills and animations where a scene offers it (declares these
+#: ``$`` parameters): the studio environment (softboxes over a gradient) as the only light, so metals
+#: reflect shapes and the point light's caustics through polished copper (the animation's fireflies) are
+#: gone. The rasterizer panels use the scene's own lights (point + constant: all it reads).
+DEMO_LIGHTING = {"environment": "studio", "key": "0"}
 
 
 def _lobe_outputs(scenes_dir: Path, out: Path) -> list:
@@ -43,6 +49,7 @@ def add_arguments(parser) -> None:
     default = default_output_path("demo")
     parser.add_argument("-o", "--output", default=str(default), help=f"output folder (default: {default})")
     parser.add_argument("--spp", type=bounded_int(1, MAX_UINT32), default=64, help="samples per pixel (default: 64)")
+    add_picture_arguments(parser, denoise=True)
     add_variant_argument(parser)
     add_force_argument(parser, "existing pictures")
 
@@ -50,6 +57,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from mitsuba_shade import io
 
+    view = picture_settings(args)  # OpenColorIO and (with --denoise, the default) pyoidn, before any work
     folder = Path(args.scenes)
     if not folder.is_dir():
         raise io.InputError(f"--scenes '{folder}' {'is not a folder' if folder.exists() else 'does not exist'}; "
@@ -75,19 +83,27 @@ def run(args) -> int:
         from mitsuba_shade.compare import lobes
 
         lobes.demo_comparison_materials(folder)
-    loaded = [(io.load_scene(scene_path), scene_path, *outputs) for scene_path, *outputs in targets]
+    loaded = [(io.load_scene(scene_path, demo_lighting(scene_path)), scene_path, *outputs)
+              for scene_path, *outputs in targets]
     for scene, *_ in loaded:  # every memory estimate before the first render
         io.pass_size(scene, args.spp)
     for scene, scene_path, exr, png, raster_png in loaded:
         with ProgressBar(scene_path.stem) as progress:
             image = io.render(scene, spp=args.spp, progress=progress)
-        io.write_image(exr, image, force=args.force)
-        io.write_image(png, image, force=args.force)
+        io.write_image(exr, image, force=args.force)  # the raw estimate: never denoised
+        if args.denoise:
+            from mitsuba_shade import denoise
+
+            image = denoise.denoise_render(scene, image)
+        io.write_image(png, image, force=args.force, view=view)
         print(f"wrote {exr} and {png}")
-        io.write_image(raster_png, _demo_raster_row(scene), force=args.force)
+        lit = demo_lighting(scene_path)
+        raster_scene = io.load_scene(scene_path) if lit else scene  # the rasterizer reads the scene's own lights
+        io.write_image(raster_png, _demo_raster_row(raster_scene), force=args.force, view=view)
         print(f"wrote {raster_png} (rasterized: {', '.join(f'{s} x {m}' for s, m in DEMO_RASTER_PANELS)})")
     for scene_path in animated:
-        _demo_animation(scene_path, out / f"{scene_path.stem}.gif", max(1, args.spp // 4), args.force)
+        _demo_animation(scene_path, out / f"{scene_path.stem}.gif", max(1, args.spp // 4), args.force, view,
+                        args.denoise)
     if lobe_outputs:
         _demo_lobe_figures(folder, out, args.force)
     return 0
@@ -108,7 +124,18 @@ def _animated_scenes(scenes) -> list:
     return [path for path in scenes if animated(path)]
 
 
-def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool) -> None:
+def demo_lighting(scene_path: Path) -> dict:
+    """:data:`DEMO_LIGHTING` if the scene declares all its parameters (``<default name=...>``), else ``{}``."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        names = {d.get("name") for d in ET.parse(scene_path).getroot().iter("default")}
+    except (ET.ParseError, OSError):
+        return {}
+    return dict(DEMO_LIGHTING) if set(DEMO_LIGHTING) <= names else {}
+
+
+def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool, view=None, denoised: bool = False) -> None:
     """Path-trace :data:`DEMO_ANIMATION_FRAMES` frames of the scene over t in [0, 1] into an animated GIF.
 
     Skipped, with a note, without the optional imageio (the `anim` extra), as the lobe figures are without
@@ -122,12 +149,17 @@ def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool) -> None:
     from mitsuba_shade import animate, io
 
     width, height = DEMO_ANIMATION_RESOLUTION
-    scene = io.load_scene(scene_path, {"res_x": width, "res_y": height})
+    scene = io.load_scene(scene_path, {"res_x": width, "res_y": height, **demo_lighting(scene_path)})
     times = animate.frame_times(DEMO_ANIMATION_FRAMES)
     frames = []
     with ProgressBar(f"{scene_path.stem} (animation)", unit="frames") as progress:
         for k, time in enumerate(times):
-            frames.append(animate.srgb8(animate.render_frame(scene, time, spp=spp)))  # one seed: still noise
+            image = animate.render_frame(scene, time, spp=spp)  # one seed: still noise
+            if denoised:
+                from mitsuba_shade import denoise
+
+                image = denoise.denoise_render(scene, image)
+            frames.append(animate.display8(image, view))
             progress(k + 1, len(times))
     animate.write_video(gif, frames, fps=DEMO_ANIMATION_FPS, force=force)
     print(f"wrote {gif} ({len(frames)} frames over t in [0, 1], {width}x{height}, {spp} spp)")
