@@ -18,6 +18,14 @@ DESCRIPTION = ("Path-trace each scene in SCENES (default: ./scenes) to OUT as EX
 #: frequencies of the classic formula, toon bands, then the scene's own BSDFs per fragment.
 DEMO_RASTER_PANELS = [("flat", "classic"), ("gouraud", "classic"), ("phong", "classic"), ("phong", "toon"),
                       ("phong", "bsdf")]
+#: The icosphere subdivision of the spheres in the demo's raster strips: 320 triangles, coarse enough
+#: that the facets of flat shading and the polygonal, dimmed highlights of Gouraud shading show beside
+#: Phong's. The strips draw ``sphere`` shapes, and the scenes' stand-in unit spheres (the 5120-triangle
+#: ``meshes/icosphere4.ply``, in scenes that use no other icosphere), at this subdivision
+#: (:func:`_raster_scene`); scenes that compare icosphere levels (shading_comparison) keep their meshes.
+DEMO_RASTER_SUBDIVISIONS = 2
+#: The mesh file the demo scenes use as a smooth unit sphere (trimesh's icosphere, radius 1, at the origin).
+DEMO_SPHERE_MESH = "meshes/icosphere4.ply"
 #: The animation of each time-varying demo scene: frames over t in [0, 1], the scene's $res_x x $res_y (every
 #: demo scene takes them), and a quarter of the still's samples per pixel; a GIF at DEMO_ANIMATION_FPS.
 DEMO_ANIMATION_FRAMES = 12
@@ -84,7 +92,7 @@ def run(args) -> int:
         io.write_image(exr, image, force=args.force)
         io.write_image(png, image, force=args.force)
         print(f"wrote {exr} and {png}")
-        io.write_image(raster_png, _demo_raster_row(scene), force=args.force)
+        io.write_image(raster_png, _demo_raster_row(_raster_scene(scene_path, scene)), force=args.force)
         print(f"wrote {raster_png} (rasterized: {', '.join(f'{s} x {m}' for s, m in DEMO_RASTER_PANELS)})")
     for scene_path in animated:
         _demo_animation(scene_path, out / f"{scene_path.stem}.gif", max(1, args.spp // 4), args.force)
@@ -133,15 +141,45 @@ def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool) -> None:
     print(f"wrote {gif} ({len(frames)} frames over t in [0, 1], {width}x{height}, {spp} spp)")
 
 
-def _demo_raster_row(scene):
-    """The scene rasterized once per :data:`DEMO_RASTER_PANELS` entry, side by side."""
-    import numpy as np
+def _raster_scene(scene_path: Path, scene):
+    """The scene the raster strip draws: ``scene`` itself, or where its only icosphere mesh is
+    :data:`DEMO_SPHERE_MESH`, the same file read with each such ``<shape type="ply">`` as the
+    ``<shape type="sphere">`` it stands for (same transform and BSDF), which the strip tessellates at
+    :data:`DEMO_RASTER_SUBDIVISIONS`. The scene file is not changed."""
+    import re
+    import xml.etree.ElementTree as ET
 
+    import mitsuba as mi
+
+    text = scene_path.read_text()
+    meshes = set(re.findall(r"meshes/icosphere\d+\.ply", text))
+    if meshes != {DEMO_SPHERE_MESH}:
+        return scene
+    root = ET.fromstring(text)
+    for shape in root.iter("shape"):
+        filename = [c for c in shape if c.tag == "string" and c.get("name") == "filename"]
+        if shape.get("type") == "ply" and filename and filename[0].get("value") == DEMO_SPHERE_MESH:
+            shape.set("type", "sphere")
+            shape.remove(filename[0])
+    for element in root.iter("string"):  # the other files (meshes, textures) relative to the scene's folder
+        value = element.get("value", "")
+        if element.get("name") == "filename" and value and not Path(value).is_absolute():
+            element.set("value", str((scene_path.parent / value).resolve()))
+    return mi.load_string(ET.tostring(root, encoding="unicode"))
+
+
+def _demo_raster_row(scene):
+    """The scene rasterized once per :data:`DEMO_RASTER_PANELS` entry (spheres at
+    :data:`DEMO_RASTER_SUBDIVISIONS`), each panel labelled ``frequency × model`` (:mod:`mitsuba_shade.raster.strip`)."""
     from mitsuba_shade import raster
+    from mitsuba_shade.raster import strip
     from mitsuba_shade.raster.scene import from_mitsuba
 
-    renderer = raster.Renderer(from_mitsuba(scene))
-    return np.concatenate([renderer.render(shading, model) for shading, model in DEMO_RASTER_PANELS], axis=1)
+    renderer = raster.Renderer(from_mitsuba(scene, DEMO_RASTER_SUBDIVISIONS))
+    panels = [renderer.render(shading, model) for shading, model in DEMO_RASTER_PANELS]
+    labels = [strip.panel_label(shading, model, renderer.uses_fitted_phong(model))
+              for shading, model in DEMO_RASTER_PANELS]
+    return strip.labelled_strip(panels, labels)
 
 
 def _demo_lobe_figures(scenes_dir: Path, out: Path, force: bool) -> None:

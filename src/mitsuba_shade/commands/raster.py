@@ -17,7 +17,7 @@ DESCRIPTION = ("Rasterize SCENE.xml with the Dr.Jit rasterizer: the frequency (-
 def add_arguments(parser) -> None:
     # The choices live with the rasterizer; imported only when this command's parser is built.
     from mitsuba_shade.raster.api import FREQUENCIES, MAX_SSAA
-    from mitsuba_shade.raster.scene import NORMAL_SOURCES
+    from mitsuba_shade.raster.scene import MAX_SUBDIVISIONS, NORMAL_SOURCES, SPHERE_SUBDIVISIONS
     from mitsuba_shade.raster.shade import MODELS
 
     add_scene_arguments(parser, default_suffix=RASTER_SUFFIX)
@@ -31,6 +31,10 @@ def add_arguments(parser) -> None:
                              "with uniform/area/angle weighting (default: auto)")
     parser.add_argument("--crease-angle", type=finite_float, metavar="DEG",
                         help="split vertices on edges sharper than DEG before averaging normals")
+    parser.add_argument("--subdivisions", type=bounded_int(0, MAX_SUBDIVISIONS), default=SPHERE_SUBDIVISIONS,
+                        metavar="N", help="tessellate <shape type=\"sphere\"> as an icosphere of subdivision N, "
+                        f"20 x 4^N triangles, 0..{MAX_SUBDIVISIONS} (default: {SPHERE_SUBDIVISIONS}, 5120 triangles); "
+                        "1 or 2 show flat, Gouraud and Phong apart")
     parser.add_argument("--compare", action="store_true",
                         help="also path-trace the scene and write the render and a difference image")
     parser.add_argument("--spp", type=bounded_int(1, MAX_UINT32), default=64,
@@ -64,7 +68,7 @@ def run(args) -> int:
         io.pass_size(scene, args.spp)  # the path tracer's memory estimate, before the raster runs
     check_frame_memory(width, height, args.ssaa)  # the sample count and memory estimate, before any upload
     start = time.perf_counter()
-    renderer = Renderer(from_mitsuba(scene), args.normals, args.crease_angle)
+    renderer = Renderer(from_mitsuba(scene, args.subdivisions), args.normals, args.crease_angle)
     image = renderer.render(args.shading, args.model, args.ssaa, args.cull_backfaces)
     elapsed = time.perf_counter() - start
     io.write_image(output, image, force=args.force)

@@ -15,7 +15,7 @@ import numpy as np
 
 from mitsuba_shade.io import MEMORY_BUDGET_ENV, InputError, format_bytes, memory_budget
 from mitsuba_shade.raster import differentiable, pipeline
-from mitsuba_shade.raster.scene import DeviceScene, RasterScene, from_mitsuba, prepare
+from mitsuba_shade.raster.scene import SPHERE_SUBDIVISIONS, DeviceScene, RasterScene, from_mitsuba, prepare
 from mitsuba_shade.raster.shade import MODELS, ShadingPoints, shade
 
 FREQUENCIES = ("flat", "gouraud", "phong")
@@ -108,6 +108,11 @@ class Renderer:
         self.scene = scene
         self.options = options or pipeline.RasterOptions()
         self.device: DeviceScene = prepare(scene, normals, crease_angle)
+
+    def uses_fitted_phong(self, model: str) -> bool:
+        """Whether ``model`` shades some mesh with the coefficients of a fitted phong
+        (:mod:`~mitsuba_shade.raster.fallback`): classic or toon, and a BSDF without classic coefficients."""
+        return model in ("classic", "toon") and any(m.needs_fit or m.fitted for m in self.scene.materials)
 
     def visibility(self, ssaa: int = 1, cull_backfaces: bool = False):
         """Transform, clip and rasterize at ``ssaa`` times the resolution.
@@ -385,8 +390,12 @@ def to_numpy(image, width, height) -> np.ndarray:
 
 
 def render(scene, shading: str = "phong", model: str = "bsdf", ssaa: int = 1, cull_backfaces: bool = False,
-           normals: str = "auto", crease_angle=None, time: float = 0.0) -> np.ndarray:
+           normals: str = "auto", crease_angle=None, time: float = 0.0,
+           subdivisions: int = SPHERE_SUBDIVISIONS) -> np.ndarray:
     """Rasterize a Mitsuba scene (``mi.Scene``) or a :class:`RasterScene`.
+
+    ``subdivisions``: icosphere subdivision of a Mitsuba scene's ``sphere``
+    shapes (see :func:`~mitsuba_shade.raster.scene.from_mitsuba`).
 
     Returns
     -------
@@ -394,7 +403,7 @@ def render(scene, shading: str = "phong", model: str = "bsdf", ssaa: int = 1, cu
     """
     _check_options(shading, model, ssaa)
     if not isinstance(scene, RasterScene):
-        scene = from_mitsuba(scene)
+        scene = from_mitsuba(scene, subdivisions)
     return Renderer(scene, normals, crease_angle).render(shading, model, ssaa, cull_backfaces, time)
 
 

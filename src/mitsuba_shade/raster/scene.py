@@ -18,16 +18,19 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
   without a highlight), and the plugin's ``bands``, ``smooth`` and
   ``highlight_cos`` (the same hard band the plugin has). Other materials in
   the toon model light the highlight where the classic lobe is above half its peak.
-* ``cooktorrance`` BSDF: kd = its ``diffuse_reflectance`` if it has a base,
-  else 0.5 grey; ks = 0; shininess 30.
+* ``cooktorrance`` BSDF (no classic ks or exponent), and any BSDF not
+  declaring ``capabilities.classic`` other than a plain ``diffuse``: kd, ks and
+  shininess of the ``phong`` fitted to it (:mod:`mitsuba_shade.raster.fallback`:
+  fitted on first use in a classic or toon frame, cached per BSDF, said once
+  on stderr; a strip labels such panels "(fitted phong)"), keeping a kd texture
+  the plugin reports; where the fit fails, the defaults below.
 * ``ward`` BSDF: kd, ks = its reflectances, shininess = 2/alpha^2 - 2 (the
   Phong exponent of the same lobe width).
 * In general: any plugin declaring ``capabilities.classic`` gives its
   ``classic_coefficients()`` (the plugin base's protocol; ``None`` entries keep
   the defaults below, ks then 0).
-* Any other BSDF: kd = its ``reflectance.value`` or ``diffuse_reflectance.value``
-  when it exposes one as a constant, else 0.5 grey; ks = 0 (no highlight);
-  shininess 30.
+* Mitsuba's ``diffuse``: kd = its ``reflectance.value`` when a constant, else
+  0.5 grey; ks = 0 (no highlight); shininess 30.
 * ka = kd (the ambient colour is the diffuse colour); Ia = the ``constant``
   emitter's radiance; Id = Is = each light's :attr:`Light.classic_intensity`,
   without per-fragment distance falloff (the OpenGL-style classic formula
@@ -55,11 +58,14 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade.io import InputError
+from mitsuba_shade.raster import fallback
 from mitsuba_shade.raster import normals as normals_mod
 from mitsuba_shade.raster.camera import Camera
 
-#: Tessellation of analytic spheres (icosphere subdivision): 5120 triangles.
+#: Tessellation of analytic spheres by default (icosphere subdivision N: 20 x 4^N triangles, here 5120).
 SPHERE_SUBDIVISIONS = 4
+#: The range of ``subdivisions`` (0: the 20-triangle icosahedron; 7: 327,680 triangles per sphere).
+MAX_SUBDIVISIONS = 7
 #: Segments of a tessellated disk.
 DISK_SEGMENTS = 64
 NORMAL_SOURCES = ("auto", "file") + normals_mod.WEIGHTINGS
@@ -147,6 +153,9 @@ class Material:
     albedo_tables : dict time -> (64, 3) float32, the BSDF's directional-albedo
         tables for the ``bsdf`` model's ambient term, one per frame time, filled
         on first use (recreate the Material if the BSDF's parameters change)
+    needs_fit : bool, the BSDF gives no classic specular coefficient: the
+        classic and toon models first fill kd, ks, shininess from its fitted
+        phong (:mod:`mitsuba_shade.raster.fallback`); fitted : bool, they did
     """
 
     kd: np.ndarray = field(default_factory=lambda: np.full(3, 0.5))
@@ -159,6 +168,8 @@ class Material:
     ks_texture: object = None
     bsdf: object = None
     albedo_tables: dict = field(default_factory=dict)
+    needs_fit: bool = False
+    fitted: bool = False
 
     def __post_init__(self):
         self.check()
@@ -374,6 +385,7 @@ def material_from_bsdf(bsdf) -> Material:
         if capabilities.toon:
             bands, smooth, highlight_cos = bsdf.toon_coefficients()
             material.bands, material.smooth, material.highlight_cos = int(bands), float(smooth), float(highlight_cos)
+        material.needs_fit = fallback.needs_fit(bsdf, ks)
         return material
 
     params = mi.traverse(bsdf) if bsdf is not None else {}
@@ -391,17 +403,26 @@ def material_from_bsdf(bsdf) -> Material:
     kd = kd if kd is not None else constant("reflectance")
     if kd is not None:
         material.kd = kd
+    material.needs_fit = fallback.needs_fit(bsdf, None)
     return material
 
 
-def _tessellate(shape, name):
-    """Triangles of an analytic shape (sphere, disk) or a SceneError naming it."""
+def check_subdivisions(subdivisions) -> int:
+    """``subdivisions`` as an int in 0..:data:`MAX_SUBDIVISIONS`, or :class:`InputError` naming the range."""
+    if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)) \
+            or not 0 <= subdivisions <= MAX_SUBDIVISIONS:
+        raise InputError(f"subdivisions must be an integer from 0 to {MAX_SUBDIVISIONS}, got {subdivisions!r}")
+    return int(subdivisions)
+
+
+def _tessellate(shape, name, subdivisions: int = SPHERE_SUBDIVISIONS):
+    """Triangles of an analytic shape (sphere: an icosphere of ``subdivisions``, disk) or a SceneError naming it."""
     kind = shape.class_name()
     to_world = _matrix(mi.traverse(shape)["to_world"]) if "to_world" in mi.traverse(shape).keys() else None
     if kind == "Sphere" and to_world is not None:
         import trimesh
 
-        sphere = trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=1.0)
+        sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
         local = np.asarray(sphere.vertices)
         faces = np.asarray(sphere.faces)
         normals_local = local.copy()
@@ -421,11 +442,12 @@ def _tessellate(shape, name):
     return Mesh(positions, faces, normals_world, None, name)
 
 
-def mesh_from_shape(shape, index: int = 0) -> Mesh:
-    """The world-space :class:`Mesh` of a Mitsuba shape (meshes as is; sphere and disk tessellated)."""
+def mesh_from_shape(shape, index: int = 0, subdivisions: int = SPHERE_SUBDIVISIONS) -> Mesh:
+    """The world-space :class:`Mesh` of a Mitsuba shape (meshes as is; sphere and disk tessellated,
+    a sphere as an icosphere of ``subdivisions``: 20 x 4^subdivisions triangles)."""
     name = shape.id() or f"{shape.class_name()} #{index}"
     if not shape.is_mesh():
-        return _tessellate(shape, name)
+        return _tessellate(shape, name, subdivisions)
     positions = np.asarray(shape.vertex_positions_buffer(), dtype=np.float32).reshape(-1, 3)
     faces = np.asarray(shape.faces_buffer(), dtype=np.uint32).reshape(-1, 3)
     normals = None
@@ -440,8 +462,12 @@ def mesh_from_shape(shape, index: int = 0) -> Mesh:
     return Mesh(positions, faces, normals, uvs, name, colors)
 
 
-def from_mitsuba(scene) -> RasterScene:
+def from_mitsuba(scene, subdivisions: int = SPHERE_SUBDIVISIONS) -> RasterScene:
     """Read a loaded Mitsuba scene (``mi.load_file`` / ``mi.load_dict``) for the rasterizer.
+
+    ``subdivisions``: the icosphere subdivision of ``sphere`` shapes (20 x 4^N
+    triangles; default :data:`SPHERE_SUBDIVISIONS`, 5120 triangles). Coarse
+    spheres (1 or 2) are where flat, Gouraud and Phong shading differ visibly.
 
     Uses the first sensor, every shape (meshes; sphere and disk tessellated,
     anything else refused with a :class:`SceneError` naming it), ``point`` and
@@ -451,13 +477,14 @@ def from_mitsuba(scene) -> RasterScene:
     sensors = scene.sensors()
     if not sensors:
         raise SceneError("the scene has no sensor; add a <sensor type=\"perspective\">")
+    subdivisions = check_subdivisions(subdivisions)
     camera = camera_from_sensor(sensors[0])
     meshes, materials = [], []
     for index, shape in enumerate(scene.shapes()):
         if shape.is_emitter():
             raise SceneError(f"shape '{shape.id() or index}' is an area light, which the rasterizer does not support; "
                              "use point or directional emitters")
-        meshes.append(mesh_from_shape(shape, index))
+        meshes.append(mesh_from_shape(shape, index, subdivisions))
         _check_bsdf_values(shape.bsdf(), f"the BSDF of shape '{meshes[-1].name}'")
         material = material_from_bsdf(shape.bsdf())
         material.check(f"the BSDF of shape '{meshes[-1].name}'")

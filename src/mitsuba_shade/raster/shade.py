@@ -186,6 +186,9 @@ class ClassicModel(ShadingModel):
         return classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity)
 
     def shade(self, points, material, lights, ambient, eye, time=0.0, fresh_albedo=False):
+        from mitsuba_shade.raster import fallback
+
+        material = fallback.classic_material(material)  # a BSDF without classic coefficients: its fitted phong
         n = dr.normalize(points.normal)
         view = dr.normalize(_opaque_point(eye) - points.position)
         kd = _color(material.kd)
