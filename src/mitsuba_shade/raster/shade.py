@@ -31,6 +31,9 @@ from mitsuba_shade.brdf import clamp, classic, finite_or_zero
 from mitsuba_shade.brdf.phong import half_vector
 from mitsuba_shade.io import InputError
 
+#: The least cosine between the ``bsdf`` model's shading normal and the view direction (see
+#: :func:`visible_normal`).
+VIEW_COS_MIN = 1e-3
 #: Directional-albedo table of the ``bsdf`` model's ambient term: cos(theta_i)
 #: entries, and low-discrepancy BSDF samples per entry (see :func:`albedo_table`).
 ALBEDO_TABLE_SIZE = 64
@@ -75,6 +78,29 @@ def _light_direction(light, position):
     else:
         direction = mi.Vector3f(*(dr.opaque(mi.Float, -float(v)) for v in light.vector))
     return direction + dr.zeros(mi.Vector3f, dr.width(position)), mi.Float(1.0)
+
+
+def visible_normal(n, view):
+    """The shading normal ``n`` (unit) bent towards the unit ``view`` direction where it faces away from the eye.
+
+    An interpolated vertex normal can face away from the eye near a silhouette
+    although the triangle itself faces the eye (its geometric normal does):
+    the view direction is then below the shading horizon, ``wi.z <= 0``, where
+    a Mitsuba BSDF's ``eval`` is 0 and its directional albedo too: a black
+    point. Mitsuba's path tracer has the same zero there (its ``si.wi`` is below
+    ``si.sh_frame`` at those hits, measured on the shading comparison), but
+    only on a sliver of each silhouette pixel, which its film filter averages
+    with the lit rest; the rasterizer's one sample at the pixel centre made
+    the whole pixel black (144 pixels in the shading comparison at 480x200).
+    Here ``n`` is moved in the plane of ``n`` and ``view`` (by
+    ``(VIEW_COS_MIN - n . view) view``, then normalised) so that ``n . view``
+    is at least ``VIEW_COS_MIN`` (just above the horizon: what the surface
+    looks like at grazing view, as its neighbours inside the silhouette do);
+    everywhere else ``n`` is unchanged.
+    """
+    cos = dr.dot(n, view)
+    bent = dr.normalize(n + (VIEW_COS_MIN - cos) * view)
+    return dr.select(cos < VIEW_COS_MIN, bent, n)
 
 
 def _opaque_point(values):
@@ -228,9 +254,9 @@ class BsdfModel(ShadingModel):
     def shade(self, points, material, lights, ambient, eye, time=0.0, fresh_albedo=False):
         if material.bsdf is None:
             raise InputError("the bsdf model needs a Mitsuba BSDF on every mesh")
-        n = dr.normalize(points.normal)
         eye = _opaque_point(eye)
         view = dr.normalize(eye - points.position)
+        n = visible_normal(dr.normalize(points.normal), view)  # never below the view: a black silhouette
         si = dr.zeros(mi.SurfaceInteraction3f, dr.width(points.position))
         si.p = points.position
         si.n = n
