@@ -103,3 +103,55 @@ def test_the_ambient_term_is_added_once_whatever_the_number_of_lights(model):
     covered = image.sum(-1) > 0
     assert covered.sum() > 300
     np.testing.assert_array_equal(image[covered], np.broadcast_to(ka_ia, image[covered].shape))
+
+
+def _sphere_scene(bsdf):
+    return mi.load_dict({
+        "type": "scene",
+        "sensor": {"type": "perspective", "fov": 30, "to_world": mi.ScalarTransform4f().look_at([0, 0, 5], [0, 0, 0],
+                                                                                               [0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": 48, "height": 48}},
+        "light": {"type": "point", "position": [2, 2, 4], "intensity": {"type": "rgb", "value": 20.0}},
+        "ambient": {"type": "constant", "radiance": {"type": "rgb", "value": 0.05}},
+        "ball": {"type": "sphere", "bsdf": bsdf}})
+
+
+def test_a_bsdf_without_classic_coefficients_gets_its_fitted_phong_once(capsys):
+    """The bug: cooktorrance (no classic ks or exponent) drew a plain grey ball in the classic and toon
+    models. Now its fitted phong's kd, ks, exponent are used (a highlight and the metal's colour), the
+    renderer says so (for the strip's label), and stderr says so once however many frames are drawn."""
+    from mitsuba_shade.raster import fallback
+
+    gold = {"type": "cooktorrance", "material": "Au", "alpha": 0.2}
+    renderer = raster.Renderer(raster.from_mitsuba(_sphere_scene(gold)))
+    assert renderer.scene.materials[0].needs_fit and renderer.uses_fitted_phong("classic")
+    assert not renderer.uses_fitted_phong("bsdf")
+    classic = renderer.render("phong", "classic")
+    renderer.render("phong", "toon")
+    material = renderer.scene.materials[0]
+    assert material.fitted and material.shininess > 1 and material.ks.max() > 0.1
+    assert material.ks[0] > material.ks[2]  # gold: a warm specular colour, not grey
+    # Negative control: the same frame with the fit switched off is the old grey ball (kd 0.5, ks 0).
+    grey = raster.Renderer(raster.from_mitsuba(_sphere_scene(gold)))
+    grey.scene.materials[0].needs_fit = False
+    before = grey.render("phong", "classic")
+    on_ball = np.abs(before - 0.05).max(axis=-1) > 1e-3  # the sphere's pixels (background: 0.05)
+    ball, grey_ball = classic[on_ball], before[on_ball]
+    assert np.ptp(grey_ball.mean(axis=0)) < 1e-6 and np.ptp(ball.mean(axis=0)) > 0.005  # coloured now
+    # a highlight: the brightest pixel stands out from the median far more than on the grey ball
+    assert ball.max() / np.median(ball) > 1.5 * grey_ball.max() / np.median(grey_ball)
+    assert capsys.readouterr().err.count("fitted phong") == 1
+    # Another scene with the same BSDF: the cached fit, no second message.
+    again = raster.Renderer(raster.from_mitsuba(_sphere_scene(gold)))
+    again.render("flat", "classic")
+    assert again.scene.materials[0].fitted and "fitted phong" not in capsys.readouterr().err
+    assert len(fallback._CACHE) >= 1
+
+
+def test_bsdfs_with_classic_coefficients_or_plain_diffuse_are_not_fitted():
+    """Negative control: phong's own coefficients and diffuse's exact kd are never replaced by a fit."""
+    for spec in ({"type": "phong", "exponent": 20.0}, {"type": "diffuse"}, {"type": "toon"}):
+        renderer = raster.Renderer(raster.from_mitsuba(_sphere_scene(spec)))
+        renderer.render("phong", "classic")
+        material = renderer.scene.materials[0]
+        assert not material.needs_fit and not material.fitted and not renderer.uses_fitted_phong("classic"), spec

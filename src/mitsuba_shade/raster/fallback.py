@@ -42,8 +42,12 @@ def _key(bsdf) -> str:
 
 
 def _describe(bsdf) -> str:
-    text = bsdf.to_string().splitlines()[0].strip() if hasattr(bsdf, "to_string") else ""
-    return (bsdf.id() or text or bsdf.class_name()).rstrip("[ ")
+    """``id (Class)``, or the class alone: what the stderr note names."""
+    try:
+        kind = bsdf.to_string().splitlines()[0].strip().rstrip("[ ") or bsdf.class_name()
+    except Exception:  # noqa: BLE001
+        kind = bsdf.class_name()
+    return f"{bsdf.id()} ({kind})" if bsdf.id() and bsdf.id() != kind else kind
 
 
 def fitted_coefficients(bsdf):
@@ -64,12 +68,12 @@ def fitted_coefficients(bsdf):
         if not all(np.all(np.isfinite(c)) for c in coefficients):
             raise ValueError("the fit gave a non-finite coefficient")
         kd, ks, exponent = coefficients
-        print(f"raster: BSDF '{name}' has no classic coefficients; the classic and toon models use its fitted "
+        print(f"raster: BSDF {name} has no classic coefficients; the classic and toon models use its fitted "
               f"phong: kd {np.round(kd, 3).tolist()}, ks {np.round(ks, 3).tolist()}, exponent {exponent:.3g} "
               f"(relative fit error {result.relative_error:.2g})", file=sys.stderr)
     except (InputError, ValueError, RuntimeError, TypeError, KeyError) as exc:
         coefficients = None
-        print(f"raster: BSDF '{name}' has no classic coefficients and its phong fit failed ({exc}); the classic "
+        print(f"raster: BSDF {name} has no classic coefficients and its phong fit failed ({exc}); the classic "
               "and toon models use kd 0.5 grey, ks 0", file=sys.stderr)
     _CACHE[key] = coefficients
     return coefficients
