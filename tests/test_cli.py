@@ -87,7 +87,13 @@ def test_demo_renders_every_scene(tmp_path, capsys):
         assert np.isfinite(image).all() and image.mean() > 0.005, scene.name
         assert (out / f"{scene.stem}.png").is_file()
         row = io.read_image(out / f"{scene.stem}.raster.png")
-        assert row.shape[1] == 5 * image.shape[1] and row.shape[0] == image.shape[0] and row.mean() > 0.005
+        # five labelled panels in a grid no wider than the strip's limit (a band of text above each row)
+        from mitsuba_shade.raster.strip import MAX_STRIP_WIDTH
+
+        columns = min(5, max(1, MAX_STRIP_WIDTH // image.shape[1]))
+        rows = -(-5 // columns)
+        assert row.shape[1] == columns * image.shape[1] and rows * image.shape[0] < row.shape[0]
+        assert row.shape[0] < rows * image.shape[0] * 1.5 and row.mean() > 0.005
     assert (out / "lobes_phong_vs_roughplastic.png").stat().st_size > 10_000
     # Each time-varying scene is also animated: a GIF of DEMO_ANIMATION_FRAMES frames that change over time
     # (catches a frame time that never reaches the scene, which would give identical frames), and only those.
