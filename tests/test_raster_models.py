@@ -155,3 +155,21 @@ def test_bsdfs_with_classic_coefficients_or_plain_diffuse_are_not_fitted():
         renderer.render("phong", "classic")
         material = renderer.scene.materials[0]
         assert not material.needs_fit and not material.fitted and not renderer.uses_fitted_phong("classic"), spec
+
+
+def test_sphere_subdivisions_set_the_tessellation_and_flat_shading_shows_it():
+    """--subdivisions: a sphere shape was always 5120 triangles, so flat and Phong looked alike. Coarse
+    subdivision gives 20 x 4^N triangles and a flat image that differs from Phong's; out-of-range is refused."""
+    from mitsuba_shade.io import InputError
+
+    scene = _sphere_scene({"type": "phong", "exponent": 20.0})
+    for n in (0, 1, 4):
+        assert len(raster.from_mitsuba(scene, n).meshes[0].faces) == 20 * 4 ** n
+    assert len(raster.from_mitsuba(scene).meshes[0].faces) == 5120  # the default is unchanged
+    coarse = raster.Renderer(raster.from_mitsuba(scene, 1))
+    fine = raster.Renderer(raster.from_mitsuba(scene, 4))
+    gap = lambda r: np.abs(r.render("flat", "classic") - r.render("phong", "classic")).mean()  # noqa: E731
+    assert gap(coarse) > 2 * gap(fine)
+    for bad in (-1, 8, 2.5, True):
+        with pytest.raises(InputError, match="subdivisions"):
+            raster.from_mitsuba(scene, bad)
