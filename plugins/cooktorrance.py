@@ -165,6 +165,31 @@ def _alpha(name, default):
 
 
 _CONDUCTOR, _DIELECTRIC, _SCHLICK = ("fresnel", "conductor"), ("fresnel", "dielectric"), ("fresnel", "schlick")
+#: verify: cooktorrance = roughconductor for every one of these (same dict for both).
+#: Every factor appears at least once: Beckmann/GGX, isotropic/anisotropic
+#: (alpha_u > alpha_v and alpha_u < alpha_v), sample_visible on/off, presets
+#: none/Cu/Au/Al, explicit eta/k, specular_reflectance scalar and RGB, alpha
+#: from 0.02 to 0.6.
+_ROUGHCONDUCTOR_CONFIGS = (
+    {},
+    {"distribution": "ggx", "alpha": 0.3, "material": "Cu"},
+    {"distribution": "ggx", "alpha_u": 0.1, "alpha_v": 0.4, "material": "Cu"},
+    {"alpha_u": 0.05, "alpha_v": 0.3, "material": "Au", "specular_reflectance": d.rgb(0.9, 0.6, 0.3)},
+    {"sample_visible": False, "alpha": 0.3, "material": "Au", "specular_reflectance": d.rgb(0.9, 0.6, 0.3)},
+    {"distribution": "ggx", "alpha_u": 0.4, "alpha_v": 0.1, "sample_visible": False, "material": "Al"},
+    {"distribution": "ggx", "sample_visible": False, "alpha_u": 0.5, "alpha_v": 0.2, "material": "Al"},
+    {"sample_visible": False, "alpha": 0.5, "eta": d.rgb(0.2, 1.5, 3.0), "k": d.rgb(3.0, 2.1, 0.5)},
+    {"alpha": 0.05, "eta": d.rgb(0.2, 1.5, 3.0), "k": d.rgb(3.0, 2.1, 0.5)},
+    {"distribution": "ggx", "sample_visible": False, "alpha": 0.02, "specular_reflectance": 0.7},
+    {"alpha_u": 0.6, "alpha_v": 0.2, "sample_visible": False, "material": "Cu"},
+    {"distribution": "ggx", "alpha_u": 0.1, "alpha_v": 0.25, "eta": d.rgb(1.1, 0.8, 0.5), "k": d.rgb(2.0, 3.0, 4.0)},
+)
+#: Largest allowed directional-albedo difference against roughplastic (dielectric layer over a
+#: diffuse base of 0.5, eta 1.5, alpha 0.2): roughplastic's base uses a tabulated rough
+#: transmittance and re-reflection under the coating, ours the smooth (1 - F) weights; measured
+#: 0.03 at normal incidence and 0.12 at 85 degrees.
+_ROUGHPLASTIC_ALBEDO_BOUND = 0.15
+_NO_FRESNEL = {"material": None, "eta": None, "k": None, "specular_reflectance": None}
 DECLARATION = d.Declaration(
     name="cooktorrance", kind="bsdf", class_name="CookTorranceBSDF",
     parameters=(
@@ -187,6 +212,38 @@ DECLARATION = d.Declaration(
                     fit=d.replace(d.DIFFUSE_FIT, only_with=("fresnel", "dielectric", "schlick"))),
     ),
     capabilities=d.Capabilities(reciprocal=True, energy_conserving=True, classic=True),
+    verification=(
+        d.Verification("builtin", _ROUGHCONDUCTOR_CONFIGS, "roughconductor", reference_consistency=True,
+                       furnace=_NO_FRESNEL, note="furnace with F=1;", name="roughconductor"),
+        d.Verification("render", ({"distribution": "ggx", "alpha": 0.25, "material": "Cu"},), "roughconductor",
+                       chi2=False, furnace=False, label="render 32x32 8spp, ggx 0.25 Cu"),
+        # V-cavity compared with Smith through G_vcav / (G1 G1) (isotropic alpha).
+        d.Verification("vcavity", ({"shadowing": "vcavity", "alpha": 0.3},
+                                   {"shadowing": "vcavity", "distribution": "ggx", "sample_visible": False,
+                                    "alpha": 0.5}),
+                       reference_label="smith (analytic)", name="vcavity"),
+        # With a dielectric layer the glossy component equals roughplastic's ...
+        d.Verification("builtin", ({"alpha": 0.2, "int_ior": 1.5, "specular_reflectance": 0.8},), "roughplastic",
+                       parameters={"fresnel": "dielectric"}, component=0, upper=True, furnace=False,
+                       label="fresnel=dielectric, alpha=0.2, int_ior=1.5", reference_label="roughplastic glossy",
+                       note="glossy component (index 0) only; upper hemisphere;", name="roughplastic glossy"),
+        # ... its diffuse base plastic's up to a constant factor ...
+        d.Verification("plastic_base", ({"fresnel": "dielectric", "int_ior": 1.5, "alpha": 0.2,
+                                         "diffuse_reflectance": 0.5},), "plastic",
+                       reference_parameters={"int_ior": 1.5, "diffuse_reflectance": 0.5},
+                       furnace={"diffuse_reflectance": 1.0}, label="fresnel=dielectric + diffuse 0.5",
+                       reference_label="plastic diffuse", note="furnace with rho = 1;"),
+        # ... and the whole BSDF roughplastic's directional albedo within a bound.
+        d.Verification("albedo", ({"alpha": 0.2, "int_ior": 1.5, "diffuse_reflectance": 0.5},), "roughplastic",
+                       parameters={"fresnel": "dielectric"}, tol=_ROUGHPLASTIC_ALBEDO_BOUND, chi2=False,
+                       furnace=False, label="fresnel=dielectric + diffuse 0.5 (full)",
+                       note="roughplastic's base uses the rough transmittance table and re-reflection;",
+                       name="roughplastic full"),
+        d.Verification("fresnel_ratio", ({"fresnel": "schlick", "f0": 0.1, "alpha": 0.4, "shadowing": "vcavity",
+                                          "diffuse_reflectance": 1.0},),
+                       "mitsuba_shade.compare.references:schlick", arguments=("f0",),
+                       label="fresnel=schlick f0=0.1 vcavity + diffuse 1", reference_label="F=1 x schlick (analytic)"),
+    ),
 )
 PLUGIN = DECLARATION.name
 

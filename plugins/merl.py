@@ -98,6 +98,14 @@ DECLARATION = d.Declaration(
     ),
     # Measured data: reciprocal by construction (phi_d folded), energy as measured (not guaranteed <= 1).
     capabilities=d.Capabilities(reciprocal=True, energy_conserving=False),
+    # verify: tables tabulated (mitsuba_shade.merl.tabulate) from these sources, read back with trilinear
+    # interpolation, within the tabulation error (the largest relative L2 of f.cos over the hemisphere
+    # of wo). Measured 2.0e-3 (roughconductor alpha 0.3, at 80 degrees) and 2.1e-4 (phong n 30); the
+    # bounds are 1.5x those, as docs/merl.md states.
+    verification=(
+        d.Verification("tabulate", ({"type": "roughconductor", "alpha": 0.3},), tol=3e-3, name="roughconductor"),
+        d.Verification("tabulate", ({"type": "phong", "exponent": 30.0},), tol=3.2e-4, name="phong"),
+    ),
 )
 PLUGIN = DECLARATION.name
 

@@ -99,6 +99,18 @@ DECLARATION = d.Declaration(
         d.Parameter("lobe", "string", "blinn", choices=lobes.LOBES),
     ),
     capabilities=d.Capabilities(reciprocal=True, energy_conserving=True, classic=True),
+    verification=(
+        # the diffuse lobe alone (specular 0) equals Mitsuba's diffuse ...
+        d.Verification("builtin", tuple({"diffuse_reflectance": 0.5, "specular_reflectance": 0.0, "lobe": lobe}
+                                        for lobe in lobes.LOBES), "diffuse",
+                       reference_parameters={"reflectance": 0.5}, chi2=False, furnace=False),
+        # ... and the specular lobe its float64 formula (normalisation, cosine, mixture pdf).
+        d.Verification("formula", tuple({"diffuse_reflectance": 0.5, "specular_reflectance": 0.4, "exponent": 30.0,
+                                         "lobe": lobe} for lobe in lobes.LOBES),
+                       "mitsuba_shade.compare.references:phong_eval_pdf",
+                       arguments=("diffuse_reflectance", "specular_reflectance", "exponent", "lobe"),
+                       reference_label="modified phong formula (float64)", name="formula"),
+    ),
 )
 PLUGIN = DECLARATION.name
 

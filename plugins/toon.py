@@ -107,6 +107,17 @@ DECLARATION = d.Declaration(
     ),
     # Q(cos theta_o) / cos theta_o is not symmetric in wi and wo; the highlight has no energy bound.
     capabilities=d.Capabilities(reciprocal=False, energy_conserving=False, classic=True, toon=True),
+    # verify: eval against the float64 band table rho Q(cos theta_o) / pi (plus the highlight band);
+    # reflectance 0.8 where a configuration gives none.
+    verification=(
+        d.Verification("band_table", (
+            {},
+            {"bands": 3, "smooth": 0.1},
+            {"specular_reflectance": 0.3, "highlight_size": 0.2},
+            {"specular_reflectance": 0.5, "highlight_size": 0.2},
+            {"bands": 6, "smooth": 0.05, "specular_reflectance": 0.3, "reflectance": d.rgb(0.8, 0.3, 0.2)},
+        ), parameters={"reflectance": 0.8}, reference_label="band table", name="band table"),
+    ),
 )
 PLUGIN = DECLARATION.name
 

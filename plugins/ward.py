@@ -103,6 +103,19 @@ DECLARATION = d.Declaration(
         _alpha("alpha", 0.1), _alpha("alpha_u", None), _alpha("alpha_v", None),
     ),
     capabilities=d.Capabilities(reciprocal=True, energy_conserving=True, classic=True),
+    # verify: eval and pdf against the independent float64 formula, an anisotropic and a sharper
+    # isotropic lobe; the furnace with the specular lobe alone at full strength (ks 1, kd 0), where
+    # the normalisation must keep the albedo at most 1.
+    verification=(
+        d.Verification("formula", ({"diffuse_reflectance": 0.3, "specular_reflectance": 0.4, "alpha_u": 0.05,
+                                    "alpha_v": 0.3},
+                                   {"diffuse_reflectance": 0.2, "specular_reflectance": 0.6, "alpha_u": 0.1,
+                                    "alpha_v": 0.1}),
+                       "mitsuba_shade.compare.references:ward_eval_pdf",
+                       arguments=("diffuse_reflectance", "specular_reflectance", "alpha_u", "alpha_v"),
+                       furnace={"diffuse_reflectance": 0.0, "specular_reflectance": 1.0},
+                       reference_label="ward formula (float64)", note="furnace with ks 1, kd 0;"),
+    ),
 )
 PLUGIN = DECLARATION.name
 

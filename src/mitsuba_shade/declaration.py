@@ -159,6 +159,79 @@ class Capabilities:
     polarized: bool = False
 
 
+#: How ``mitsuba-shade verify`` compares a plugin with its reference (a :class:`Verification`'s
+#: ``method``; ``mitsuba_shade.compare.verify.METHODS`` implements them):
+#: ``builtin`` (eval, pdf and sample equal a built-in's), ``formula`` (eval and pdf equal a float64
+#: function ``f(wi, wo, *arguments) -> (f cos, pdf)``), ``render`` (a rendered sphere equals the
+#: built-in's), ``albedo`` (directional albedo within ``tol`` of the built-in's), ``vcavity`` (the
+#: V-cavity lobe over the Smith lobe equals ``G_vcav / (G1 G1)``), ``fresnel_ratio`` (the lobe over its
+#: F = 1 lobe equals the function ``F(cos, *arguments)``), ``plastic_base`` (the diffuse base equals
+#: ``plastic``'s times ``eta^2 (1 - fdr_int)``), ``band_table`` (toon's band table), ``tabulate`` (a MERL
+#: table of each configuration, a ``load_dict`` dict with its own ``type``, read back by the plugin);
+#: ``sampling`` (no reference: the sampling battery and the furnace only).
+VERIFICATION_METHODS = ("builtin", "formula", "render", "albedo", "vcavity", "fresnel_ratio", "plastic_base",
+                        "band_table", "tabulate", "sampling")
+
+
+@dataclass(frozen=True)
+class Verification:
+    """One group of rows of ``mitsuba-shade verify``: a plugin paired with its reference.
+
+    The plugin declares what it is checked against; ``verify`` runs every
+    declared group of every plugin the registry finds (a plugin that declares
+    none gets one ``sampling`` row at its defaults).
+
+    Attributes
+    ----------
+    method : one of :data:`VERIFICATION_METHODS`
+    configurations : the plugin's parameters, one row each
+    reference : a built-in's type (``"roughconductor"``), or ``"module:function"`` for
+        ``formula``/``fresnel_ratio`` (e.g. ``"mitsuba_shade.compare.references:ward_eval_pdf"``)
+    reference_parameters : the reference's parameters; ``None``: the row's configuration
+    parameters : added under each configuration on the plugin's side only (``{"fresnel": "dielectric"}``)
+    arguments : parameter names passed to the function after its directions, in order
+        (the configuration's value, else the declared default)
+    tol : the largest allowed error; ``None``: verify's match tolerance (1e-4 relative)
+    chi2 : run the sampling battery (chi-square, weight = eval/pdf, eval_pdf) on the row's BSDF
+    reference_consistency : the weight = eval/pdf bound may be the reference's own, where that is larger
+    furnace : ``False``; ``True``: the white furnace of the row's BSDF; a dict: of the BSDF with
+        these parameters changed (a value ``None`` removes one, e.g. the Fresnel term)
+    component : compare this BSDF component only (``BSDFContext.component``)
+    upper : compare on pairs with both directions above the horizon
+    label, reference_label : the table's configuration and reference columns
+        (default: the parameters, and ``reference``)
+    note : appended to each row's note
+    name : a handle for code that looks a group up (:meth:`Declaration.verification_named`)
+    """
+
+    method: str
+    configurations: tuple = ({},)
+    reference: str | None = None
+    reference_parameters: dict | None = None
+    parameters: dict = field(default_factory=dict)
+    arguments: tuple[str, ...] = ()
+    tol: float | None = None
+    chi2: bool = True
+    reference_consistency: bool = False
+    furnace: object = True
+    component: int | None = None
+    upper: bool = False
+    label: str | None = None
+    reference_label: str | None = None
+    note: str = ""
+    name: str | None = None
+
+    def __post_init__(self):
+        if self.method not in VERIFICATION_METHODS:
+            raise ValueError(f"Verification.method {self.method!r}; allowed: {', '.join(VERIFICATION_METHODS)}")
+        if not isinstance(self.configurations, tuple) or not all(isinstance(c, dict) for c in self.configurations):
+            raise ValueError("Verification.configurations must be a tuple of parameter dicts")
+        if self.method in ("formula", "fresnel_ratio") and (not self.reference or ":" not in self.reference):
+            raise ValueError(f"Verification '{self.method}' needs reference='module:function'")
+        if self.method in ("builtin", "render", "albedo", "plastic_base") and not self.reference:
+            raise ValueError(f"Verification '{self.method}' needs a built-in reference")
+
+
 @dataclass(frozen=True)
 class Declaration:
     """A plugin's declaration: its XML ``type``, class, parameters and capabilities.
@@ -173,6 +246,8 @@ class Declaration:
     parameters: tuple[Parameter, ...]
     capabilities: Capabilities = field(default_factory=Capabilities)
     builtin: bool = False
+    #: what ``mitsuba-shade verify`` checks the plugin against (:class:`Verification`)
+    verification: tuple = ()
 
     def __post_init__(self):
         names = [p.name for p in self.parameters]
@@ -202,6 +277,19 @@ class Declaration:
 
     def differentiable(self) -> tuple[Parameter, ...]:
         return tuple(p for p in self.parameters if p.differentiable)
+
+    def verification_named(self, name: str) -> Verification:
+        """The :class:`Verification` group called ``name``."""
+        for v in self.verification:
+            if v.name == name:
+                return v
+        raise KeyError(f"{self.name}: no verification named '{name}'; known: "
+                       f"{', '.join(str(v.name) for v in self.verification)}")
+
+
+def rgb(*values) -> dict:
+    """An ``rgb`` spectrum dict for ``mi.load_dict``: ``rgb(0.9, 0.6, 0.3)``."""
+    return {"type": "rgb", "value": list(values)}
 
 
 def _applies(declaration: Declaration, only_with, settings: dict) -> bool:
@@ -487,6 +575,6 @@ def docstring_disagreements(doc: str, declaration: Declaration) -> list[str]:
 __all__ = [
     "ALPHA", "ALPHA_CLAMP", "ALPHA_FIT", "BANDS", "BUILTINS", "CONDUCTOR_IOR", "Capabilities", "Declaration",
     "EXPONENT", "EXPONENT_CLAMP", "EXPONENT_FIT", "Fit", "HIGHLIGHT_SIZE", "IOR", "KINDS", "NONNEGATIVE",
-    "Parameter", "REFLECTANCE", "Range", "SpecError", "TRANSFORMS", "WARD_ALPHA", "docstring_disagreements",
-    "docstring_table", "replace", "validate_spec",
+    "Parameter", "REFLECTANCE", "Range", "SpecError", "TRANSFORMS", "VERIFICATION_METHODS", "Verification",
+    "WARD_ALPHA", "docstring_disagreements", "docstring_table", "replace", "rgb", "validate_spec",
 ]

@@ -12,8 +12,11 @@ import sys
 import time
 from pathlib import Path
 
+from mitsuba_shade import _registry  # loaded with the package anyway: the plugins it found
 from mitsuba_shade.commands._common import add_force_argument, finite_float
 
+#: What a BSDF may claim (``compare.verify.CLAIMS``; written here so --help needs no Mitsuba variant).
+CLAIMS = ("reciprocal", "energy_conserving")
 HELP = "check any BSDF (chi-square, weight, eval_pdf, energy, reciprocity, sweep), or every plugin of ours"
 DESCRIPTION = ("With SPEC: run the checks on each BSDF in each variant and print one table (check, figure, result). "
                "Without SPEC: the verification battery of our plugins against Mitsuba's built-ins. "
@@ -31,8 +34,9 @@ def add_arguments(parser) -> None:
                         help="also check that eval, pdf and sample equal those of this BSDF within --rtol")
     parser.add_argument("--rtol", type=finite_float, default=None, metavar="R",
                         help="relative tolerance of --reference (default 1e-4)")
-    parser.add_argument("--claims", action="append", choices=("reciprocal",),
-                        help="what the BSDFs claim (judged; default: a class attribute reciprocal = True)")
+    parser.add_argument("--claims", action="append", choices=CLAIMS,
+                        help="what the BSDFs claim, exactly (judged; default: the plugin's declared capabilities, "
+                             "else class attributes reciprocal = True / energy_conserving = False)")
     parser.add_argument("--variant", action="append", metavar="V",
                         help="Mitsuba variant (repeatable). With SPEC: all checks in the first, the robustness "
                              "checks in the others (default: llvm_ad_rgb, or cuda_ad_rgb with a GPU, then "
@@ -40,8 +44,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="DIR",
                         help="keep the chi-square harness's chi2_data.py of each rejected angle here "
                              "(without --out none is kept; none is ever written into the working folder)")
-    parser.add_argument("--plugin", action="append", choices=("phong", "cooktorrance", "toon", "merl"),
-                        help="without SPEC: only this plugin's rows (repeatable; default: all)")
+    parser.add_argument("--plugin", action="append", choices=tuple(_registry.PLUGINS),
+                        help="without SPEC: only this plugin's rows (repeatable; default: every BSDF plugin "
+                             "found, each in the configurations its declaration pairs with a reference)")
     parser.add_argument("--json", metavar="OUT", help="also write the rows to OUT (.json)")
     add_force_argument(parser, "an existing --json file")
 

@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from mitsuba_shade import _registry
+
 # ---------------------------------------------------------------------------
 # tolerances
 
@@ -39,12 +41,6 @@ CHI2_SIGNIFICANCE = 0.01
 #: (``se`` the Monte Carlo standard error of the estimate).
 FURNACE_SIGMAS = 4.0
 FURNACE_SLACK = 1e-4
-#: Largest allowed directional-albedo difference of cooktorrance (dielectric
-#: layer over a diffuse base of 0.5, eta 1.5, alpha 0.2) against roughplastic:
-#: roughplastic's base uses a tabulated rough transmittance and re-reflection
-#: under the coating, ours the smooth (1 - F) weights; measured 0.03 at
-#: normal incidence and 0.12 at 85 degrees.
-ROUGHPLASTIC_ALBEDO_BOUND = 0.15
 
 # ---------------------------------------------------------------------------
 # sample counts
@@ -76,26 +72,40 @@ def RGB(*values) -> dict:
 
 # ---------------------------------------------------------------------------
 # configurations
+#
+# Which configurations a plugin is verified in, against what and within which
+# bound, is declared by the plugin (its ``DECLARATION.verification``). The
+# names below read those declarations, for the tests that parametrize over them.
 
-#: cooktorrance = roughconductor for every one of these (same dict for both).
-#: Every factor appears at least once: Beckmann/GGX, isotropic/anisotropic
-#: (alpha_u > alpha_v and alpha_u < alpha_v), sample_visible on/off, presets
-#: none/Cu/Au/Al, explicit eta/k, specular_reflectance scalar and RGB, alpha
-#: from 0.02 to 0.6.
-ROUGHCONDUCTOR_CONFIGS = [
-    {},
-    {"distribution": "ggx", "alpha": 0.3, "material": "Cu"},
-    {"distribution": "ggx", "alpha_u": 0.1, "alpha_v": 0.4, "material": "Cu"},
-    {"alpha_u": 0.05, "alpha_v": 0.3, "material": "Au", "specular_reflectance": RGB(0.9, 0.6, 0.3)},
-    {"sample_visible": False, "alpha": 0.3, "material": "Au", "specular_reflectance": RGB(0.9, 0.6, 0.3)},
-    {"distribution": "ggx", "alpha_u": 0.4, "alpha_v": 0.1, "sample_visible": False, "material": "Al"},
-    {"distribution": "ggx", "sample_visible": False, "alpha_u": 0.5, "alpha_v": 0.2, "material": "Al"},
-    {"sample_visible": False, "alpha": 0.5, "eta": RGB(0.2, 1.5, 3.0), "k": RGB(3.0, 2.1, 0.5)},
-    {"alpha": 0.05, "eta": RGB(0.2, 1.5, 3.0), "k": RGB(3.0, 2.1, 0.5)},
-    {"distribution": "ggx", "sample_visible": False, "alpha": 0.02, "specular_reflectance": 0.7},
-    {"alpha_u": 0.6, "alpha_v": 0.2, "sample_visible": False, "material": "Cu"},
-    {"distribution": "ggx", "alpha_u": 0.1, "alpha_v": 0.25, "eta": RGB(1.1, 0.8, 0.5), "k": RGB(2.0, 3.0, 4.0)},
-]
+#: name -> (plugin, its verification group's name or None for the parameter choices, what to return)
+_DECLARED = {
+    "ROUGHCONDUCTOR_CONFIGS": ("cooktorrance", "roughconductor", "configurations"),
+    "VCAVITY_CONFIGS": ("cooktorrance", "vcavity", "configurations"),
+    "ROUGHPLASTIC_GLOSSY": ("cooktorrance", "roughplastic glossy", "configuration"),
+    "ROUGHPLASTIC_FULL": ("cooktorrance", "roughplastic full", "configuration"),
+    "ROUGHPLASTIC_ALBEDO_BOUND": ("cooktorrance", "roughplastic full", "tol"),
+    "TOON_CONFIGS": ("toon", "band table", "configurations"),
+    "PHONG_LOBES": ("phong", None, "lobe"),
+    "MERL_SOURCES": ("merl", None, "sources"),
+}
+
+
+def __getattr__(name: str):
+    """The configurations and bounds the plugins declare for verify, under their former names here."""
+    if name not in _DECLARED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    plugin, group, what = _DECLARED[name]
+    declaration = _registry.declaration(plugin)
+    if what == "lobe":
+        return declaration.parameter("lobe").choices
+    if what == "sources":
+        return [(c, v.tol) for v in declaration.verification if v.method == "tabulate" for c in v.configurations]
+    found = declaration.verification_named(group)
+    if what == "tol":
+        return found.tol
+    configurations = [dict(c) for c in found.configurations]
+    return configurations[0] if what == "configuration" else configurations
+
 
 #: cooktorrance modes for the sampling battery: every distribution x sampling
 #: x shadowing, and the Fresnel layers with a diffuse base.
@@ -111,37 +121,8 @@ COOKTORRANCE_MODES = [
     {"fresnel": "schlick", "f0": 0.1, "alpha": 0.4, "shadowing": "vcavity", "diffuse_reflectance": 1.0},
 ]
 
-#: V-cavity configurations compared with Smith through G_vcav / (G1 G1) (isotropic alpha).
-VCAVITY_CONFIGS = [
-    {"shadowing": "vcavity", "alpha": 0.3},
-    {"shadowing": "vcavity", "distribution": "ggx", "sample_visible": False, "alpha": 0.5},
-]
-
-#: cooktorrance with a dielectric layer: its glossy component equals roughplastic's.
-ROUGHPLASTIC_GLOSSY = {"alpha": 0.2, "int_ior": 1.5, "specular_reflectance": 0.8}
-#: ... and over a diffuse base against roughplastic's directional albedo.
-ROUGHPLASTIC_FULL = {"alpha": 0.2, "int_ior": 1.5, "diffuse_reflectance": 0.5}
-
-#: toon configurations (reflectance 0.5 unless given).
-TOON_CONFIGS = [
-    {},
-    {"bands": 3, "smooth": 0.1},
-    {"specular_reflectance": 0.3, "highlight_size": 0.2},
-    {"specular_reflectance": 0.5, "highlight_size": 0.2},
-    {"bands": 6, "smooth": 0.05, "specular_reflectance": 0.3, "reflectance": RGB(0.8, 0.3, 0.2)},
-]
-
-PHONG_LOBES = ("blinn", "mirror")
-
-#: merl: tables tabulated (``mitsuba_shade.merl.tabulate``) from these sources, read back with
-#: trilinear interpolation, and the tabulation error each must stay within: the largest relative
-#: L2 of f.cos over the hemisphere of wo (``compare.lobes.relative_l2``) at MERL_L2_ANGLES_DEG.
-#: Measured 2.0e-3 (roughconductor alpha 0.3, at 80 degrees) and 2.1e-4 (phong n 30); the bounds
-#: are 1.5x those, as stated in docs/merl.md.
-MERL_SOURCES = [
-    ({"type": "roughconductor", "alpha": 0.3}, 3e-3),
-    ({"type": "phong", "exponent": 30.0}, 3.2e-4),
-]
+#: The hemisphere angles (degrees) at which verify's ``tabulate`` rows measure the relative L2
+#: of f.cos between a MERL table and its source (``compare.lobes.relative_l2``).
 MERL_L2_ANGLES_DEG = (0.0, 30.0, 60.0, 80.0)
 
 

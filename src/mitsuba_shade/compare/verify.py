@@ -24,22 +24,30 @@ two CPU cores (JIT kernel compilation dominates).
 
 from __future__ import annotations
 
+import importlib
 import math
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
+import mitsuba as mi
+import numpy as np
+
+from mitsuba_shade import _registry, merl
+from mitsuba_shade.compare import bsdf_checks as bc
+from mitsuba_shade.compare import lobes
 from mitsuba_shade.compare import references as ref
 from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: verify's limits)
     CHI2_SIGNIFICANCE as SIGNIFICANCE,
     MATCH_TOL,
     N_PAIRS,
     NOISE_FLOOR,
-    ROUGHCONDUCTOR_CONFIGS,
-    ROUGHPLASTIC_ALBEDO_BOUND,
     RGB,
 )
-from mitsuba_shade.io import reraise_interrupt
+from mitsuba_shade.declaration import BUILTINS, Declaration, Verification
+from mitsuba_shade.io import InputError, reraise_interrupt
 
 #: Samples per furnace estimate (standard error ~2e-4).
 N_FURNACE = 200_000
@@ -119,7 +127,7 @@ def _grey_or_rgb(value, default):
     return np.full(3, float(value))
 
 
-def _fill_reference(row, bsdf, reference, ctx=None, ctx_reference=None, pairs=None):
+def _fill_reference(row, bsdf, reference, ctx=None, ctx_reference=None, pairs=None, tol=MATCH_TOL):
     from mitsuba_shade.compare import bsdf_checks as bc
 
     r = bc.compare_to_reference(bsdf, reference, n=N_PAIRS, seed=7, ctx=ctx, floor=NOISE_FLOOR,
@@ -130,7 +138,7 @@ def _fill_reference(row, bsdf, reference, ctx=None, ctx_reference=None, pairs=No
     compared = r["n_nonzero"] >= MIN_COMPARED and r["n_valid_samples"] >= MIN_COMPARED
     if not compared:
         row.note += f" only {r['n_nonzero']} non-zero pairs / {r['n_valid_samples']} valid samples compared;"
-    return compared and max(row.eval_error, row.pdf_error, row.sample_error) <= MATCH_TOL
+    return compared and max(row.eval_error, row.pdf_error, row.sample_error) <= tol
 
 
 def _fill_chi2(row, bsdf, ctx=None, res=ref.CHI2_RES, reference=None):
@@ -178,193 +186,216 @@ def _fill_furnace(row, bsdf, limit=1.0):
 
 
 # ---------------------------------------------------------------------------
-# the battery
+# the battery: every plugin the registry finds, in the configurations its declaration pairs
+# with a reference (``DECLARATION.verification``); nothing here names a plugin.
 
 
-#: phong's lobe in the rows' sampling, furnace and float64-formula checks.
-PHONG_FULL = {"diffuse_reflectance": 0.5, "specular_reflectance": 0.4, "exponent": 30.0}
+def _resolve(path: str):
+    """``"module:function"`` -> the function (a declared float64 reference)."""
+    module, _, name = path.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
-def _phong_checks():
-    checks = []
-    for lobe in ref.PHONG_LOBES:
-        def run(row, lobe=lobe):
-            import numpy as np
+def _changed(params: dict, changes: dict) -> dict:
+    """``params`` with ``changes`` applied (a value ``None`` removes the parameter)."""
+    out = {**params, **changes}
+    return {k: v for k, v in out.items() if v is not None}
 
-            from mitsuba_shade.compare import bsdf_checks as bc
 
-            base = {"diffuse_reflectance": 0.5}
-            ok = _fill_reference(row, _load("phong", {**base, "specular_reflectance": 0.0, "lobe": lobe}),
-                                 _load("diffuse", {"reflectance": 0.5}))
-            full = _load("phong", {**PHONG_FULL, "lobe": lobe})
-            # The specular lobe against its float64 formula (normalisation, cosine, mixture pdf).
-            wi, wo = bc.random_direction_pairs(N_PAIRS, seed=9)
-            e = bc.evaluate(full, wi, wo)
-            value, pdf = ref.phong_eval_pdf(wi, wo, PHONG_FULL["diffuse_reflectance"],
-                                            PHONG_FULL["specular_reflectance"], PHONG_FULL["exponent"], lobe)
-            formula_error = max(bc.max_relative_error(e["eval"], np.repeat(value[:, None], 3, 1), NOISE_FLOOR),
-                                bc.max_relative_error(e["pdf"], pdf, NOISE_FLOOR))
-            row.eval_error = max(row.eval_error, formula_error)
-            ok &= formula_error <= MATCH_TOL
-            ok &= _fill_chi2(row, full)
-            ok &= _fill_furnace(row, full)
-            row.note += (" errors: specular 0 vs diffuse, and ks 0.4, n 30 vs the float64 formula;"
-                         " chi2/furnace: ks 0.4, n 30;")
-            row.passed = ok
-        checks.append(Check("phong", f"lobe={lobe}", "diffuse", run))
-    return checks
+def _value(declaration, config: dict, name: str):
+    """A parameter of a row: the configuration's value, else the declared default (grey: a float)."""
+    value = config.get(name, declaration.parameter(name).default)
+    if isinstance(value, dict):
+        channels = value["value"]
+        if len(set(channels)) != 1:
+            raise ValueError(f"the float64 reference takes a grey '{name}', the configuration gives {channels}")
+        value = channels[0]
+    return value
+
+
+def _tol(entry) -> float:
+    return MATCH_TOL if entry.tol is None else entry.tol
+
+
+def _fill_common(row, entry, plugin, config, bsdf, reference=None):
+    """The declared sampling battery and furnace of a row (``entry.chi2``, ``entry.furnace``)."""
+    ok = True
+    if entry.chi2:
+        ok &= _fill_chi2(row, bsdf, res=_chi2_res(config),
+                         reference=reference if entry.reference_consistency else None)
+    if entry.furnace is not False:
+        white = bsdf if entry.furnace is True else _load(plugin, _changed(config, entry.furnace))
+        ok &= _fill_furnace(row, white)
+    return ok
+
+
+def _run_builtin(row, declaration, entry, config, own):
+    bsdf = _load(declaration.name, config)
+    reference = _load(entry.reference, own if entry.reference_parameters is None else entry.reference_parameters)
+    ctx = None if entry.component is None else _context(entry.component)
+    pairs = bc.upper_hemisphere_pairs(N_PAIRS, seed=5) if entry.upper else None
+    ok = _fill_reference(row, bsdf, reference, ctx=ctx, pairs=pairs, tol=_tol(entry))
+    return ok & _fill_common(row, entry, declaration.name, config, bsdf, reference)
+
+
+def _run_formula(row, declaration, entry, config, own):
+    bsdf = _load(declaration.name, config)
+    formula = _resolve(entry.reference)
+    wi, wo = bc.random_direction_pairs(N_PAIRS, seed=9)
+    e = bc.evaluate(bsdf, wi, wo)
+    value, pdf = formula(wi, wo, *(_value(declaration, config, a) for a in entry.arguments))
+    row.eval_error = bc.max_relative_error(e["eval"], np.repeat(value[:, None], 3, 1), NOISE_FLOOR)
+    row.pdf_error = bc.max_relative_error(e["pdf"], pdf, NOISE_FLOOR)
+    n_lit = int((value > NOISE_FLOOR).sum())
+    ok = max(row.eval_error, row.pdf_error) <= _tol(entry) and n_lit >= MIN_COMPARED
+    row.note += f" eval/pdf vs {entry.reference.rpartition(':')[2]} on {n_lit} lit pairs;"
+    return ok & _fill_common(row, entry, declaration.name, config, bsdf)
+
+
+def _run_render(row, declaration, entry, config, own):
+    images = [bc.render_array(mi.load_dict(bc.sphere_scene({"type": kind, **params}, 32, 32, 8)), seed=1)
+              for kind, params in ((declaration.name, config), (entry.reference, own))]
+    diff = float(np.abs(images[0] - images[1]).max())
+    row.eval_error = diff / max(1.0, float(images[1].max()))
+    row.note += f" rendered image, max abs pixel difference {diff:.2e};"
+    return row.eval_error <= _tol(entry) and images[1].max() > 0
+
+
+def _run_albedo(row, declaration, entry, config, own):
+    bsdf = _load(declaration.name, config)
+    reference = _load(entry.reference, own if entry.reference_parameters is None else entry.reference_parameters)
+    worst, albedo = 0.0, 0.0
+    for theta in FURNACE_ANGLES_DEG + (85.0,):
+        a, _ = bc.directional_albedo(bsdf, math.radians(theta), n=N_FURNACE, seed=2)
+        b, _ = bc.directional_albedo(reference, math.radians(theta), n=N_FURNACE, seed=2)
+        worst = max(worst, float(abs(a - b).max()))
+        albedo = max(albedo, float(a.max()))
+    row.albedo = albedo
+    row.note += f" full BSDF: max albedo difference {worst:.3f} (bound {_tol(entry):g});"
+    return worst <= _tol(entry) and _fill_common(row, entry, declaration.name, config, bsdf)
+
+
+def _run_vcavity(row, declaration, entry, config, own):
+    bsdf = _load(declaration.name, config)
+    smith = _load(declaration.name, {k: v for k, v in config.items() if k != "shadowing"})
+    row.eval_error, n_lit = bc.vcavity_ratio_error(bsdf, smith, config, N_PAIRS, seed=8)
+    ok = row.eval_error <= _tol(entry) and n_lit >= MIN_COMPARED
+    row.note += f" eval error: ratio to smith vs G_vcav/(G1 G1) on {n_lit} lit pairs;"
+    return ok & _fill_common(row, entry, declaration.name, config, bsdf)
+
+
+def _run_fresnel_ratio(row, declaration, entry, config, own):
+    bsdf = _load(declaration.name, config)
+    # the glossy lobe alone against the F = 1 lobe times the declared F(wi.h) in float64
+    glossy = {k: v for k, v in config.items() if k != "diffuse_reflectance"}
+    unit = {k: v for k, v in glossy.items() if k not in ("fresnel", *entry.arguments)}
+    formula = _resolve(entry.reference)
+    arguments = [_value(declaration, config, a) for a in entry.arguments]
+    row.eval_error, n_lit = bc.fresnel_ratio_error(_load(declaration.name, glossy), _load(declaration.name, unit),
+                                                   lambda c: formula(c, *arguments), N_PAIRS, seed=3)
+    ok = row.eval_error <= _tol(entry) and n_lit >= MIN_COMPARED
+    row.note += f" eval error: glossy lobe over the F = 1 lobe vs {entry.reference.rpartition(':')[2]}(wi.h);"
+    return ok & _fill_common(row, entry, declaration.name, config, bsdf)
+
+
+def _run_plastic_base(row, declaration, entry, config, own):
+    bsdf = _load(declaration.name, config)
+    plastic = _load(entry.reference, own if entry.reference_parameters is None else entry.reference_parameters)
+    eta = float(config["int_ior"])
+    row.eval_error, factor, n_lit = bc.plastic_base_error(bsdf, plastic, eta, N_PAIRS, seed=6)
+    ok = row.eval_error <= _tol(entry) and n_lit >= MIN_COMPARED
+    row.note += (f" diffuse part = plastic's x eta^2 (1 - fdr_int) = {factor:.4f} (no 1/eta^2, no"
+                 " re-reflection under the coating);")
+    return ok & _fill_common(row, entry, declaration.name, config, bsdf)
+
+
+def _run_band_table(row, declaration, entry, config, own):
+    rho = _grey_or_rgb(config.get("reflectance"), declaration.parameter("reflectance").default)
+    config = {**config, "reflectance": ref.RGB(*rho)}
+    bsdf = _load(declaration.name, config)
+    bands = config.get("bands", declaration.parameter("bands").default)
+    smooth = config.get("smooth", declaration.parameter("smooth").default)
+    ks = _grey_or_rgb(config.get("specular_reflectance"), declaration.parameter("specular_reflectance").default)
+    has_highlight = bool(ks.any())
+    # eval against the float64 band table rho Q(cos theta_o) / pi plus the highlight band
+    row.eval_error, n_lit = bc.toon_band_error(bsdf, rho, bands, smooth, N_PAIRS, seed=4,
+                                               ks=ks if has_highlight else None,
+                                               highlight_size=config.get("highlight_size",
+                                                                         declaration.parameter("highlight_size").default))
+    ok = row.eval_error <= _tol(entry) and n_lit >= MIN_COMPARED
+    if entry.chi2:  # hard band edges are discontinuities of the pdf: a finer histogram
+        ok &= _fill_chi2(row, bsdf, res=ref.CHI2_RES_HARD_EDGES if smooth == 0 else ref.CHI2_RES)
+    factor = ref.toon_band_albedo_factor(bands)
+    if entry.furnace is not False:
+        ok &= _fill_furnace(row, bsdf, limit=1.0 if has_highlight else factor * rho)
+        if not has_highlight:
+            ok &= abs(row.albedo - factor * rho.max()) <= 1e-4
+            row.note += f" albedo = {factor:.4g} rho (rho = {_describe({'r': ref.RGB(*rho)})[2:]});"
+    return ok
+
+
+def _run_sampling(row, declaration, entry, config, own):
+    bsdf = _load(declaration.name, config)
+    ok = _fill_chi2(row, bsdf, res=_chi2_res(config)) if entry.chi2 else True
+    if entry.furnace is not False and declaration.capabilities.energy_conserving:
+        white = bsdf if entry.furnace is True else _load(declaration.name, _changed(config, entry.furnace))
+        ok &= _fill_furnace(row, white)
+    row.note += " no declared reference: sampling battery" + \
+        (" and furnace;" if declaration.capabilities.energy_conserving else " (no energy claim: no furnace);")
+    return ok
+
+
+#: ``Verification.method`` -> ``run(row, declaration, entry, configuration, reference_parameters) -> passed``.
+METHODS = {
+    "builtin": _run_builtin, "formula": _run_formula, "render": _run_render, "albedo": _run_albedo,
+    "vcavity": _run_vcavity, "fresnel_ratio": _run_fresnel_ratio, "plastic_base": _run_plastic_base,
+    "band_table": _run_band_table, "sampling": _run_sampling,
+}
+#: The rows of a plugin that declares no verification: its sampling battery (and furnace) at its defaults.
+DEFAULT_VERIFICATION = Verification("sampling", label="defaults", reference_label="- (sampling only)")
 
 
 def _chi2_res(params):
     """Histogram rows for a microfacet lobe: 201 below alpha 0.03, where 101 rows
     integrate the sharp peak too coarsely and reject a correct sampler."""
-    alphas = [v for k, v in params.items() if k in ("alpha", "alpha_u", "alpha_v")] or [0.1]
-    return ref.CHI2_RES_HARD_EDGES if min(alphas) < 0.03 else ref.CHI2_RES
+    alphas = [v for k, v in params.items() if k in ("alpha", "alpha_u", "alpha_v") and isinstance(v, (int, float))]
+    return ref.CHI2_RES_HARD_EDGES if alphas and min(alphas) < 0.03 else ref.CHI2_RES
 
 
-def _cooktorrance_checks():
+def declared_checks(declaration) -> list[Check]:
+    """The rows of one plugin: each configuration of each of its declared :class:`Verification` groups."""
     checks = []
-    for params in ROUGHCONDUCTOR_CONFIGS:
-        def run(row, params=params):
-            bsdf = _load("cooktorrance", params)
-            reference = _load("roughconductor", params)
-            ok = _fill_reference(row, bsdf, reference)
-            ok &= _fill_chi2(row, bsdf, res=_chi2_res(params), reference=reference)
-            white = {k: v for k, v in params.items() if k not in ("material", "eta", "k", "specular_reflectance")}
-            ok &= _fill_furnace(row, _load("cooktorrance", white))
-            row.note += " furnace with F=1;"
-            row.passed = ok
-        checks.append(Check("cooktorrance", _describe(params), "roughconductor", run))
+    for entry in declaration.verification or (DEFAULT_VERIFICATION,):
+        for config in entry.configurations:
+            if entry.method == "tabulate":
+                checks.append(merl_check(config, _tol(entry), plugin=declaration.name))
+                continue
+            full = {**entry.parameters, **config}
 
-    def run_render(row):
-        import mitsuba as mi
-        import numpy as np
+            def run(row, entry=entry, full=full, own=config):
+                row.passed = METHODS[entry.method](row, declaration, entry, full, own)
+                if entry.note:
+                    row.note += " " + entry.note
 
-        from mitsuba_shade.compare import bsdf_checks as bc
-
-        params = {"distribution": "ggx", "alpha": 0.25, "material": "Cu"}
-        images = [bc.render_array(mi.load_dict(bc.sphere_scene({"type": kind, **params}, 32, 32, 8)), seed=1)
-                  for kind in ("cooktorrance", "roughconductor")]
-        diff = float(np.abs(images[0] - images[1]).max())
-        row.eval_error = diff / max(1.0, float(images[1].max()))
-        row.note += f" rendered image, max abs pixel difference {diff:.2e};"
-        row.passed = row.eval_error <= MATCH_TOL and images[1].max() > 0
-    checks.append(Check("cooktorrance", "render 32x32 8spp, ggx 0.25 Cu", "roughconductor", run_render))
-
-    for params in ref.VCAVITY_CONFIGS:
-        def run_vcavity(row, params=params):
-            from mitsuba_shade.compare import bsdf_checks as bc
-
-            bsdf = _load("cooktorrance", params)
-            smith = _load("cooktorrance", {k: v for k, v in params.items() if k != "shadowing"})
-            ratio_err, n_lit = bc.vcavity_ratio_error(bsdf, smith, params, N_PAIRS, seed=8)
-            row.eval_error = ratio_err
-            ok = ratio_err <= MATCH_TOL and n_lit >= MIN_COMPARED
-            ok &= _fill_chi2(row, bsdf)
-            ok &= _fill_furnace(row, bsdf)
-            row.note += f" eval error: ratio to smith vs G_vcav/(G1 G1) on {n_lit} lit pairs;"
-            row.passed = ok
-        checks.append(Check("cooktorrance", _describe(params), "smith (analytic)", run_vcavity))
-
-    def run_glossy(row):
-        from mitsuba_shade.compare import bsdf_checks as bc
-
-        params = ref.ROUGHPLASTIC_GLOSSY
-        bsdf = _load("cooktorrance", {"fresnel": "dielectric", **params})
-        ok = _fill_reference(row, bsdf, _load("roughplastic", params), ctx=_context(0),
-                             pairs=bc.upper_hemisphere_pairs(N_PAIRS, seed=5))
-        ok &= _fill_chi2(row, bsdf)
-        row.note += " glossy component (index 0) only; upper hemisphere;"
-        row.passed = ok
-    checks.append(Check("cooktorrance", "fresnel=dielectric, alpha=0.2, int_ior=1.5", "roughplastic glossy", run_glossy))
-
-    def run_plastic(row):
-        from mitsuba_shade.compare import bsdf_checks as bc
-
-        eta = 1.5
-        bsdf = _load("cooktorrance", {"fresnel": "dielectric", "int_ior": eta, "alpha": 0.2, "diffuse_reflectance": 0.5})
-        plastic = _load("plastic", {"int_ior": eta, "diffuse_reflectance": 0.5})
-        row.eval_error, factor, n_lit = bc.plastic_base_error(bsdf, plastic, eta, N_PAIRS, seed=6)
-        ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
-        ok &= _fill_chi2(row, bsdf)
-        ok &= _fill_furnace(row, _load("cooktorrance", {"fresnel": "dielectric", "int_ior": eta, "alpha": 0.2,
-                                                         "diffuse_reflectance": 1.0}))
-        row.note += (f" diffuse part = plastic's x eta^2 (1 - fdr_int) = {factor:.4f} (no 1/eta^2, no"
-                     " re-reflection under the coating); furnace with rho = 1;")
-        row.passed = ok
-    checks.append(Check("cooktorrance", "fresnel=dielectric + diffuse 0.5", "plastic diffuse", run_plastic))
-
-    def run_roughplastic(row):
-        from mitsuba_shade.compare import bsdf_checks as bc
-
-        params = ref.ROUGHPLASTIC_FULL
-        bsdf = _load("cooktorrance", {"fresnel": "dielectric", **params})
-        reference = _load("roughplastic", params)
-        worst, albedo = 0.0, 0.0
-        for theta in FURNACE_ANGLES_DEG + (85.0,):
-            a, _ = bc.directional_albedo(bsdf, math.radians(theta), n=N_FURNACE, seed=2)
-            b, _ = bc.directional_albedo(reference, math.radians(theta), n=N_FURNACE, seed=2)
-            worst = max(worst, float(abs(a - b).max()))
-            albedo = max(albedo, float(a.max()))
-        row.albedo = albedo
-        row.note += (f" full BSDF: max albedo difference {worst:.3f} (bound {ROUGHPLASTIC_ALBEDO_BOUND}):"
-                     " roughplastic's base uses the rough transmittance table and re-reflection;")
-        row.passed = worst <= ROUGHPLASTIC_ALBEDO_BOUND
-    checks.append(Check("cooktorrance", "fresnel=dielectric + diffuse 0.5 (full)", "roughplastic", run_roughplastic))
-
-    def run_schlick(row):
-        from mitsuba_shade.compare import bsdf_checks as bc
-
-        lobe = {"alpha": 0.4, "shadowing": "vcavity"}
-        bsdf = _load("cooktorrance", {"fresnel": "schlick", "f0": 0.1, **lobe, "diffuse_reflectance": 1.0})
-        # the glossy lobe alone against F = 1 times Schlick's F(wi.h) in float64
-        row.eval_error, n_lit = bc.fresnel_ratio_error(_load("cooktorrance", {"fresnel": "schlick", "f0": 0.1, **lobe}),
-                                                       _load("cooktorrance", lobe), lambda c: ref.schlick(c, 0.1),
-                                                       N_PAIRS, seed=3)
-        ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
-        ok &= _fill_chi2(row, bsdf)
-        ok &= _fill_furnace(row, bsdf)
-        row.note += " eval error: glossy lobe over the F = 1 lobe vs Schlick's F(wi.h);"
-        row.passed = ok
-    checks.append(Check("cooktorrance", "fresnel=schlick f0=0.1 vcavity + diffuse 1", "F=1 x schlick (analytic)",
-                        run_schlick))
+            reference = entry.reference_label or (entry.reference or "-").rpartition(":")[2]
+            checks.append(Check(declaration.name, entry.label or _describe(config), reference, run))
     return checks
 
 
-#: toon's reflectance in the rows where the configuration does not give one.
-TOON_RHO = 0.8
+def battery_plugins() -> list[str]:
+    """The BSDF plugins the registry finds (each has rows in the battery)."""
+    return list(_registry.PLUGINS)
 
 
-def _toon_checks():
-    checks = []
-    for params in ref.TOON_CONFIGS:
-        def run(row, params=params):
-            from mitsuba_shade.compare import bsdf_checks as bc
-
-            rho = _grey_or_rgb(params.get("reflectance"), TOON_RHO)
-            config = {**params, "reflectance": ref.RGB(*rho)}
-            bsdf = _load("toon", config)
-            bands, smooth = params.get("bands", 4), params.get("smooth", 0.0)
-            has_highlight = params.get("specular_reflectance", 0) != 0
-            # eval against the float64 band table rho Q(cos theta_o) / pi plus the highlight band
-            ks = _grey_or_rgb(params.get("specular_reflectance"), 0.0) if has_highlight else None
-            row.eval_error, n_lit = bc.toon_band_error(bsdf, rho, bands, smooth, N_PAIRS, seed=4, ks=ks,
-                                                       highlight_size=params.get("highlight_size", 0.1))
-            ok = row.eval_error <= MATCH_TOL and n_lit >= MIN_COMPARED
-            hard = smooth == 0
-            ok &= _fill_chi2(row, bsdf, res=ref.CHI2_RES_HARD_EDGES if hard else ref.CHI2_RES)
-            factor = ref.toon_band_albedo_factor(bands)
-            ok &= _fill_furnace(row, bsdf, limit=1.0 if has_highlight else factor * rho)
-            if not has_highlight:
-                ok &= abs(row.albedo - factor * rho.max()) <= 1e-4
-                row.note += f" albedo = {factor:.4g} rho (rho = {_describe({'r': ref.RGB(*rho)})[2:]});"
-            row.passed = ok
-        checks.append(Check("toon", _describe(params), "band table", run))
-    return checks
+def all_checks(plugins=None) -> list[Check]:
+    """Every row of the battery: each BSDF plugin the registry finds (or those of ``plugins``),
+    in the configurations its declaration pairs with a reference."""
+    return [c for name in battery_plugins() if plugins is None or name in plugins
+            for c in declared_checks(_registry.declaration(name))]
 
 
-def merl_check(source: dict, bound: float, reference: dict | None = None) -> Check:
-    """A ``merl`` row: ``source`` tabulated into a temporary MERL file, read back by the plugin.
+def merl_check(source: dict, bound: float, reference: dict | None = None, plugin: str = "merl") -> Check:
+    """A ``tabulate`` row: ``source`` tabulated into a temporary MERL file, read back by ``plugin``.
 
     eval error: the largest relative L2 of ``f cos`` against ``reference`` (default: the
     source itself) over the hemisphere of wo at :data:`references.MERL_L2_ANGLES_DEG`; it
@@ -376,17 +407,9 @@ def merl_check(source: dict, bound: float, reference: dict | None = None) -> Che
     label = _describe({k: v for k, v in source.items() if k != "type"})
 
     def run(row):
-        import tempfile
-        from pathlib import Path
-
-        import mitsuba as mi
-
-        from mitsuba_shade import merl
-        from mitsuba_shade.compare import lobes
-
         with tempfile.TemporaryDirectory(prefix="mitsuba-shade-verify-") as folder:
             path = merl.tabulate(mi.load_dict(source), Path(folder) / "table.binary")
-            bsdf = mi.load_dict({"type": "merl", "filename": str(path)})  # read into memory here
+            bsdf = mi.load_dict({"type": plugin, "filename": str(path)})  # read into memory here
         l2 = lobes.relative_l2(bsdf, mi.load_dict(reference), ref.MERL_L2_ANGLES_DEG)
         row.eval_error = max(l2.values())
         ok = row.eval_error <= bound
@@ -397,15 +420,7 @@ def merl_check(source: dict, bound: float, reference: dict | None = None) -> Che
                      "(the tabulation error);")
         row.passed = ok
 
-    return Check("merl", f"table of {source['type']} {label}, trilinear", f"{reference['type']} (source)", run)
-
-
-def _merl_checks():
-    return [merl_check(source, bound) for source, bound in ref.MERL_SOURCES]
-
-
-def all_checks() -> list[Check]:
-    return _phong_checks() + _cooktorrance_checks() + _toon_checks() + _merl_checks()
+    return Check(plugin, f"table of {source['type']} {label}, trilinear", f"{reference['type']} (source)", run)
 
 
 # ---------------------------------------------------------------------------
@@ -481,7 +496,8 @@ CHECK_DESCRIPTIONS = {
     "chi2": "chi-square of sample() against pdf() at each theta_i",
     "weight": "sample weight = eval/pdf and bs.pdf = pdf() on the sampled directions",
     "eval_pdf": "eval_pdf() equals (eval(), pdf())",
-    "energy": "directional albedo <= 1 (white furnace, uniform directions, independent of the sampler)",
+    "energy": "directional albedo <= 1 (white furnace, uniform directions, independent of the sampler); "
+              "judged where claimed, else information",
     "reciprocity": "f(wi, wo) = f(wo, wi); judged where claimed, else information",
     "sweep": "no NaN, Inf or negative output and no exception on hard and non-finite inputs",
     "reference": "eval, pdf and sample equal those of --reference within rtol",
@@ -506,9 +522,10 @@ RECIPROCITY_TOL = 1e-3
 #: The share of the random pairs that must have pdf > 0 and of the samples
 #: that must count in the weight check: a consistency on no data proves nothing.
 MIN_NONZERO_FRACTION = 0.01
-#: What a BSDF may claim (today read from ``claims=`` / ``--claims`` or a class
-#: attribute of the same name set to True; see :func:`claims_of`).
-CLAIMS = ("reciprocal",)
+#: What a BSDF may claim (read by :func:`claims_of`: ``claims=`` / ``--claims``, the
+#: declaration's capabilities, or class attributes): the reciprocity and energy checks
+#: are judged where claimed, information elsewhere.
+CLAIMS = ("reciprocal", "energy_conserving")
 
 
 @dataclass(frozen=True)
@@ -587,22 +604,48 @@ def format_bsdf_table(reports) -> str:
     return "\n".join(lines + (["", "details:"] + details if details else []))
 
 
+def declaration_of(bsdf):
+    """The :class:`~mitsuba_shade.declaration.Declaration` of a loaded BSDF, or ``None``.
+
+    Ours (and any plugin class with a ``declaration`` attribute) carry it on
+    their class; a Mitsuba built-in is found by its class name
+    (``RoughPlastic`` -> ``roughplastic``, ``SmoothDiffuse`` -> ``diffuse``:
+    Mitsuba names its smooth variants ``Smooth...``) among the declared built-ins.
+    """
+    own = getattr(type(bsdf), "declaration", None)
+    if isinstance(own, Declaration):
+        return own
+    try:
+        name = bsdf.class_name().lower()
+    except Exception:  # not a Mitsuba object: nothing declared
+        return None
+    return BUILTINS.get(name) or BUILTINS.get(name.removeprefix("smooth"))
+
+
 def claims_of(bsdf, claims=None) -> set:
     """What ``bsdf`` claims (a subset of :data:`CLAIMS`): the one place claims are read.
 
-    ``claims`` given (an iterable of names) wins; otherwise a Python BSDF
-    claims ``name`` by a class attribute ``name = True`` (e.g. ``reciprocal =
-    True``). Built-ins claim nothing here.
+    In this order: ``claims`` given (an iterable of names: exactly these, e.g.
+    ``--claims``); else the declaration's capabilities (``reciprocal``,
+    ``energy_conserving``) for our plugins and the declared built-ins
+    (:func:`declaration_of`); else, for a user's Python BSDF, class attributes:
+    ``reciprocal = True`` claims reciprocity, and energy conservation is
+    claimed unless ``energy_conserving = False``.
     """
     if claims is not None:
         claims = set(claims)
         unknown = claims - set(CLAIMS)
         if unknown:
-            from mitsuba_shade.io import InputError
-
             raise InputError(f"unknown claim(s) {', '.join(sorted(unknown))}; known: {', '.join(CLAIMS)}")
         return claims
-    return {name for name in CLAIMS if getattr(type(bsdf), name, None) is True}
+    declared = declaration_of(bsdf)
+    if declared is not None:
+        return {name for name in CLAIMS if getattr(declared.capabilities, name)}
+    cls = type(bsdf)
+    found = {"reciprocal"} if getattr(cls, "reciprocal", None) is True else set()
+    if getattr(cls, "energy_conserving", None) is not False:
+        found.add("energy_conserving")
+    return found
 
 
 def _slug(text: str) -> str:
@@ -679,7 +722,7 @@ def _check_eval_pdf(bsdf, sizes, ctx, scalar):
     return ("pass" if ok else "FAIL"), figure, detail, worst, []
 
 
-def _check_energy(bsdf, sizes, ctx):
+def _check_energy(bsdf, sizes, ctx, claimed=True):
     import numpy as np
 
     from mitsuba_shade.compare import bsdf_checks as bc
@@ -693,9 +736,11 @@ def _check_energy(bsdf, sizes, ctx):
                      bool((albedo - ref.FURNACE_SIGMAS * se > 1 + ref.FURNACE_SLACK).any())))
     a, se, theta, _ = max(rows)
     over = [f"{t:g} deg: {x:.4f} +- {s:.1e}" for x, s, t, bad in rows if bad]
-    figure = f"max albedo {a:.4f} +- {se:.1e} at theta_i {theta:g}"
+    figure = f"max albedo {a:.4f} +- {se:.1e} at theta_i {theta:g}" + ("" if claimed else " (not claimed)")
     detail = (f"above 1 by more than {ref.FURNACE_SIGMAS:g} standard errors at " + ", ".join(over)) if over else \
         "albedo " + ", ".join(f"{t:g} deg: {x:.4f}" for x, _, t, _ in rows)
+    if not claimed:
+        return "info", figure, detail + "; information only: the BSDF does not claim energy conservation", a, []
     return ("FAIL" if over else "pass"), figure, detail, a, []
 
 
@@ -791,7 +836,7 @@ def check_bsdf(bsdf, checks=None, reference=None, claims=None, sizes: Sizes = Si
             elif name == "eval_pdf":
                 out = _check_eval_pdf(bsdf, sizes, ctx, scalar)
             elif name == "energy":
-                out = _check_energy(bsdf, sizes, ctx)
+                out = _check_energy(bsdf, sizes, ctx, "energy_conserving" in claimed)
             elif name == "reciprocity":
                 out = _check_reciprocity(bsdf, sizes, ctx, "reciprocal" in claimed)
             elif name == "sweep":
