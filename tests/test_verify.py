@@ -5,6 +5,7 @@ and the output policy holds."""
 import json
 
 import mitsuba_shade  # noqa: F401
+from mitsuba_shade import _registry
 from mitsuba_shade import cli
 from mitsuba_shade.compare import references as ref
 from mitsuba_shade.compare import verify
@@ -22,7 +23,9 @@ def test_full_battery_passes_and_writes_json(tmp_path, capsys):
     report = json.loads(out.read_text())
     failed = [r for r in report["rows"] if not r["passed"]]
     assert status == 0, failed
-    assert {r["plugin"] for r in report["rows"]} == {"phong", "cooktorrance", "toon", "merl"}
+    # every BSDF plugin the registry finds has rows, ward (added as one file) included
+    assert {r["plugin"] for r in report["rows"]} == {"phong", "cooktorrance", "toon", "merl", "ward"} == \
+        set(_registry.PLUGINS)
     assert {"roughconductor", "roughplastic", "plastic diffuse", "diffuse", "band table"} <= \
         {r["reference"] for r in report["rows"]}
     for column in ("plugin", "configuration", "reference", "eval err", "pdf err", "sample err", "chi2 p", "albedo"):

@@ -34,6 +34,8 @@ import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
+from mitsuba_shade import _registry
+from mitsuba_shade.declaration import SpecError
 from mitsuba_shade.io import InputError
 
 #: File suffixes read as a BSDF spec file.
@@ -192,7 +194,7 @@ def read_bsdf_argument(text: str) -> BSDFSource:
     """
     text = str(text)
     if looks_like_spec(text) or Path(text).suffix.lower() not in SPEC_FILE_SUFFIXES:
-        return BSDFSource(text, "spec", parse_bsdf_spec(text))
+        return validate(BSDFSource(text, "spec", parse_bsdf_spec(text)))
     path = Path(text)
     try:
         found = "file" if path.is_file() else "other" if path.exists() else None
@@ -203,8 +205,55 @@ def read_bsdf_argument(text: str) -> BSDFSource:
         raise InputError(f"BSDF file '{shown(text)}' {'is not a file' if found else 'does not exist'}; "
                          "give an XML <bsdf type=...> snippet or a JSON {\"type\": ...} file")
     if path.suffix.lower() == ".json":
-        return BSDFSource(text, "json", _read_json_spec(text, content))
-    return BSDFSource(text, "xml", _read_xml_spec(text, content))
+        return validate(BSDFSource(text, "json", _read_json_spec(text, content)))
+    return validate(BSDFSource(text, "xml", _read_xml_spec(text, content)))
+
+
+#: XML value elements -> how their ``value`` reads, for :func:`validate` (other children, such
+#: as textures and nested objects, are left to the plugin, which checks them where it loads them).
+_XML_VALUES = {"float": float, "integer": int, "boolean": lambda v: v.strip().lower() == "true", "string": str,
+               "rgb": lambda v: [float(c) for c in re.split(r"[,\s]+", v.strip()) if c]}
+
+
+def _xml_dict(content: str) -> dict:
+    """The top-level plain values of an XML ``<bsdf>`` snippet as a ``load_dict``-style dict."""
+    root = ElementTree.fromstring(content)
+    spec = {"type": root.get("type")}
+    for element in root:
+        reader, name, value = _XML_VALUES.get(element.tag), element.get("name"), element.get("value")
+        if reader is None or name is None or value is None:
+            if name is not None:
+                spec[name] = {"type": element.get("type") or element.tag}  # an object: checked where it loads
+            continue
+        try:
+            spec[name] = reader(value)
+        except ValueError:
+            continue  # not a number: Mitsuba's own message when it loads
+        if element.tag == "rgb":
+            spec[name] = {"type": "rgb", "value": spec[name]}
+    return spec
+
+
+def validate(source: BSDFSource) -> BSDFSource:
+    """Check a BSDF argument's values against its plugin's declaration; return it unchanged.
+
+    The one step after parsing that every command's BSDF arguments go through
+    (:func:`read_bsdf_argument`): a value outside the declared range, an
+    unknown parameter or a bad choice is refused for our plugins and for the
+    declared built-ins alike (``roughplastic:alpha=-1``, which Mitsuba
+    accepts), as an :class:`InputError` of one line naming the argument, the
+    plugin and the parameter. A type without a declaration (a user's plugin,
+    ``twosided``) is left to Mitsuba's loader.
+    """
+    content = _xml_dict(source.content) if source.kind == "xml" else source.content
+    kind = content.get("type") if isinstance(content, dict) else None
+    if not isinstance(kind, str) or kind not in _registry.declarations():
+        return source
+    try:
+        _registry.validate_spec(content)
+    except SpecError as exc:
+        raise InputError(f"BSDF '{shown(source.text)}': {shown(str(exc), 200)}") from None
+    return source
 
 
 def _read_json_spec(text: str, content: str) -> dict:

@@ -36,6 +36,7 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade import _registry, merl
+from mitsuba_shade import spec as spec_module
 from mitsuba_shade.compare import bsdf_checks as bc
 from mitsuba_shade.compare import lobes
 from mitsuba_shade.compare import references as ref
@@ -941,7 +942,7 @@ def read_bsdf_text(text: str):
             raise InputError(f"BSDF '{text}' is not valid JSON ({exc})") from None
         if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
             raise InputError(f"BSDF '{text}' must be a JSON object with a \"type\"")
-        return lobes.BSDFSource(text, "json", spec)
+        return spec_module.validate(lobes.BSDFSource(text, "json", spec))
     if stripped.startswith("<"):
         try:
             root = ElementTree.fromstring(stripped)
@@ -950,7 +951,7 @@ def read_bsdf_text(text: str):
         if root.tag != "bsdf" or not root.get("type"):
             raise InputError(f"BSDF '{text}': the root element is <{root.tag}>, expected <bsdf type=\"...\">")
         root.set("version", root.get("version") or "3.0.0")
-        return lobes.BSDFSource(text, "xml", ElementTree.tostring(root, encoding="unicode"))
+        return spec_module.validate(lobes.BSDFSource(text, "xml", ElementTree.tostring(root, encoding="unicode")))
     return lobes.read_bsdf_argument(text)
 
 
