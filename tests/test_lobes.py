@@ -227,19 +227,21 @@ def test_csv_holds_the_plotted_numbers(tmp_path):
 
 
 def test_an_undefined_metric_is_null_in_valid_json_and_exit_1(tmp_path, capsys):
-    """``roughconductor:alpha=0`` as the reference is 0 at every quadrature node: its relative L2 has no value.
+    """``roughconductor:specular_reflectance=0`` as the reference is 0 at every quadrature node: its relative
+    L2 has no value (``alpha=0``, which Mitsuba takes, is refused by the declared range before any work).
     Before the fix the command printed ``nan``, wrote the bare word ``NaN`` into metrics.json (which a
     strict JSON parser refuses) and exited 0. Now: printed as undefined, ``null`` in the JSON, a blank
     cell in the CSV, a note, exit status 1. The control (a defined pair) stays a number and exits 0."""
     out, table = tmp_path / "l.png", tmp_path / "l.csv"
-    args = ["lobes", "roughconductor:alpha=0", "diffuse", "--view", "polar", "--theta", "0,40", "-o", str(out)]
+    args = ["lobes", "roughconductor:specular_reflectance=0", "diffuse", "--view", "polar", "--theta", "0,40",
+            "-o", str(out)]
     assert main(args + ["--csv", str(table)]) == 1
     captured = capsys.readouterr()
     assert "nan" not in captured.out.lower() and "θi=0°: undefined, θi=40°: undefined" in captured.out
     assert "undefined at θi = 0°, 40°" in captured.err
     text = lobes.metrics_path(out).read_text()
     strict = json.loads(text, parse_constant=lambda word: pytest.fail(f"{word} in metrics.json"))
-    assert strict["metrics"] == {"diffuse vs roughconductor:alpha=0": {"0.0": None, "40.0": None}}
+    assert strict["metrics"] == {"diffuse vs roughconductor:specular_reflectance=0": {"0.0": None, "40.0": None}}
     assert [r["value"] for r in lobes.read_csv(table) if r["view"] == "metric"] == [None, None]
     control = tmp_path / "c.png"
     assert main(["lobes", "roughconductor:alpha=0.3", "diffuse", "--view", "polar", "--theta", "40",
