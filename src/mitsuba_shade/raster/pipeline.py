@@ -100,6 +100,11 @@ class ClippedGeometry:
     source_face : mi.UInt32 of width m', the input triangle of each output triangle
     edge_third : mi.UInt32 of width n' or None, input vertex index
     edge_u : mi.Float of width n' or None, in [0, 1]
+    direct : bool, True when the clip made no vertex (n' = n, vertex k is input
+        vertex k, ``edge_t`` all 0): :func:`interpolate` then gathers the
+        attribute at the vertex itself, one gather per corner instead of
+        start, end, t and two attribute gathers (the same values:
+        ``lerp(a, a, 0) == a`` exactly, and the same derivatives)
     """
 
     positions: object
@@ -110,6 +115,7 @@ class ClippedGeometry:
     source_face: object
     edge_third: object = None
     edge_u: object = None
+    direct: bool = False
 
     @property
     def face_count(self) -> int:
@@ -292,7 +298,7 @@ def _assemble(positions_camera, new_vertices, out_faces, sources) -> ClippedGeom
     pieces = [i for i, src in enumerate(sources) if dr.width(src) > 0] or [0]
     faces_out = [_concat([out_faces[i][k] for i in pieces]) for k in range(3)]
     source = _concat([sources[i] for i in pieces])
-    return ClippedGeometry(positions, start, end, t, faces_out, source)
+    return ClippedGeometry(positions, start, end, t, faces_out, source, direct=new_vertices is None)
 
 
 def _guard_planes(focal, width, height, guard):
@@ -568,6 +574,9 @@ class RasterOptions:
         ``max_lanes_per_triangle``), so that the kernel still spreads over every
         core (the LLVM backend splits kernels into blocks of 16384 lanes, one core each)
     max_lanes_per_triangle : int >= 1
+    hierarchical_z : bool, drop whole back faces (culling off) that the front
+        faces' z-buffer tiles already hide, before their loop (exact: see
+        :func:`_unoccluded`)
     memory_budget : int bytes or None, the most a frame may be estimated to
         need (see :func:`mitsuba_shade.raster.api.frame_memory_estimate`); None:
         :data:`mitsuba_shade.raster.api.MEMORY_FRACTION` of the physical memory
@@ -578,12 +587,15 @@ class RasterOptions:
     loop_lanes: int = 1 << 16
     max_lanes_per_triangle: int = 64
     memory_budget: int | None = None
+    hierarchical_z: bool = True
 
     def __post_init__(self):
         for name, low in (("batch_fragments", 1), ("small_box", 0), ("loop_lanes", 1), ("max_lanes_per_triangle", 1)):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
                 raise ValueError(f"RasterOptions.{name} must be an integer >= {low}, got {value!r}")
+        if not isinstance(self.hierarchical_z, (bool, np.bool_)):
+            raise ValueError(f"RasterOptions.hierarchical_z must be a bool, got {self.hierarchical_z!r}")
         if self.memory_budget is not None and not (isinstance(self.memory_budget, (int, np.integer))
                                                    and self.memory_budget > 0):
             raise ValueError(f"RasterOptions.memory_budget must be a positive integer (bytes) or None, "
@@ -672,7 +684,20 @@ class ScreenTriangles:
         valid &= (x_hi >= x_lo) & (y_hi >= y_lo)
         box_w = dr.select(valid, Int32(x_hi - x_lo) + 1, 0)
         box_h = dr.select(valid, Int32(y_hi - y_lo) + 1, 0)
-        return cls(vx, vy, vw, orientation, front, x_lo, x_hi, y_lo, y_hi, box_w, box_h, UInt32(box_w * box_h))
+        triangles = cls(vx, vy, vw, orientation, front, x_lo, x_hi, y_lo, y_hi, box_w, box_h, UInt32(box_w * box_h))
+        triangles.inputs = (x, y, inv_z, faces, width, height, cull_backfaces)
+        return triangles
+
+    def subset(self, index) -> "ScreenTriangles":
+        """The triangles at ``index``, computed afresh from the (evaluated) vertex arrays.
+
+        The same bits as :meth:`take`, but it stays lazy: the kernel that uses
+        it gathers the vertices itself, where :meth:`take` would first evaluate
+        every attribute of every triangle.
+        """
+        x, y, inv_z, faces, width, height, cull_backfaces = self.inputs
+        return ScreenTriangles.gather(x, y, inv_z, [dr.gather(type(f), f, index) for f in faces], width, height,
+                                      cull_backfaces)
 
     def take(self, index) -> "ScreenTriangles":
         """The triangles at ``index`` (mi.UInt32; repeats allowed: one triangle on several lanes)."""
@@ -752,43 +777,122 @@ def _test_and_store(target: DepthTarget, setup: TriangleSetup, px, py, active, r
 
 
 def _rasterize_small_boxes(target: DepthTarget, triangles: ScreenTriangles, cull_backfaces, options: RasterOptions):
-    """The per-triangle loop over every triangle whose box is small; returns the mask of the others (to batch)."""
+    """The per-triangle loop over every triangle whose box is small; returns the mask of the others (to batch).
+
+    Each pass loops over the triangles it draws only (compressed first), so
+    that no SIMD packet iterates for lanes of the other pass.
+    """
+    _, UInt32, _, _ = _types()
     lanes = options.lanes_per_triangle(dr.width(triangles.count))
     per_lane = ((triangles.box_h + (lanes - 1)) // lanes) * triangles.box_w  # samples of the busiest lane
-    small = (triangles.count > 0) & (per_lane <= options.small_box)
+    drawn = triangles.count > 0
+    small = drawn & (per_lane <= options.small_box)
+    large = drawn & ~small
     if cull_backfaces:
-        _loop_over_boxes(target, triangles, small, lanes)
+        passes = [small]
     else:
         # Front faces first, then back faces, which mostly lie behind them (all of them, on a
-        # closed mesh): their samples read the z-buffer first and skip the costly atomic
-        # when it already holds a nearer key.
-        _loop_over_boxes(target, triangles, small & triangles.front, lanes)
-        _loop_over_boxes(target, triangles, small & ~triangles.front, lanes, read_first=True)
-    return (triangles.count > 0) & ~small
+        # closed mesh): those the tiles' farthest depth already hides are dropped whole
+        # (:func:`_unoccluded`), the others read the z-buffer first and skip the costly
+        # atomic where it already holds a nearer key.
+        passes = [small & triangles.front, small & ~triangles.front]
+    dr.eval(large, *passes)  # one kernel for the masks
+    # Each pass spreads its own triangles over the lanes (more lanes per triangle than ``lanes``
+    # when it draws fewer of them: the LLVM backend gives each core a block of 16384 lanes, so a
+    # pass of a few thousand triangles on one lane each would run on one core).
+    front = dr.compress(passes[0])
+    _loop_over_boxes(target, triangles, front, max(lanes, options.lanes_per_triangle(dr.width(front))))
+    if not cull_backfaces:
+        back = dr.compress(passes[1])
+        if options.hierarchical_z and dr.width(back) > 0:
+            back = _unoccluded(target, triangles, back)
+        _loop_over_boxes(target, triangles, back, max(lanes, options.lanes_per_triangle(dr.width(back))),
+                         read_first=True)
+    return large
 
 
-def _loop_over_boxes(target: DepthTarget, triangles: ScreenTriangles, selected, lanes=1, read_first=False):
-    """Every triangle flagged ``selected``: ``lanes`` lanes each, a symbolic loop over its bounding box.
+#: Side of the square tiles of :func:`tile_farthest_depth`, in samples.
+TILE = 8
 
-    The setup is computed once per lane and stays in registers; lane j of a
-    triangle walks rows j, j + lanes, ... of its box. Lanes of triangles not
-    selected run no iteration.
+
+def tile_farthest_depth(target: DepthTarget):
+    """The farthest depth in the z-buffer of each ``TILE x TILE`` tile (mi.Float, row-major over tiles).
+
+    NaN for a tile with a sample no triangle covers yet (its key's depth bits
+    are all ones), so that every comparison with it is False.
     """
     Float, UInt32, UInt64, _ = _types()
-    m = dr.width(selected)
+    width = target.width
+    height = dr.width(target.zbuffer) // width
+    tiles_w, tiles_h = -(-width // TILE), -(-height // TILE)
+    tile = dr.arange(UInt32, tiles_w * tiles_h)
+    x0, y0 = (tile % tiles_w) * TILE, (tile // tiles_w) * TILE
+    farthest = dr.zeros(UInt32, tiles_w * tiles_h)
+    for dy in range(TILE):  # unrolled: one kernel, TILE^2 gathers per tile
+        for dx in range(TILE):
+            x, y = x0 + dx, y0 + dy
+            inside = (x < width) & (y < height)
+            key = dr.gather(UInt64, target.zbuffer, y * width + x, active=inside)  # 0 outside: no effect
+            farthest = dr.maximum(farthest, UInt32(key >> 32))
+    return dr.reinterpret_array(Float, farthest), tiles_w
+
+
+#: Relative bound on the float32 rounding of the 1/z plane at a sample (a few
+#: units in the last place of its largest term; 1e-6 is about 8 of them).
+_PLANE_ROUNDING = 1e-6
+
+
+def _unoccluded(target: DepthTarget, triangles: ScreenTriangles, ids):
+    """The triangles ``ids`` (mi.UInt32) that may still win a sample: those the z-buffer's tiles do not hide.
+
+    A triangle is hidden when its box lies within 2 x 2 tiles and a lower bound
+    of the depth it computes at any sample of its box exceeds the farthest depth
+    held in each of those tiles: then every one of its samples fails the
+    z-test, so dropping it changes no bit of the result. The bound: 1/z is
+    affine, so over the box it is largest at a corner sample; the float32
+    value :func:`_test_and_store` computes exceeds that by at most
+    ``_PLANE_ROUNDING`` times its terms' magnitudes, and ``rcp`` loses less
+    than another ``_PLANE_ROUNDING``. NaN anywhere (an empty tile, a
+    degenerate plane) keeps the triangle.
+    """
+    Float, UInt32, UInt64, _ = _types()
+    farthest, tiles_w = tile_farthest_depth(target)
+    chosen = triangles.subset(ids)
+    plane_x, plane_y, plane_0 = TriangleSetup.of(chosen, UInt64(ids)).plane
+    sx_lo, sx_hi, sy_lo, sy_hi = chosen.x_lo + 0.5, chosen.x_hi + 0.5, chosen.y_lo + 0.5, chosen.y_hi + 0.5
+    corners = [plane_0 + plane_x * sx + plane_y * sy for sx in (sx_lo, sx_hi) for sy in (sy_lo, sy_hi)]
+    largest = dr.maximum(dr.maximum(corners[0], corners[1]), dr.maximum(corners[2], corners[3]))
+    magnitude = dr.abs(plane_0) + dr.abs(plane_x) * sx_hi + dr.abs(plane_y) * sy_hi
+    nearest = dr.rcp(largest + _PLANE_ROUNDING * magnitude) * (1.0 - _PLANE_ROUNDING)
+    tx0, tx1 = UInt32(chosen.x_lo) // TILE, UInt32(chosen.x_hi) // TILE
+    ty0, ty1 = UInt32(chosen.y_lo) // TILE, UInt32(chosen.y_hi) // TILE
+    hidden = (tx1 - tx0 <= 1) & (ty1 - ty0 <= 1) & (largest > 0)
+    for tx, ty in ((tx0, ty0), (tx1, ty0), (tx0, ty1), (tx1, ty1)):
+        hidden &= nearest > dr.gather(Float, farthest, ty * tiles_w + tx, active=hidden)
+    return dr.gather(UInt32, ids, dr.compress(~hidden))
+
+
+def _loop_over_boxes(target: DepthTarget, triangles: ScreenTriangles, ids, lanes=1, read_first=False):
+    """The triangles ``ids`` (mi.UInt32): ``lanes`` lanes each, a symbolic loop over its bounding box.
+
+    The setup is computed once per lane and stays in registers; lane j of a
+    triangle walks rows j, j + lanes, ... of its box.
+    """
+    Float, UInt32, UInt64, _ = _types()
+    if dr.width(ids) == 0:
+        return
     if lanes > 1:
-        index = dr.arange(UInt32, m * lanes)
-        tri = index // lanes
-        triangles, selected = triangles.take(tri), dr.gather(type(selected), selected, tri)
-        first_row = triangles.y_lo + Float(index % lanes)
+        index = dr.arange(UInt32, dr.width(ids) * lanes)
+        tri = dr.gather(UInt32, ids, index // lanes)
+        row_offset = Float(index % lanes)
     else:
-        tri = dr.arange(UInt32, m)
-        first_row = triangles.y_lo
-    setup = TriangleSetup.of(triangles, UInt64(tri))
-    x_lo, x_hi, y_hi = triangles.x_lo, triangles.x_hi, triangles.y_hi
+        tri, row_offset = ids, 0.0
+    chosen = triangles.subset(tri)
+    setup = TriangleSetup.of(chosen, UInt64(tri))
+    x_lo, x_hi, y_hi = chosen.x_lo, chosen.x_hi, chosen.y_hi
     n = dr.width(tri)
     px = Float(x_lo)
-    py = dr.select(selected, first_row, y_hi + 1.0)  # not selected: the loop condition fails at once
+    py = chosen.y_lo + row_offset  # past the box (a lane beyond its rows): no iteration
 
     def body(px, py):
         _test_and_store(target, setup, px, py, dr.full(mi.Bool, True, n), read_first)
@@ -898,6 +1002,10 @@ def interpolate(attribute, geometry: ClippedGeometry, visibility: VisibilityBuff
     result = None
     for corner in range(3):
         vertex = dr.gather(mi.UInt32, geometry.faces[corner], tri)
+        if geometry.direct:
+            value = dr.gather(kind, attribute, vertex) * visibility.barycentric[corner]
+            result = value if result is None else result + value
+            continue
         start = dr.gather(mi.UInt32, geometry.edge_start, vertex)
         end = dr.gather(mi.UInt32, geometry.edge_end, vertex)
         t = dr.gather(mi.Float, geometry.edge_t, vertex)
