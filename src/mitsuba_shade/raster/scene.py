@@ -399,11 +399,9 @@ def _tessellate(shape, name):
     kind = shape.class_name()
     to_world = _matrix(mi.traverse(shape)["to_world"]) if "to_world" in mi.traverse(shape).keys() else None
     if kind == "Sphere" and to_world is not None:
-        import trimesh
+        from mitsuba_shade.raster.tessellate import icosphere  # NumPy: no trimesh (SciPy) import at start-up
 
-        sphere = trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=1.0)
-        local = np.asarray(sphere.vertices)
-        faces = np.asarray(sphere.faces)
+        local, faces = icosphere(SPHERE_SUBDIVISIONS)
         normals_local = local.copy()
     elif kind == "Disk" and to_world is not None:
         angle = np.linspace(0, 2 * np.pi, DISK_SEGMENTS, endpoint=False)
