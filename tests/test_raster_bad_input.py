@@ -373,3 +373,23 @@ def test_the_raster_and_the_path_tracer_share_one_budget(monkeypatch):
     assert "MITSUBA_SHADE_MEMORY_BUDGET" in message
     monkeypatch.setenv("MITSUBA_SHADE_MEMORY_BUDGET", "1G")
     assert raster.Renderer(big_frame(64, 48)).render("phong", "classic").shape == (48, 64, 3)
+
+
+def test_the_memory_check_counts_the_triangles():
+    """A 1M-triangle frame at 1024^2 peaks at several times its samples' memory (measured in
+    bench/bench_raster.py): an estimate of the samples alone let it past a budget it then overran.
+    Negative control: the same budget with a few triangles renders."""
+    from mitsuba_shade.raster import api
+
+    samples_only = api.frame_memory_estimate(64, 48, 1)
+    many = 100_000
+    assert api.frame_memory_estimate(64, 48, 1, triangles=many, vertices=3 * many) > samples_only + many * 300
+    budget = samples_only + (1 << 20)  # room for the samples and a small mesh, not for 100k triangles
+    rng = np.random.default_rng(2)
+    vertices = rng.uniform(-1, 1, (3 * many, 3)) * 0.01
+    scene = big_frame(64, 48)
+    crowded = raster.Renderer(RasterScene([Mesh(vertices, np.arange(3 * many).reshape(-1, 3))], [Material()], [LIGHT],
+                                          scene.camera), options=pipeline.RasterOptions(memory_budget=budget))
+    assert_refused_without_allocating(crowded, r"100,000 triangles\) need about .* more than the budget", ssaa=1)
+    small = raster.Renderer(scene, options=pipeline.RasterOptions(memory_budget=budget))
+    assert small.render("phong", "classic").shape == (48, 64, 3)

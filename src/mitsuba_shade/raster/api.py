@@ -29,6 +29,16 @@ MAX_SSAA = 16
 BYTES_PER_SAMPLE = 96
 #: Peak bytes per fragment of one fragment batch (marker, rank, indices).
 BYTES_PER_FRAGMENT = 32
+#: Peak bytes per triangle and per vertex of a frame of an uploaded scene: the
+#: host-side preparation (float64 face normals, centroids, vertex normals), the
+#: device copies (positions, normals, indices, face attributes), the clip's
+#: masks and kept faces, the raster positions, the passes' index lists.
+#: Measured (bench/bench_raster.py, peak RSS growth, 1024^2): 1.31M-triangle
+#: icosphere (655k vertices) +465 MB, 1M random triangles (3M vertices)
+#: +615 MB: about 280 B per triangle and 105 B per vertex over the samples'
+#: part; the figures keep a margin over both.
+BYTES_PER_TRIANGLE = 360
+BYTES_PER_VERTEX = 140
 #: Samples are indexed with 32-bit integers.
 MAX_SAMPLES = (1 << 32) - 1
 
@@ -53,15 +63,18 @@ def _check_time(time) -> float:
     return value
 
 
-def frame_memory_estimate(width: int, height: int, ssaa: int,
-                          options: pipeline.RasterOptions | None = None) -> int:
-    """Estimated peak bytes of one frame of ``width x height`` pixels at ``ssaa`` (N x N samples per pixel)."""
+def frame_memory_estimate(width: int, height: int, ssaa: int, options: pipeline.RasterOptions | None = None,
+                          triangles: int = 0, vertices: int = 0) -> int:
+    """Estimated peak bytes of one frame of ``width x height`` pixels at ``ssaa`` (N x N samples per pixel)
+    of a scene of ``triangles`` triangles and ``vertices`` vertices (0: the samples' part alone)."""
     options = options or pipeline.RasterOptions()
     samples = width * ssaa * height * ssaa
-    return samples * BYTES_PER_SAMPLE + min(options.batch_fragments, samples) * BYTES_PER_FRAGMENT
+    return (samples * BYTES_PER_SAMPLE + min(options.batch_fragments, samples) * BYTES_PER_FRAGMENT
+            + triangles * BYTES_PER_TRIANGLE + vertices * BYTES_PER_VERTEX)
 
 
-def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.RasterOptions | None = None) -> None:
+def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.RasterOptions | None = None,
+                       triangles: int = 0, vertices: int = 0) -> None:
     """Refuse (:class:`InputError`, with the estimate and the fix) a frame too large to rasterize here.
 
     Runs before anything is allocated. Limits: fewer than 2^32 samples (the
@@ -76,16 +89,17 @@ def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.Ras
         where = f"half this machine's memory, or ${MEMORY_BUDGET_ENV}"
     else:
         budget, where = options.memory_budget, "RasterOptions.memory_budget"
-    estimate = frame_memory_estimate(width, height, ssaa, options)
+    estimate = frame_memory_estimate(width, height, ssaa, options, triangles, vertices)
     if samples <= MAX_SAMPLES and estimate <= budget:
         return
     fits = [n for n in range(1, ssaa) if width * n * height * n <= MAX_SAMPLES
-            and frame_memory_estimate(width, height, n, options) <= budget]
+            and frame_memory_estimate(width, height, n, options, triangles, vertices) <= budget]
     fix = f"use --ssaa {fits[-1]} or a smaller resolution" if fits else "use a smaller resolution"
     if samples > MAX_SAMPLES:
         raise InputError(f"{width}x{height} pixels at ssaa {ssaa} are {samples:,} samples; the rasterizer's "
                          f"32-bit sample index allows at most {MAX_SAMPLES:,}; {fix}")
-    raise InputError(f"{width}x{height} pixels at ssaa {ssaa} ({samples:,} samples) need about "
+    scene = f", {triangles:,} triangles" if triangles else ""
+    raise InputError(f"{width}x{height} pixels at ssaa {ssaa} ({samples:,} samples{scene}) need about "
                      f"{format_bytes(estimate)}, more than the budget of {format_bytes(budget)} ({where}); {fix}")
 
 
@@ -116,9 +130,10 @@ class Renderer:
         -------
         (ClippedGeometry, VisibilityBuffer), or (None, None) when the scene has no triangle
         """
-        check_frame_memory(self.scene.camera.width, self.scene.camera.height, ssaa, self.options)
-        camera = self.scene.camera.scaled(ssaa)
         device = self.device
+        check_frame_memory(self.scene.camera.width, self.scene.camera.height, ssaa, self.options,
+                           dr.width(device.faces[0]), dr.width(device.positions))
+        camera = self.scene.camera.scaled(ssaa)
         if dr.width(device.faces[0]) == 0:  # empty meshes: nothing to rasterize
             return None, None
         p_camera = pipeline.to_camera(device.positions, camera.world_to_camera)
@@ -214,9 +229,10 @@ class Renderer:
         """
         _check_options(shading, model, ssaa)
         time = _check_time(time)
-        check_frame_memory(self.scene.camera.width, self.scene.camera.height, ssaa, self.options)
-        camera = self.scene.camera.scaled(ssaa)
         device = self.device
+        check_frame_memory(self.scene.camera.width, self.scene.camera.height, ssaa, self.options,
+                           dr.width(device.faces[0]), dr.width(device.positions))
+        camera = self.scene.camera.scaled(ssaa)
         bound = differentiable.bound_parameters(self.scene, params)
         key = self._frame_geometry_key(bound, camera, cull_backfaces)
         cached = self._frame_geometry if key is not None and self._frame_geometry_matches(key) else None
