@@ -194,9 +194,17 @@ def assert_render_matches(image, reference, batches: int = 8, reference_batches:
         + listing, p_values, mask, failing, allowed, p, files)
 
 
+#: The difference picture's threshold (blue), as a fraction of the reference's mean value.
+DIFFERENCE_SCALE = 0.1
+
+
 def write_failure_pictures(out: Path, name: str, image, reference, p_values) -> dict:
     """``obtained``, ``reference``, ``difference`` (|mean difference|) and ``p_value`` (-log10 p of each
-    pixel's most significant channel) as ``NAME.KIND.exr`` and ``.png`` in ``out``; returns ``{kind: exr path}``."""
+    pixel's most significant channel) as ``NAME.KIND.exr`` and ``.png`` in ``out``; returns ``{kind: exr path}``.
+
+    The PNGs of the two maps are on fixed scales (``regress.false_colour``: blue at the threshold): the
+    p-value map at the per-test level of the statistical test, the difference at
+    :data:`DIFFERENCE_SCALE` of the reference's mean, so a calm map means a small error."""
     from mitsuba_shade.compare import regress
     from mitsuba_shade.io import write_image
 
@@ -205,8 +213,11 @@ def write_failure_pictures(out: Path, name: str, image, reference, p_values) -> 
     significance = -np.log10(np.maximum(p_values.min(axis=-1), 1e-300))
     data = {"obtained": image, "reference": reference, "difference": difference,
             "p_value": significance[..., None].repeat(3, axis=-1)}
-    looks = {"obtained": image, "reference": reference, "difference": regress.false_colour(difference.max(axis=-1)),
-             "p_value": regress.false_colour(significance)}
+    level = -np.log10(regress.pixel_level(p_values.size))
+    scale = DIFFERENCE_SCALE * max(float(np.nanmean(np.abs(reference))), np.finfo(np.float32).tiny)
+    looks = {"obtained": image, "reference": reference,
+             "difference": regress.false_colour(difference.max(axis=-1), scale),
+             "p_value": regress.false_colour(significance, level)}
     files = {}
     for kind in data:
         exr = out / f"{name}.{kind}.exr"
