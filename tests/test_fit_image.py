@@ -176,7 +176,7 @@ def test_existing_outputs_and_bad_learning_rates_are_refused(files, tmp_path, ca
     assert status == 2 and "exists; pass --force" in err
     assert (out / "fitted.xml").read_text() == "keep me"
     status, err = run_error(["fit-image", str(scene), str(target), "--params", KEYS[0], "--lr", "0"], capsys)
-    assert status == 2 and "--lr must be in" in err
+    assert status == 2 and "--lr: must be in" in err
 
 
 # Catches: a diverging optimisation writing NaN parameters (or crashing): a light so bright that

@@ -152,7 +152,7 @@ def test_render_refuses_what_does_not_fit_before_rendering(scene_file, monkeypat
 
     scene = mi.load_file(str(scene_file))
     io.set_film_size(scene, (20000, 20000))
-    with pytest.raises(io.InputError, match=r"20000x20000 render .* needs about [\d.,]+ GiB.*smaller --resolution"):
+    with pytest.raises(io.InputError, match=r"20000x20000 render .* needs about [\d.,]+ GiB.*smaller resolution"):
         io.render(scene, spp=1)
     # The budget is documented and can be changed: a tiny one refuses even a small render ...
     monkeypatch.setenv(io.MEMORY_BUDGET_ENV, "1M")

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from mitsuba_shade.cli import main
+from mitsuba_shade.commands.regress import update_command
 from mitsuba_shade.compare import regress
 from mitsuba_shade.io import InputError
 
@@ -191,8 +192,9 @@ def test_missing_and_corrupt_references_are_named(small_set, tmp_path):
     scenes, refs = small_set
     copy = tmp_path / "refs"
     shutil.copytree(refs, copy)
-    with pytest.raises(InputError, match=r"no reference for scene 'cooktorrance'.*--update --references "
-                                         r"\S*empty' to create it"):
+    # The library names its own fix (update=True, the user's folder); the command line's is checked below.
+    with pytest.raises(InputError, match=r"no reference for scene 'cooktorrance'.*references='\S*empty', "
+                                         r"update=True\)' to create it"):
         regress.run_regression(scenes[:1], tmp_path / "empty")
     damaged = copy / "cooktorrance" / "raster_phong_bsdf.exr"
     data = bytearray(damaged.read_bytes())
@@ -201,7 +203,7 @@ def test_missing_and_corrupt_references_are_named(small_set, tmp_path):
     with pytest.raises(InputError, match=r"raster_phong_bsdf.exr' of scene 'cooktorrance' \(phong x bsdf\) is corrupt"):
         regress.run_regression(scenes[:1], copy)
     damaged.unlink()
-    with pytest.raises(InputError, match=r"raster_phong_bsdf.exr' .* is missing; run .*--update"):
+    with pytest.raises(InputError, match=r"raster_phong_bsdf.exr' .* is missing; run .*update=True"):
         regress.run_regression(scenes[:1], copy)
     (copy / regress.INDEX).write_text("{not json")
     with pytest.raises(InputError, match=r"index.json' is corrupt"):
@@ -465,10 +467,13 @@ def test_hints_repeat_the_users_references_folder(small_set, tmp_path, capsys):
     assert main(["regress", str(scenes[0]), "--references", str(refs), "--out", str(out), "-D", "alpha=0.3"]) == 1
     text = capsys.readouterr().out
     assert f"accept it with: mitsuba-shade regress {scenes[0]} --update -D alpha=0.3 --references {refs}" in text
-    assert regress.update_command(["scenes/phong.xml"], regress.REFERENCES) == \
+    assert update_command(["scenes/phong.xml"], regress.REFERENCES) == \
         "mitsuba-shade regress scenes/phong.xml --update"
-    assert "'--references'" not in regress.update_command(["a b.xml"], tmp_path / "my refs")
-    assert regress.update_command(["a b.xml"], tmp_path / "my refs").endswith(f"--references '{tmp_path}/my refs'")
+    assert "'--references'" not in update_command(["a b.xml"], tmp_path / "my refs")
+    assert update_command(["a b.xml"], tmp_path / "my refs").endswith(f"--references '{tmp_path}/my refs'")
+    # the library's own wording of the same fix (a Python call) keeps the folder too, and the default omits it
+    assert regress.update_call(["a.xml"], regress.REFERENCES) == "run_regression(['a.xml'], update=True)"
+    assert f"references='{tmp_path}/my refs'" in regress.update_call(["a.xml"], tmp_path / "my refs")
 
 
 def test_cli_defines_and_bad_define(small_set, tmp_path, capsys):
@@ -480,7 +485,7 @@ def test_cli_defines_and_bad_define(small_set, tmp_path, capsys):
                  "--out", str(tmp_path / "b")]) == 1
     capsys.readouterr()
     assert main(["regress", str(scenes[0]), "-D", "alpha"]) == 2
-    assert "-D expects name=value" in capsys.readouterr().err
+    assert "-D: expects name=value" in capsys.readouterr().err
 
 
 def test_per_scene_settings_are_used_and_kept_by_update(small_set, tmp_path):

@@ -28,7 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from mitsuba_shade import io
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, OptionError
+
+#: How the messages of :func:`plan` write ``force`` and ``resume`` (the command line writes its flags).
+RESUME = {"force": "force=True", "resume": "resume=True"}
 
 MANIFEST = "animation.json"
 #: How many frames at most: a typing slip (an extra zero or two) should not start hours of work.
@@ -73,16 +76,18 @@ def check_times(frames, t0, t1, shutter=0.0) -> None:
     """Refuse, naming the option and what is allowed: zero or too many frames, a non-finite time or one beyond
     :data:`MAX_TIME` in magnitude, ``t0 > t1``, a negative, non-finite or too long shutter."""
     if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= MAX_FRAMES:
-        raise InputError(f"--frames is {frames!r}; allowed: an integer from 1 to {MAX_FRAMES}")
-    for name, value in (("--t0", t0), ("--t1", t1), ("--shutter", shutter)):
+        raise OptionError(None, f"{{frames}} is {frames!r}; allowed: an integer from 1 to {MAX_FRAMES}", ("frames",))
+    for name, value in (("t0", t0), ("t1", t1), ("shutter", shutter)):
         if not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise InputError(f"{name} is {value!r}; allowed: a finite number")
+            raise OptionError(None, f"{{{name}}} is {value!r}; allowed: a finite number", (name,))
         if abs(value) > MAX_TIME:
-            raise InputError(f"{name} is {value:g}; allowed: a number from {-MAX_TIME:g} to {MAX_TIME:g}")
+            raise OptionError(None, f"{{{name}}} is {value:g}; allowed: a number from {-MAX_TIME:g} to {MAX_TIME:g}",
+                              (name,))
     if t0 > t1:
-        raise InputError(f"--t0 ({t0:g}) is after --t1 ({t1:g}); allowed: t0 <= t1")
+        raise OptionError(None, f"{{t0}} ({t0:g}) is after {{t1}} ({t1:g}); allowed: t0 <= t1", ("t0", "t1"))
     if shutter < 0:
-        raise InputError(f"--shutter is {shutter:g}; allowed: a duration >= 0 (0: instantaneous frames)")
+        raise OptionError(None, f"{{shutter}} is {shutter:g}; allowed: a duration >= 0 (0: instantaneous frames)",
+                          ("shutter",))
 
 
 def frame_times(frames: int, t0: float = 0.0, t1: float = 1.0) -> list[float]:
@@ -116,8 +121,8 @@ def plan(outdir, settings: Settings, force: bool = False, resume: bool = False) 
     """
     outdir = Path(outdir)
     if force and resume:
-        raise InputError("--force and --resume exclude each other: --force re-renders every frame, "
-                         "--resume keeps the finished ones")
+        raise OptionError(None, "{force} and {resume} exclude each other: {force} re-renders every frame, "
+                          "{resume} keeps the finished ones", RESUME)
     if outdir.exists() and not outdir.is_dir():
         raise InputError(f"output folder '{outdir}' is a file; give a folder for the frames")
     io.check_output_folder(outdir)
@@ -129,26 +134,27 @@ def plan(outdir, settings: Settings, force: bool = False, resume: bool = False) 
                          "another output folder")
     if (found or manifest.exists()) and not (force or resume):
         what = f"{len(found)} frame file(s)" if found else f"'{MANIFEST}'"
-        raise InputError(f"output folder '{outdir}' already holds {what}; pass --resume to finish that "
-                         "sequence or --force to render it anew")
+        raise OptionError(None, f"output folder '{outdir}' already holds {what}; pass {{resume}} to finish that "
+                          "sequence or {force} to render it anew", RESUME)
     todo = list(range(settings.frames))
     if resume and (found or manifest.exists()):
         try:
             stored = json.loads(manifest.read_text())
         except (OSError, ValueError):
-            raise InputError(f"--resume: '{manifest}' is missing or unreadable, so the frames in '{outdir}' "
-                             "cannot be matched to these settings; use --force to render them anew") from None
+            raise OptionError("resume", f"'{manifest}' is missing or unreadable, so the frames in '{outdir}' "
+                              "cannot be matched to these settings; use {force} to render them anew", RESUME) from None
         if not isinstance(stored, dict):
-            raise InputError(f"--resume: '{manifest}' is not a manifest of frames; use --force to render them anew")
+            raise OptionError("resume", f"'{manifest}' is not a manifest of frames; use {{force}} to render them anew",
+                              RESUME)
         current = settings.as_json()
         changed = sorted(k for k in set(stored) | set(current) if k != "inputs" and stored.get(k) != current.get(k))
         if changed:
-            raise InputError(f"--resume: the frames in '{outdir}' were made with other settings "
-                             f"({', '.join(changed)} differ); use --force to render them anew")
+            raise OptionError("resume", f"the frames in '{outdir}' were made with other settings "
+                              f"({', '.join(changed)} differ); use {{force}} to render them anew", RESUME)
         edited = changed_inputs(stored.get("inputs"), current["inputs"])
         if edited:
-            raise InputError(f"--resume: the frames in '{outdir}' were rendered from other file contents "
-                             f"({edited}); use --force to render them anew")
+            raise OptionError("resume", f"the frames in '{outdir}' were rendered from other file contents "
+                              f"({edited}); use {{force}} to render them anew", RESUME)
         todo = [k for k in todo if not all(_readable_image(p) for p in frame_paths(outdir, k))]
     return todo
 
@@ -279,7 +285,7 @@ def render_animation(scene, outdir, settings: Settings, todo, progress=None, rep
     """Render the frames ``todo`` of ``settings`` into ``outdir`` (see :func:`plan`); returns every PNG in order.
 
     Each frame's EXR and PNG are written as soon as it is done, so an interruption keeps them. ``replace``
-    false (a first run, neither --force nor --resume): the manifest and frames must not exist yet, so a second
+    false (a first run, neither ``force`` nor ``resume``): the manifest and frames must not exist yet, so a second
     run started on the same folder at the same time stops at the manifest instead of mixing its frames in.
     """
     outdir = Path(outdir)

@@ -61,18 +61,24 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         return _interrupted()
     except Exception as exc:
-        return _failed(exc)
+        return _failed(exc, getattr(args, "_flags", {}))
 
 
-def _failed(exc: Exception) -> int:
-    """One line on stderr for an exception out of a command; returns the exit status."""
+def _failed(exc: Exception, flags: dict | None = None) -> int:
+    """One line on stderr for an exception out of a command; returns the exit status.
+
+    An ``OptionError`` names a library parameter: ``flags`` (the command's, name -> flag) writes it as its flag.
+    """
     from mitsuba_shade import LLVMUnavailableError
     from mitsuba_shade._params import ParameterError
     from mitsuba_shade.commands._common import one_line
-    from mitsuba_shade.io import InputError, interrupt_of
+    from mitsuba_shade.errors import InputError, OptionError
+    from mitsuba_shade.io import interrupt_of
 
     if interrupt_of(exc) is not None:  # Ctrl-C that Dr.Jit re-raised as a RuntimeError
         return _interrupted()
+    if isinstance(exc, OptionError):
+        exc = InputError(exc.text(flags or {}))
     if isinstance(exc, (InputError, ParameterError, LLVMUnavailableError)):
         return _error(one_line(exc))
     if isinstance(exc, OSError):  # e.g. the disk filled up while writing

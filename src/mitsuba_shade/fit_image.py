@@ -27,22 +27,35 @@ render) stops the loop at once: the scene gets the best values so far, and
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import json
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade import _registry
+from mitsuba_shade import _registry, io
 from mitsuba_shade import declaration as _declaration
 from mitsuba_shade.fit.jobs import is_interrupt
 from mitsuba_shade.fit.parameters import fit_bounds
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, OptionError
 
 RENDERERS = ("raster", "prb")
+#: Files :func:`run_fit` writes into its folder (checked before any work).
+OUTPUTS = ("convergence.png", "fitted.xml", "fitted.json", "start.exr", "fit.exr", "confirm.exr")
+#: Seed of the path-traced renders of the start and the fit. ``mitsuba-shade render`` defaults to seed 0 and
+#: advances it by 7919 per pass (``io.render``); this value is neither 0 nor a multiple of 7919, so a target
+#: rendered by that command does not share their noise, which would understate the error.
+CONFIRM_SEED = 104729
+#: The most characters of the convergence plot's title line that fit its width.
+TITLE_CHARS = 60
+#: Bounded learning rate of :func:`run_fit` (in units of each parameter's scale).
+MAX_LR = 10.0
 
 #: Ranges of fitted values that no plugin declares (lights, vertex colours), by parameter name, from the
 #: declaration module's table of ranges.
@@ -127,13 +140,13 @@ def check_keys(scene, params, keys, parameter_map, renderer: str = "raster") -> 
     the rasterizer reads those of ``parameter_map`` itself and differentiates them, so they are refused only
     for ``renderer='prb'`` (whose backward pass would fail on them)."""
     if not keys:
-        raise InputError("--params needs at least one key, e.g. --params sphere.bsdf.alpha.value")
+        raise OptionError("keys", "needs at least one key, e.g. sphere.bsdf.alpha.value")
     all_keys = list(params.keys())
     readable = bsdf_parameter_keys(scene, params) | set(parameter_map)
     seen = []
     for key in keys:
         if key in seen:
-            raise InputError(f"--params names '{key}' twice")
+            raise OptionError("keys", f"names '{key}' twice")
         seen.append(key)
         if key not in all_keys:
             near = difflib.get_close_matches(key, all_keys, n=3, cutoff=0.4)
@@ -146,8 +159,8 @@ def check_keys(scene, params, keys, parameter_map, renderer: str = "raster") -> 
             raise InputError(f"parameter '{key}' is not differentiable ({type(value).__name__}); "
                              "choose a BSDF parameter, a light's intensity or position, or vertex data")
         if non_differentiable and renderer != "raster":
-            raise InputError(f"parameter '{key}' is not differentiable by Mitsuba's {renderer}; "
-                             "fit it with --renderer raster")
+            raise OptionError(None, f"parameter '{key}' is not differentiable by Mitsuba's {renderer}; "
+                              "fit it with {renderer} raster", ("renderer",))
         if key not in readable:
             choices = ", ".join(sorted(readable)) or "none"
             raise InputError(f"the rasterizer does not read parameter '{key}', so it cannot fit it; "
@@ -380,3 +393,203 @@ def xml_snippet(values: dict, data_file: str = "fitted.json") -> str:
         else:
             lines.append(f"<!-- {len(value)} values (vertex data): see \"parameters\" in {data_file} -->")
     return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- the whole job: check, fit, confirm, write
+
+def _no_bar(label: str, unit: str = "spp"):
+    """A progress bar that draws nothing (the default of :func:`run_fit`)."""
+    return contextlib.nullcontext(lambda done, total: None)
+
+
+@dataclass
+class FitImageRun:
+    """What :func:`run_fit` did, for its caller to print.
+
+    result : the :class:`FitResult`; keys : the fitted keys
+    written : list of Path, the files written (``json_path`` last, if given)
+    record : dict, the content of ``fitted.json``
+    start_error, raster_error, confirm_error : relative RMSE against the target of the path-traced start,
+        the renderer's fit and the path-traced fitted scene (``confirm_error`` None without confirmation)
+    kept : str, which values were kept ("the start", "iteration K", "the values after the last step")
+    interrupted : str or None, where Ctrl-C stopped the job ("iteration K" or "the confirmation")
+    """
+
+    result: FitResult
+    keys: list
+    written: list
+    record: dict
+    start_error: float
+    raster_error: float
+    confirm_error: float | None
+    kept: str
+    interrupted: str | None = None
+
+
+def check_outputs(out_dir, force: bool = False, json_path=None) -> dict:
+    """``{name: path}`` of :data:`OUTPUTS` in ``out_dir``, each refused (InputError) if it exists without
+    ``force``; ``json_path`` (if given) checked too. Runs before any work."""
+    folder = Path(out_dir)
+    io.check_output_folder(folder)
+    paths = {name: folder / name for name in OUTPUTS}
+    for path in paths.values():
+        if path.exists() and not force:
+            raise OptionError(None, f"output '{path}' exists; pass {{force}} to overwrite it", io.FORCE)
+    if json_path is not None:
+        io.check_output(json_path, force, extensions=(".json",))
+    return paths
+
+
+def convergence_plot(path, result: FitResult, label: str, force: bool = False) -> None:
+    """The loss per iteration (log scale), the kept values marked; the title says if the fit was interrupted."""
+    from mitsuba_shade.compare.plotting import pyplot  # matplotlib: the optional `plot` extra
+
+    losses = result.losses
+    plt = pyplot("convergence plot")
+    figure, axes = plt.subplots(figsize=(5, 3.2), dpi=100)
+    axes.semilogy(range(1, len(losses) + 1), losses, color="C0", label="loss")
+    if result.best_iteration and math.isfinite(result.best_loss) and result.best_loss > 0:
+        axes.semilogy([result.best_iteration], [result.best_loss], "o", color="C3",
+                      label=f"kept: iteration {result.best_iteration}")
+        axes.legend(fontsize=8)
+    label = label if len(label) <= TITLE_CHARS else label[:TITLE_CHARS - 1] + "…"
+    if result.interrupted:
+        label += f"\ninterrupted (Ctrl-C) at iteration {len(losses)}"
+    axes.set_xlabel("iteration")
+    axes.set_ylabel("loss (mean squared error)")
+    axes.set_title(label, fontsize=9)
+    axes.grid(True, which="both", alpha=0.3)
+    figure.tight_layout()
+    with io.atomic_output(path, force) as tmp:
+        figure.savefig(tmp, format="png")
+    plt.close(figure)
+
+
+def run_fit(scene_path, target_path, keys, out_dir, *, variant: str = "llvm_ad_rgb", iterations: int = 100,
+            lr: float = 0.05, shading: str = "phong", renderer: str = "raster", spp: int = 4,
+            confirm_spp: int = 64, defines=None, json_path=None, force: bool = False, bar=_no_bar,
+            on_iteration=None) -> FitImageRun:
+    """Check everything, fit ``keys`` of the scene file to the target image, confirm by path tracing, write.
+
+    Parameters
+    ----------
+    scene_path, target_path : the scene XML and the target image (.exr linear or .png sRGB, the film's size)
+    keys : list of ``mi.traverse`` keys, or a comma-separated str (see :func:`check_keys`)
+    out_dir : folder of :data:`OUTPUTS`; json_path : also write ``fitted.json`` there (or None)
+    variant : an RGB JIT variant, made active after the file checks
+    iterations, lr, shading, renderer, spp : as :func:`fit` (``lr`` in (0, :data:`MAX_LR`])
+    confirm_spp : samples per pixel of the path-traced start and confirmation
+    defines : ``{name: value}`` of the scene's ``$name`` parameters
+    bar : ``bar(label, unit)`` -> a context manager yielding ``progress(done, total)`` (a progress bar)
+    on_iteration : callable(iteration, iterations, loss) or None
+
+    Every check (outputs, options, files, keys, memory, the start's loss) runs before the fit; refusals are
+    :class:`~mitsuba_shade.errors.InputError` or :class:`~mitsuba_shade.errors.OptionError` naming the
+    parameter. The outputs are written whatever happened: a diverged fit writes the best finite values
+    (``result.diverged_at``), and Ctrl-C (during the fit or the confirmation) writes the best values so far
+    and returns with ``interrupted`` set (no ``confirm.exr`` if the confirmation did not finish), so the caller
+    decides how to stop. With ``force`` a stale output of an earlier run (a plot, a confirmation) is removed.
+    """
+    import mitsuba_shade
+    from mitsuba_shade.raster import Renderer, from_mitsuba  # the rasterizer imports this module's peers
+
+    if isinstance(keys, str):
+        keys = [k.strip() for k in keys.split(",") if k.strip()]
+    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0 < lr <= MAX_LR:
+        raise OptionError("lr", f"must be in (0, {MAX_LR:g}], got {lr!r}")
+    paths = check_outputs(out_dir, force, json_path)
+    defines = dict(defines or {})
+    scene_path = io.check_scene_path(scene_path)
+    target_path = Path(target_path)
+    if not target_path.is_file():
+        raise InputError(f"target image '{target_path}' "
+                         f"{'is a folder' if target_path.is_dir() else 'does not exist'}; give an .exr or .png file")
+    if target_path.suffix.lower() not in (".exr", ".png"):
+        raise InputError(f"target image '{target_path}' must be .exr or .png")
+    try:
+        mitsuba_shade.set_variant(variant)
+    except ImportError as exc:  # what Dr.Jit raises for a backend it cannot start
+        raise OptionError("variant", f"cannot use '{variant}': {exc}") from None
+
+    scene = io.load_scene(scene_path, defines)
+    try:
+        target = io.read_image(target_path)
+    except RuntimeError as exc:
+        raise InputError(f"cannot read target image '{target_path}': {io.mitsuba_error_message(exc)}") from None
+    target = check_target(target, scene, f"target '{target_path}'")
+    raster_scene = from_mitsuba(scene)
+    params = mi.traverse(scene)
+    keys = check_keys(scene, params, keys, raster_scene.parameter_map, renderer)
+    io.pass_size(scene, confirm_spp)  # the confirmation's memory check, before the fit runs
+    if renderer == "prb":  # each step renders spp samples per pixel in one pass
+        sensor = scene.sensors()[0]
+        io.check_render_memory(*film_size(scene), spp, int(sensor.film().base_channels_count()) + 2)
+
+    start_image = Renderer(raster_scene).render_tensor(shading=shading, params=params).numpy()
+    check_start(start_image, target)
+    with bar("path trace (start)", "spp") as progress:
+        start_render = io.render(scene, spp=confirm_spp, seed=CONFIRM_SEED, progress=progress)
+    start_error = relative_rmse(start_render, target)
+
+    interrupt = None
+    with bar(f"fit ({renderer})", "it") as progress:
+        def step(done, total, loss):
+            if on_iteration is not None:
+                on_iteration(done, total, loss)
+            progress(done, total)
+
+        try:
+            result = fit(scene, target, keys, iterations, lr, shading, renderer, spp, progress=step)
+        except FitInterrupted as exc:  # the scene holds the best values so far: write them, then stop
+            result, interrupt = exc.result, f"iteration {len(exc.result.losses) + 1}"
+    fitted_image = result.image if result.image is not None else Renderer(from_mitsuba(scene)).render_tensor(
+        shading=shading, params=mi.traverse(scene)).numpy()
+    kept = ("the start" if not result.best_iteration else "the values after the last step"
+            if result.best_iteration > len(result.losses) else f"iteration {result.best_iteration}")
+
+    confirm = None
+    if interrupt is None:
+        try:
+            with bar("path trace (confirm)", "spp") as progress:
+                confirm = io.render(scene, spp=confirm_spp, seed=CONFIRM_SEED, progress=progress)
+        except BaseException as exc:  # Ctrl-C here keeps the finished fit
+            if not is_interrupt(exc):
+                raise
+            interrupt = "the confirmation"
+    record = {"scene": str(scene_path), "target": str(target_path), "renderer": renderer,
+              "parameters": result.values, "start": result.start, "losses": result.losses,
+              "iterations": len(result.losses), "best_iteration": result.best_iteration,
+              "best_loss": result.best_loss if result.best_iteration else None,
+              "final_loss": result.final_loss if result.final_loss is not None and math.isfinite(
+                  result.final_loss) else None,
+              "interrupted": interrupt is not None,
+              "diverged_at_iteration": None if result.diverged_at is None else result.diverged_at + 1,
+              "fit_seconds": result.seconds, "step_seconds": result.step_seconds, "confirm": None}
+    raster_error = relative_rmse(fitted_image, target)
+    confirm_error = None
+    if confirm is not None:
+        confirm_error = relative_rmse(confirm, target)
+        record["confirm"] = {"spp": confirm_spp, "relative_rmse": confirm_error,
+                             "start_relative_rmse": start_error, "raster_relative_rmse": raster_error}
+
+    io.write_image(paths["start.exr"], start_image, force=force)
+    io.write_image(paths["fit.exr"], fitted_image, force=force)
+    if confirm is not None:
+        io.write_image(paths["confirm.exr"], confirm, force=force)
+    if result.losses:
+        convergence_plot(paths["convergence.png"], result, f"{renderer} fit of {', '.join(keys)}", force)
+    with io.atomic_output(paths["fitted.xml"], force) as tmp:
+        tmp.write_text(xml_snippet(result.values, "fitted.json"))
+    text = json.dumps(record, indent=2, allow_nan=False) + "\n"
+    with io.atomic_output(paths["fitted.json"], force) as tmp:
+        tmp.write_text(text)
+    written = [paths[n] for n in OUTPUTS if (n != "convergence.png" or result.losses)
+               and (n != "confirm.exr" or confirm is not None)]
+    if force:  # no stale file of an earlier run stays beside these
+        for path in set(paths.values()) - set(written):
+            path.unlink(missing_ok=True)
+    if json_path is not None:
+        with io.atomic_output(json_path, force) as tmp:
+            tmp.write_text(text)
+        written.append(Path(json_path))
+    return FitImageRun(result, keys, written, record, start_error, raster_error, confirm_error, kept, interrupt)

@@ -14,7 +14,7 @@ Policy:
 * Images are never written with NaN or Inf pixels.
 * :func:`render` estimates its memory before it starts and refuses a render
   that would not fit (:func:`check_render_memory`).
-* A command's default output (no ``-o``) goes under ``out/`` in the working
+* A command's default output (no output path given) goes under ``out/`` in the working
   folder (``mitsuba_shade.commands._common.default_output_path``), never into
   the folder of an input: a scene in a source tree or a share stays as it was.
 * Ctrl-C is a :class:`KeyboardInterrupt`, but when it arrives inside a Dr.Jit
@@ -39,15 +39,14 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade.errors import InputError, OptionError
 from mitsuba_shade.meshcheck import (SCENE_PARAMETER, check_scene_meshes, scene_input_files, scene_parameters,
                                      substitute)
 
+#: How a library message asks for ``force`` (``OptionError`` mentions; the command line writes its flag).
+FORCE = {"force": "force=True"}
 #: Output formats by extension: EXR keeps linear float data, PNG is sRGB 8-bit.
 IMAGE_EXTENSIONS = (".exr", ".png")
-
-
-class InputError(ValueError):
-    """A user-supplied file, value or path cannot be used; the message says why."""
 
 
 #: How deep :func:`interrupt_of` follows ``__cause__`` / ``__context__`` (a cycle guard too).
@@ -107,24 +106,27 @@ def scene_file_hashes(path, defines=None) -> dict[str, str | None]:
 
 
 def parse_defines(items) -> dict[str, str]:
-    """``["name=value", ...]`` (the ``-D`` option) -> ``{name: value}``."""
+    """``["name=value", ...]`` (the scene's ``$name`` values) -> ``{name: value}``.
+
+    A bad item raises :class:`OptionError` (option ``defines``).
+    """
     defines = {}
     for item in items or ():
         name, sep, value = item.partition("=")
         if not sep or not name or not name.replace("_", "a").isalnum() or name[0].isdigit():
-            raise InputError(f"-D expects name=value with a parameter name, got '{item}'")
+            raise OptionError("defines", f"expects name=value with a parameter name, got '{item}'")
         defines[name] = value
     return defines
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
-    """``"WxH"`` -> ``(W, H)`` with both positive."""
+    """``"WxH"`` -> ``(W, H)`` with both positive; else :class:`OptionError` (option ``resolution``)."""
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise InputError(f"--resolution expects WxH (e.g. 640x480), got '{text}'") from None
+        raise OptionError("resolution", f"expects WxH (e.g. 640x480), got '{text}'") from None
     if width <= 0 or height <= 0 or width > 65536 or height > 65536:
-        raise InputError(f"--resolution must be between 1x1 and 65536x65536, got '{text}'")
+        raise OptionError("resolution", f"must be between 1x1 and 65536x65536, got '{text}'")
     return width, height
 
 
@@ -163,7 +165,7 @@ def check_film_xml(path, defines=None) -> None:
 
     Mitsuba accepts a zero width and then fails deep inside (a perspective
     sensor's field of view check, or a Dr.Jit size mismatch at render time),
-    naming neither the film nor the ``-D`` value that set it. Only the file's
+    naming neither the film nor the define (``defines``) that set it. Only the file's
     own ``<film>`` elements are read (with ``$name`` filled from ``<default>``
     and ``defines``); anything else is left to Mitsuba and :func:`check_film`.
     """
@@ -185,25 +187,26 @@ def check_film_xml(path, defines=None) -> None:
             except ValueError:
                 continue
             if value < 1:
-                origin = ", ".join(f"-D {v}={values[v]}" if v in (defines or {}) else f"${v} = {values.get(v)}"
+                origin = ", ".join(f"{{defines}} {v}={values[v]}" if v in (defines or {}) else f"${v} = {values.get(v)}"
                                    for v in used)
-                raise InputError(f"scene '{path}': the film's '{name}' is {value}"
-                                 + (f" (set by {origin})" if origin else "") + "; it must be at least 1 pixel")
+                raise OptionError(None, f"scene '{path}': the film's '{name}' is {value}"
+                                  + (f" (set by {origin})" if origin else "") + "; it must be at least 1 pixel",
+                                  mentions=("defines",))
 
 
 def check_film(scene, path, defines=None) -> None:
     """Refuse a scene whose film has no pixels (Mitsuba accepts ``width = 0`` and fails at render).
 
-    The message names the film parameter and, when a ``-D`` value set it, that value.
+    The message names the film parameter and, when a define (``defines``) set it, that value.
     """
     for sensor in scene.sensors():
         width, height = (int(v) for v in sensor.film().size())
         for name, value in (("width", width), ("height", height)):
             if value < 1:
-                culprits = [f"-D {k}={v}" for k, v in (defines or {}).items() if _same_number(v, value)]
+                culprits = [f"{{defines}} {k}={v}" for k, v in (defines or {}).items() if _same_number(v, value)]
                 hint = f" (set by {' or '.join(culprits)})" if culprits else ""
-                raise InputError(f"scene '{path}': the film's '{name}' is {value}{hint}; "
-                                 "it must be at least 1 pixel")
+                raise OptionError(None, f"scene '{path}': the film's '{name}' is {value}{hint}; "
+                                  "it must be at least 1 pixel", mentions=("defines",))
 
 
 def _same_number(text, value) -> bool:
@@ -255,7 +258,7 @@ def check_output(path, force: bool = False, extensions=IMAGE_EXTENSIONS) -> Path
     if path.is_dir():
         raise InputError(f"output '{path}' is a directory; give a file name inside it")
     if path.exists() and not force:
-        raise InputError(f"output '{path}' exists; pass --force to overwrite it")
+        raise OptionError(None, f"output '{path}' exists; pass {{force}} to overwrite it", FORCE)
     check_output_folder(path.parent, f"output '{path}'")
     return path
 
@@ -323,8 +326,8 @@ def publish(tmp: Path, path: Path, force: bool) -> None:
     if force:
         os.replace(tmp, path)
         return
-    exists = InputError(f"output '{path}' was created by another process while this one worked; "
-                        "it was kept: pass --force to overwrite it")
+    exists = OptionError(None, f"output '{path}' was created by another process while this one worked; "
+                         "it was kept: pass {force} to overwrite it", FORCE)
     try:
         os.link(tmp, path)  # atomic, and fails if path exists
     except FileExistsError:
@@ -462,16 +465,16 @@ def check_render_memory(width: int, height: int, spp_per_pass: int, channels: in
     resolution, fewer samples per pass, or a larger ``$MITSUBA_SHADE_MEMORY_BUDGET``).
     """
     samples = width * height * spp_per_pass
-    fix = "use a smaller --resolution" + (" or fewer samples per pass" if spp_per_pass > 1 else "")
+    fix = "use a smaller {resolution}" + (" or fewer samples per pass" if spp_per_pass > 1 else "")
     need = render_memory(width, height, spp_per_pass, channels)
     budget = memory_budget() if budget is None else budget
     if need > budget:
-        raise InputError(f"a {width}x{height} render ({spp_per_pass} spp per pass) needs about {format_bytes(need)}, more "
-                         f"than the memory budget of {format_bytes(budget)}; {fix}, or raise the budget with "
-                         f"{MEMORY_BUDGET_ENV}=BYTES")
+        raise OptionError(None, f"a {width}x{height} render ({spp_per_pass} spp per pass) needs about "
+                          f"{format_bytes(need)}, more than the memory budget of {format_bytes(budget)}; {fix}, or "
+                          f"raise the budget with {MEMORY_BUDGET_ENV}=BYTES", mentions=("resolution",))
     if samples >= JIT_MAX_ENTRIES or width * height * channels >= JIT_MAX_ENTRIES:
-        raise InputError(f"a {width}x{height} render with {spp_per_pass} spp per pass exceeds Dr.Jit's limit "
-                         f"of 2^32 entries per array; {fix}")
+        raise OptionError(None, f"a {width}x{height} render with {spp_per_pass} spp per pass exceeds Dr.Jit's "
+                          f"limit of 2^32 entries per array; {fix}", mentions=("resolution",))
 
 
 def render_passes(spp: int, per_pass: int):

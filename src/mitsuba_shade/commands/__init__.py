@@ -7,8 +7,13 @@ Each module ``mitsuba_shade.commands.NAME`` defines
 * ``add_arguments(parser)``: its options, built from the shared ones in
   :mod:`mitsuba_shade.commands._common`,
 * ``run(args) -> int``: the exit status. Errors a user can fix raise
-  :class:`mitsuba_shade.io.InputError` (or a plugin's ``ParameterError``)
+  :class:`mitsuba_shade.errors.InputError` (or a plugin's ``ParameterError``)
   *before* any work; :func:`mitsuba_shade.cli.main` prints them as one line.
+* optionally ``FLAGS``: ``{library name: flag}`` for the library's option names
+  that are not the ``dest`` of one of its options. A library error names a
+  parameter (:class:`mitsuba_shade.errors.OptionError`); ``main`` writes it
+  with this command's flags (:func:`~mitsuba_shade.commands._common.option_flags`),
+  so flag names appear only in this package.
 
 Command modules import only the light ``_common`` at module level and their
 heavy modules (Mitsuba, the rasterizer, matplotlib) inside ``run``. Only the
@@ -22,7 +27,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from mitsuba_shade.commands._common import PROG, OneLineParser
+from mitsuba_shade.commands._common import PROG, OneLineParser, option_flags
 
 #: Subcommand modules, in the order of the help text.
 COMMANDS = ("render", "demo", "lobes", "raster", "verify", "regress", "figures", "report",
@@ -56,5 +61,5 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
                                     formatter_class=getattr(module, "FORMATTER", argparse.HelpFormatter))
         if only is None or only == name:
             module.add_arguments(sub)
-        sub.set_defaults(run=module.run)
+        sub.set_defaults(run=module.run, _flags=option_flags(sub, getattr(module, "FLAGS", None)))
     return parser

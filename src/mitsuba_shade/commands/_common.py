@@ -75,6 +75,20 @@ def finite_float(text: str) -> float:
     return value
 
 
+def option_flags(parser: argparse.ArgumentParser, extra: dict | None = None) -> dict:
+    """The flag of each option of ``parser``, by the name a library uses for it: ``{dest: flag}``.
+
+    A library error (:class:`mitsuba_shade.errors.OptionError`) names a keyword argument; most
+    are the ``dest`` of the command's option (``defines`` is ``-D``, ``learning_rate`` is
+    ``--learning-rate``), written here as the option's longest string. ``extra`` (a command's
+    ``FLAGS``) adds or overrides names that differ from a ``dest`` (``keys`` is ``--params``).
+    """
+    flags = {action.dest: max(action.option_strings, key=len) for action in parser._actions
+             if action.option_strings and action.dest not in ("help", "version")}
+    flags.update(extra or {})
+    return flags
+
+
 def add_variant_argument(parser, default=DEFAULT_VARIANT, help_text=None) -> None:
     parser.add_argument("--variant", default=default,
                         help=help_text or f"Mitsuba variant (default: {default})")

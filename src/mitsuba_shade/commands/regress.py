@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import glob
 import json
+import shlex
 from pathlib import Path
 
-from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_variant_argument,
+from mitsuba_shade.commands._common import (MAX_UINT32, PROG, ProgressBar, add_force_argument, add_variant_argument,
                                             bounded_int, use_variant)
 
 HELP = "regression renders: path tracer and rasterizer against stored references"
@@ -69,6 +70,24 @@ def expand_scenes(patterns) -> list[Path]:
     return paths
 
 
+def update_command(scene_paths, references, defines: dict | None = None, variant: str | None = None) -> str:
+    """The command that (re)creates the references of ``scene_paths``, repeating ``--references`` when not the
+    default, and ``-D`` and ``--variant`` when given (the ``fix`` of :func:`mitsuba_shade.compare.regress.run_regression`).
+
+    A hint without the user's folder, pasted, would rewrite the repository's own ``scenes/references``.
+    """
+    from mitsuba_shade.compare.regress import REFERENCES
+
+    words = [PROG, "regress", *(str(s) for s in scene_paths), "--update"]
+    for name, value in (defines or {}).items():
+        words += ["-D", f"{name}={value}"]
+    if Path(references).resolve() != REFERENCES.resolve():
+        words += ["--references", str(references)]
+    if variant is not None:
+        words += ["--variant", variant]
+    return " ".join(shlex.quote(w) for w in words)
+
+
 def run(args) -> int:
     from mitsuba_shade import io
     from mitsuba_shade.compare import regress
@@ -93,7 +112,7 @@ def run(args) -> int:
     with ProgressBar("regress", unit="scene") as progress:
         rows = regress.run_regression(scenes, references, out=out, update=args.update, variant=args.variant,
                                       spp=args.spp, workers=args.workers, scheduler=args.scheduler,
-                                      defines=defines, progress=progress)
+                                      defines=defines, progress=progress, fix=update_command)
     print(regress.format_table(rows))
     failed = [r for r in rows if not r.passed]
     if args.json:
@@ -109,6 +128,6 @@ def run(args) -> int:
                 print(f"  {r.scene} {r.mode}: {r.image}, {r.reference}, {r.difference}")
         changed = [s for s in scenes if s.stem in {r.scene for r in failed if not r.stale}]
         if changed:
-            print(f"if the change is meant, accept it with: {regress.update_command(changed, references, defines)}")
+            print(f"if the change is meant, accept it with: {update_command(changed, references, defines)}")
         return 1
     return 0

@@ -10,7 +10,7 @@ finish in.
 
 from __future__ import annotations
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, OptionError
 
 #: Seconds to wait for a scheduler before calling it unreachable.
 CONNECT_TIMEOUT = 5
@@ -21,7 +21,7 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
     try:
         from distributed import Client
     except ImportError:
-        raise InputError("--scheduler needs dask.distributed: pip install 'mitsuba-shade[cluster]'") from None
+        raise OptionError("scheduler", "needs dask.distributed: pip install 'mitsuba-shade[cluster]'") from None
     try:
         return Client(address, timeout=timeout)
     except (OSError, TimeoutError, ValueError) as exc:

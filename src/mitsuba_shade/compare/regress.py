@@ -57,7 +57,7 @@ named). An entry records the scene's own film size (``film``), its ``$``
 parameters (``defines``), its path relative to the folder and a SHA-256 of its
 content; optional per-scene ``thresholds`` (``significance``,
 ``max_off_fraction``, ``raster_tolerance``) and the test render's spp replace
-the defaults for that scene, and ``--update`` keeps them. A scene whose film or
+the defaults for that scene, and ``update`` keeps them. A scene whose film or
 aspect no longer matches its entry is not rendered at the old size: its row is
 "reference is stale" and fails. Entries written before these fields existed
 are read as they are (defaults; the aspect is checked from ``width`` and
@@ -81,14 +81,13 @@ import hashlib
 import json
 import math
 import os
-import shlex
 from dataclasses import asdict, dataclass
 from pathlib import Path, PurePosixPath
 
 import numpy as np
 
 from mitsuba_shade.compare import parallel
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, OptionError
 # The rasterizer's frequencies and models, declared once there: the modes of a raster regression.
 from mitsuba_shade.raster.api import FREQUENCIES
 from mitsuba_shade.raster.shade import MODELS
@@ -343,25 +342,30 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def update_command(scene_paths, references: Path, defines: dict | None = None) -> str:
-    """The command that (re)creates the references of ``scene_paths``, repeating ``--references`` when not the default.
+def update_call(scene_paths, references: Path, defines: dict | None = None, variant: str | None = None) -> str:
+    """The call that (re)creates the references of ``scene_paths``: the fix that messages name by default.
 
-    A hint without the user's folder, pasted, would rewrite the repository's own
-    ``scenes/references``. ``defines`` (this run's ``-D``) are repeated too.
+    ``references`` is repeated when it is not :data:`REFERENCES` (a hint without the user's folder, followed,
+    would rewrite the repository's own ``scenes/references``), ``defines`` and ``variant`` when given. A caller
+    that offers the fix in other words (the command line: its command) passes its own function of the same
+    signature as ``fix`` to :func:`run_regression`, :func:`read_index` and :func:`check_reference`.
     """
-    words = ["mitsuba-shade", "regress", *(str(s) for s in scene_paths), "--update"]
-    for name, value in (defines or {}).items():
-        words += ["-D", f"{name}={value}"]
+    words = [f"[{', '.join(repr(str(s)) for s in scene_paths)}]"]
     if Path(references).resolve() != REFERENCES.resolve():
-        words += ["--references", str(references)]
-    return " ".join(shlex.quote(w) for w in words)
+        words.append(f"references={str(references)!r}")
+    words.append("update=True")
+    if defines:
+        words.append(f"defines={dict(defines)!r}")
+    if variant is not None:
+        words.append(f"variant={variant!r}")
+    return f"run_regression({', '.join(words)})"
 
 
 @contextlib.contextmanager
 def index_lock(references: Path):
     """Hold an exclusive lock on the references folder (``.index.lock``, ``fcntl.flock``) for a read-merge-write.
 
-    Two ``--update`` runs on one folder each render outside the lock, then,
+    Two ``update`` runs on one folder each render outside the lock, then,
     under it, re-read ``index.json``, write their scenes' files and merge
     only their own entries: neither reverts the other. The lock is released by
     the kernel when the process ends, Ctrl-C or crash included.
@@ -380,7 +384,9 @@ def index_lock(references: Path):
         os.close(fd)  # closing releases the lock
 
 
-def read_index(references: Path, scene_paths=()) -> dict:
+def read_index(references: Path, scene_paths=(), fix=update_call) -> dict:
+    """The references' index (an empty one where there is none); a corrupt one is refused naming ``fix``,
+    a function like :func:`update_call`."""
     path = Path(references) / INDEX
     if not path.exists():
         return {"version": INDEX_VERSION, "scenes": {}}
@@ -393,7 +399,7 @@ def read_index(references: Path, scene_paths=()) -> dict:
             raise ValueError(f"format version {version!r}; this mitsuba-shade reads version {INDEX_VERSION}")
     except (ValueError, OSError) as exc:
         raise InputError(f"reference index '{path}' is corrupt ({exc}); restore it from git, "
-                         f"or run '{update_command(scene_paths, references)}' to rebuild the references") from None
+                         f"or run '{fix(scene_paths, references)}' to rebuild the references") from None
     return index
 
 
@@ -479,16 +485,16 @@ def entry_settings(entry: dict) -> dict:
     return {**DEFAULT_THRESHOLDS, **entry.get("thresholds", {})}
 
 
-def check_reference(references: Path, index: dict, stem: str, scene_path=None) -> dict:
+def check_reference(references: Path, index: dict, stem: str, scene_path=None, fix=update_call) -> dict:
     """The index entry of scene ``stem`` after checking its fields and that every file it names is intact.
 
     A field of the wrong type or range (``"width": "abc"``), a file name
     leading out of the folder, a missing or damaged file: each an
     :class:`InputError` naming the scene, the field or file, and the command
-    that rebuilds it (with the user's ``--references``).
+    that rebuilds it (``fix``, a function like :func:`update_call`, with the user's ``references``).
     """
     scene_path = scene_path or f"scenes/{stem}.xml"
-    fix = update_command([scene_path], references)
+    fix = fix([scene_path], references)
     entry = index["scenes"].get(stem)
     if entry is None:
         raise InputError(f"no reference for scene '{stem}' in '{references}'; run '{fix}' to create it")
@@ -525,7 +531,7 @@ def stale_reason(entry: dict, scene) -> str | None:
     return None
 
 
-def _read(path: Path, hint: str = "replace it with --update") -> np.ndarray:
+def _read(path: Path, hint: str = "replace it with update=True") -> np.ndarray:
     import mitsuba as mi
 
     try:
@@ -595,19 +601,26 @@ def check_reference_folder(references: Path, stems, update: bool) -> None:
 
     references = Path(references)
     if references.exists() and not references.is_dir():
-        raise InputError(f"--references '{references}' is a file, not a folder of references; give a folder")
+        raise OptionError("references", f"'{references}' is a file, not a folder of references; give a folder")
     if not update:
         return
-    io.check_output_folder(references, f"--references '{references}'")
+    try:
+        io.check_output_folder(references, f"'{references}'")
+    except InputError as exc:
+        raise OptionError("references", str(exc)) from None
     if (references / INDEX).is_dir():
-        raise InputError(f"'{references / INDEX}' is a folder; remove it or choose another --references")
+        raise OptionError(None, f"'{references / INDEX}' is a folder; remove it or choose another {{references}}",
+                          ("references",))
     for stem in stems:
         sub = references / stem
         if sub.exists() or sub.is_symlink():
             if not sub.is_dir():
-                raise InputError(f"'{sub}' is a file where the references of '{stem}' go; "
-                                 "remove it or choose another --references")
-            io.check_output_folder(sub, f"--references '{references}'")
+                raise OptionError(None, f"'{sub}' is a file where the references of '{stem}' go; "
+                                  "remove it or choose another {references}", ("references",))
+            try:
+                io.check_output_folder(sub, f"'{references}'")
+            except InputError as exc:
+                raise OptionError("references", str(exc)) from None
 
 
 # --------------------------------------------------------------------------- pictures
@@ -739,7 +752,8 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
                    workers: int | None = None, scheduler: str | None = None,
                    keep_images: bool = False, progress=None, width: int | None = None,
                    reference_spp: int | None = None, defines: dict | None = None,
-                   seed: int | None = None, log=print, warn=_warn_stderr) -> list[RegressionRow]:
+                   seed: int | None = None, log=print, warn=_warn_stderr,
+                   fix=update_call) -> list[RegressionRow]:
     """Render ``scenes`` and compare each with its reference (or, with ``update``, store new references).
 
     Every check runs before any rendering: the references folder (a folder,
@@ -752,13 +766,15 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     ``thresholds`` (``significance``, ``max_off_fraction``,
     ``raster_tolerance``), the width and the reference's spp, and the scene's
     ``defines``. Arguments override them for this run: ``spp`` the test
-    render's samples, ``seed`` its seed, ``defines`` (``-D``) the scene's
+    render's samples, ``seed`` its seed, ``defines`` the scene's
     ``$`` parameters on top of the recorded ones (a perturbation, in the
     tests); with ``update`` ``width`` and ``reference_spp`` set the stored size
     and samples (default: the entry's, else :data:`WIDTH`,
     :data:`REFERENCE_SPP`). ``log`` receives the lines saying which references
     were created or replaced, ``warn`` the warnings (a reference stored for a
     scene at another path).
+    ``fix(scene_paths, references, variant=None) -> str`` writes the fix that
+    messages offer (default :func:`update_call`; the command line passes its command).
 
     A scene whose film or aspect no longer matches its reference is not
     rendered: its row says "reference is stale" and fails.
@@ -771,9 +787,10 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     from mitsuba_shade import io
 
     if workers is not None and scheduler is not None:
-        raise InputError("--workers and --scheduler exclude each other: local processes or a Dask cluster")
+        raise OptionError(None, "{workers} and {scheduler} exclude each other: local processes or a Dask cluster",
+                          ("workers", "scheduler"))
     if workers is not None and workers < 1:
-        raise InputError(f"--workers must be at least 1, got {workers}")
+        raise OptionError("workers", f"must be at least 1, got {workers}")
     scenes = [io.check_scene_path(s) for s in scenes]
     if not scenes:
         raise InputError("no scenes to run")
@@ -785,13 +802,13 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     check_reference_folder(references, stems, update)
     if scheduler is not None:
         connect(scheduler).close()  # unreachable: one line now, before rendering
-    index = read_index(references, scenes)
+    index = read_index(references, scenes, fix)
     defines = dict(defines or {})
     if update:  # the settings an existing, well-formed entry records are kept
         entries = {p.stem: index["scenes"].get(p.stem) for p in scenes}
         entries = {k: (e if e is not None and _entry_problem(e) is None else {}) for k, e in entries.items()}
     else:
-        entries = {p.stem: check_reference(references, index, p.stem, p) for p in scenes}
+        entries = {p.stem: check_reference(references, index, p.stem, p, fix) for p in scenes}
     mitsuba_shade.set_variant(variant)
     jobs, stale_rows = [], {}
     for path in scenes:
@@ -806,9 +823,9 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
             job_seed, batches = REFERENCE_SEED, REFERENCE_BATCHES
         else:
             if entry["variant"] != variant:
-                raise InputError(f"the references of '{stem}' were rendered with --variant {entry['variant']}, "
-                                 f"not {variant}; use that variant or run "
-                                 f"'{update_command([path], references)} --variant {variant}'")
+                raise OptionError(None, f"the references of '{stem}' were rendered with {{variant}} "
+                                  f"{entry['variant']}, not {variant}; use that variant or run "
+                                  f"'{fix([path], references, variant=variant)}'", ("variant",))
             moved = moved_scene(entry, path, references)
             if moved is not None and warn is not None:
                 warn(moved)
@@ -817,7 +834,7 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
                 stale_rows[stem] = RegressionRow(
                     stem, "all", "path + 9 raster", "reference is stale", 0.0, 0.0, False,
                     f"reference is stale: {reason}; nothing was compared. If the change is meant, "
-                    f"run '{update_command([path], references)}'", stale=True)
+                    f"run '{fix([path], references)}'", stale=True)
                 continue
             size = (int(entry["width"]), int(entry["height"]))
             job_spp, batches = spp or int(entry["test"]["spp"]), int(entry["test"]["batches"])
@@ -833,7 +850,7 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     if update:
         references.mkdir(parents=True, exist_ok=True)
         with index_lock(references):  # re-read: another run may have stored its scenes meanwhile
-            index = read_index(references, scenes)
+            index = read_index(references, scenes, fix)
             for path, job, result in zip(scenes, jobs, results):
                 old = entries[path.stem]
                 test = old.get("test", {})
@@ -861,7 +878,7 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
         job, result = by_stem[stem]
         entry = entries[stem]
         limits = entry_settings(entry)
-        hint = f"run '{update_command([path], references)}' to replace it"
+        hint = f"run '{fix([path], references)}' to replace it"
         ref = _read(references / entry["path"]["file"], hint)
         if ref.shape != result["path"].shape:
             raise InputError(f"reference '{references / entry['path']['file']}' is {ref.shape[1]}x{ref.shape[0]}"

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from mitsuba_shade import _registry, io
+from mitsuba_shade.errors import OptionError
 
 #: The sections of a full report, in page order.
 SECTIONS = ("verify", "regress", "lobes", "figures")
@@ -449,8 +450,8 @@ def check_report_output(out_dir: Path, force: bool = False, names=SECTIONS) -> P
         folders = [IMAGES_FOLDER] + [SECTION_FOLDERS[n] for n in names if SECTION_FOLDERS.get(n)]
         for folder in folders:
             if (out_dir / folder).exists():
-                raise io.InputError(f"output '{out_dir / folder}' exists (an earlier report); "
-                                    "pass --force to overwrite it, or choose another output folder")
+                raise OptionError(None, f"output '{out_dir / folder}' exists (an earlier report); "
+                                  "pass {force} to overwrite it, or choose another output folder", io.FORCE)
     return index
 
 
@@ -544,8 +545,8 @@ def _publish(stage: Path, out_dir: Path, force: bool) -> None:
             os.chmod(entry, mode)  # mkdtemp-like folders are private; a published one gets the usual mode
             if target.exists() or target.is_symlink():
                 if not force:
-                    raise io.InputError(f"output '{target}' was created by another process while the report was "
-                                        "built; it was kept: pass --force to replace it")
+                    raise OptionError(None, f"output '{target}' was created by another process while the report "
+                                      "was built; it was kept: pass {force} to replace it", io.FORCE)
                 old = stage / f".replaced-{entry.name}"
                 os.replace(target, old)  # removed with the stage folder
             os.replace(entry, target)

@@ -1,54 +1,18 @@
-"""Refusing a bad option of a library call, in the library's words, and the plain parsers of fit options.
+"""The plain parsers of fit options.
 
-A library function refuses a bad option with :class:`OptionError`, which
-names the option by its keyword argument (``init``, ``fix``, ``iterations``,
-``keys`` ...), never by a command-line flag: the message is
-``"OPTION: WHY"``; other options the reason mentions are written
-``{name}`` in it and listed in ``mentions``. A command that exposes the option under a flag wraps its
-library call in :func:`flag_names`, which re-raises the error as an
-``InputError`` whose message starts with the flag (``--init: WHY``).
+A bad option is refused with :class:`mitsuba_shade.errors.OptionError`, which
+names it by its keyword argument (``init``, ``fix``, ``iterations`` ...); the
+command line maps the name to its flag. ``OptionError`` and :func:`flag_names`
+are re-exported here for the callers of ``mitsuba_shade.fit``.
 """
 
 from __future__ import annotations
 
 import math
-from contextlib import contextmanager
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import OptionError, flag_names
 
-
-class OptionError(InputError):
-    """An option of a library call is refused.
-
-    ``option`` is the keyword argument's name, ``detail`` why (and what is
-    allowed); ``str(error)`` is ``"OPTION: DETAIL"``.
-    """
-
-    def __init__(self, option: str, detail: str, mentions: tuple[str, ...] = ()):
-        self.option, self.detail, self.mentions = option, detail, tuple(mentions)
-        super().__init__(self.text({}))
-
-    def text(self, flags: dict) -> str:
-        """The message with ``option`` and each ``{name}`` of ``mentions`` in ``detail`` written as
-        ``flags`` names them (a name missing from ``flags`` is written as it is)."""
-        detail = self.detail
-        for name in self.mentions:
-            detail = detail.replace("{" + name + "}", flags.get(name, name))
-        return f"{flags.get(self.option, self.option)}: {detail}"
-
-
-@contextmanager
-def flag_names(flags: dict):
-    """Re-raise an :class:`OptionError` of the block as an ``InputError`` that names the option's flag.
-
-    ``flags``: option name -> flag (``{"init": "--init", "learning_rate": "--learning-rate"}``); an
-    option that is not in ``flags`` keeps its name. Other options that the detail mentions
-    (``OptionError.mentions``) are rewritten the same way.
-    """
-    try:
-        yield
-    except OptionError as exc:
-        raise InputError(exc.text(flags)) from None
+__all__ = ["OptionError", "flag_names", "parse_assignments", "parse_names"]
 
 
 def parse_assignments(text, option: str = "init") -> dict:
