@@ -135,3 +135,24 @@ def test_allowlist_is_not_stale(pattern):
         named = {flag for _, flag, _ in flags_in(path, pattern)} if path.exists() else set()
         stale += [f"{module}: {flag}" for flag in sorted(allowed - named)]
     assert not stale, "remove from ALLOWED (no longer named there): " + ", ".join(stale)
+
+
+def test_a_library_error_names_the_parameter_and_the_command_its_flag(tmp_path, capsys):
+    """Bug caught: the mapping lost (the command line prints 'defines: ...', which names no flag), or the
+    library speaking in flags again ('-D expects ...' from a Python call)."""
+    from mitsuba_shade import io
+    from mitsuba_shade.cli import main
+    from mitsuba_shade.errors import OptionError
+
+    with pytest.raises(OptionError, match=r"^defines: expects name=value"):
+        io.parse_defines(["alpha"])
+    existing = tmp_path / "x.exr"
+    existing.write_bytes(b"keep")
+    with pytest.raises(OptionError, match=r"exists; pass force=True to overwrite it$"):
+        io.check_output(existing)
+    scene = Path(__file__).resolve().parents[1] / "scenes" / "cooktorrance.xml"
+    assert main(["render", str(scene), "-o", str(tmp_path / "y.exr"), "-D", "alpha"]) == 2
+    assert "error: -D: expects name=value" in capsys.readouterr().err
+    assert main(["render", str(scene), "-o", str(existing)]) == 2
+    assert f"output '{existing}' exists; pass --force to overwrite it" in capsys.readouterr().err
+    assert existing.read_bytes() == b"keep"

@@ -204,7 +204,7 @@ def test_tabulate_refuses_before_any_work(tmp_path):
     bsdf = mi.load_dict({"type": "diffuse"})
     existing = tmp_path / "a.binary"
     existing.write_bytes(b"keep")
-    with pytest.raises(merl.InputError, match="exists; pass --force"):
+    with pytest.raises(merl.InputError, match="exists; pass force=True"):
         merl.tabulate(bsdf, existing)
     assert existing.read_bytes() == b"keep"
     with pytest.raises(merl.InputError, match="must end in one of .binary"):

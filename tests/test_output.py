@@ -65,7 +65,7 @@ def test_temp_names_are_unique_and_keep_the_extension(tmp_path):
 def test_a_target_created_meanwhile_is_kept_without_force(tmp_path):
     """A second writer that finds the target created during its work refuses, as without --force."""
     target = tmp_path / "out.exr"
-    with pytest.raises(io.InputError, match="created by another process.*--force"):
+    with pytest.raises(io.InputError, match="created by another process.*force=True"):
         with io.atomic_output(target) as tmp:
             tmp.write_bytes(b"mine")
             target.write_bytes(b"theirs")  # another process published first
