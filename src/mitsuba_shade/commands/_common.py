@@ -83,8 +83,13 @@ def option_flags(parser: argparse.ArgumentParser, extra: dict | None = None) -> 
     ``--learning-rate``), written here as the option's longest string. ``extra`` (a command's
     ``FLAGS``) adds or overrides names that differ from a ``dest`` (``keys`` is ``--params``).
     """
-    flags = {action.dest: max(action.option_strings, key=len) for action in parser._actions
-             if action.option_strings and action.dest not in ("help", "version")}
+    flags = {}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):  # a command with its own subcommands (merl tabulate)
+            for sub in action.choices.values():
+                flags.update(option_flags(sub))
+        elif action.option_strings and action.dest not in ("help", "version"):
+            flags[action.dest] = max(action.option_strings, key=len)
     flags.update(extra or {})
     return flags
 
