@@ -239,11 +239,11 @@ def test_refuses_existing_report_without_force(results, tmp_path):
     sections = _sections(results)
     index = report.build_report(out, sections=sections)
     before = index.read_text()
-    with pytest.raises(io.InputError, match="exists.*--force"):
+    with pytest.raises(io.InputError, match="exists.*force=True"):  # the library's words; the CLI's: below
         report.build_report(out, sections=sections)
     assert index.read_text() == before
     index.unlink()
-    with pytest.raises(io.InputError, match=r"images' exists.*--force"):  # the folder of the earlier images
+    with pytest.raises(io.InputError, match=r"images' exists.*force=True"):  # the folder of the earlier images
         report.build_report(out, sections=sections)
 
     def gathered(*args, **kwargs):
