@@ -45,7 +45,7 @@ def require() -> None:
     try:
         import pyoidn  # noqa: F401  (optional: the `denoise` extra)
     except ImportError:
-        raise DenoiseError("--denoise needs Intel Open Image Denoise: pip install 'mitsuba-shade[denoise]'") from None
+        raise DenoiseError("denoising needs Intel Open Image Denoise: pip install 'mitsuba-shade[denoise]'") from None
 
 
 def render_aux(scene, spp: int = AUX_SPP, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -22,7 +22,7 @@ environments give a metal something to reflect:
 :func:`environment_emitter` returns either as a ``load_dict`` dictionary (the
 studio map passed as a ``mi.Bitmap``, so no file is needed), for a scene built
 in Python (the viewer's and ``lobes``' spheres, ``fit``'s report spheres).
-The XML scenes include ``scenes/environments/NAME.xml`` (``-D environment=studio``).
+The XML scenes include ``scenes/environments/NAME.xml`` (the scene parameter ``environment=studio``).
 """
 
 from __future__ import annotations

@@ -58,8 +58,8 @@ def require() -> None:
     try:
         import PyOpenColorIO  # noqa: F401  (optional: the `tone` extra)
     except ImportError:
-        raise ToneError("view transforms need OpenColorIO: pip install 'mitsuba-shade[tone]' "
-                        "(or --view standard with OpenColorIO installed)") from None
+        raise ToneError("view transforms (also the 'standard' view) need OpenColorIO: "
+                        "pip install 'mitsuba-shade[tone]'") from None
 
 
 _PROCESSORS: dict = {}

@@ -523,7 +523,7 @@ RECIPROCITY_TOL = 1e-3
 #: The share of the random pairs that must have pdf > 0 and of the samples
 #: that must count in the weight check: a consistency on no data proves nothing.
 MIN_NONZERO_FRACTION = 0.01
-#: What a BSDF may claim (read by :func:`claims_of`: ``claims=`` / ``--claims``, the
+#: What a BSDF may claim (read by :func:`claims_of`: ``claims=`` (the command line's claims option), the
 #: declaration's capabilities, or class attributes): the reciprocity and energy checks
 #: are judged where claimed, information elsewhere.
 CLAIMS = ("reciprocal", "energy_conserving")
@@ -627,7 +627,7 @@ def claims_of(bsdf, claims=None) -> set:
     """What ``bsdf`` claims (a subset of :data:`CLAIMS`): the one place claims are read.
 
     In this order: ``claims`` given (an iterable of names: exactly these, e.g.
-    ``--claims``); else the declaration's capabilities (``reciprocal``,
+    from the command line); else the declaration's capabilities (``reciprocal``,
     ``energy_conserving``) for our plugins and the declared built-ins
     (:func:`declaration_of`); else, for a user's Python BSDF, class attributes:
     ``reciprocal = True`` claims reciprocity, and energy conservation is
