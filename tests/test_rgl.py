@@ -9,8 +9,6 @@ field), variants, and the commands.
 
 import json
 import math
-import subprocess
-import sys
 
 import drjit as dr
 import mitsuba as mi
@@ -20,6 +18,7 @@ import pytest
 from mitsuba_shade import rgl
 from mitsuba_shade.cli import main
 from mitsuba_shade.compare import bsdf_checks, regress
+from mitsuba_shade.compare.verify import Sizes
 
 #: The source of most tests: a gold roughconductor broad enough for 16 theta_i slices and a 32-node
 #: sample square, and coloured, so a channel mix-up in the rgb field shows.
@@ -27,6 +26,11 @@ SOURCE = {"type": "roughconductor", "alpha": 0.3, "material": "Au"}
 #: Measured on the default resolution (1.5% L1 on eval over 100k pairs): the bound leaves room for the
 #: LLVM version's float rounding, not for a wrong field (a swapped axis or a lost jacobian gives > 30%).
 L1_BOUND = 0.03
+#: The chi-square test's samples and histogram rows: the 0.3 lobe is broad, so 51 rows resolve it, and at 200k
+#: samples the (1 + 0.5 cos) tilt of the control is rejected with p ~ 0 (1M samples, 101 rows: the verify command's).
+CHI2_SAMPLES, CHI2_RES = 200_000, 51
+#: Sampled directions of the weight = eval/pdf check: a Jacobian or pdf bug is wrong at every sample.
+WEIGHT_SAMPLES = 20_000
 #: The render comparison: 8 batches of 16 spp at 48 x 48 (about 4 s per image here).
 BATCHES, SPP, SIZE = 8, 16, 48
 
@@ -120,16 +124,17 @@ def test_render_of_the_file_equals_the_render_of_the_source(gold):
 # sampling, as `verify measured:filename=FILE` checks it
 
 
-@pytest.mark.parametrize("theta_deg", [0, 40, 75])
+@pytest.mark.parametrize("theta_deg", [0])
 def test_sampling_chi_square_and_weight(gold, theta_deg):
     """The file's warps give a sampler consistent with its pdf (chi-square) and weight = eval/pdf;
-    control: the chi-square rejects a pdf tilted by (1 + 0.5 cos theta_o)."""
+    control: the chi-square rejects a pdf tilted by (1 + 0.5 cos theta_o). (The other incident angles,
+    grazing included, are the verify command's, in the CLI test below.)"""
     bsdf = _measured(gold)
     wi = bsdf_checks.spherical_to_vector(math.radians(theta_deg))
-    passed, p_value, _ = bsdf_checks.chi2_sampling(bsdf, wi)
+    passed, p_value, _ = bsdf_checks.chi2_sampling(bsdf, wi, sample_count=CHI2_SAMPLES, res=CHI2_RES)
     assert passed, p_value
-    weight_error, pdf_error, valid = bsdf_checks.sampling_consistency(bsdf, wi, n=50_000)
-    assert valid > 40_000 and weight_error < 1e-3 and pdf_error < 1e-3, (weight_error, pdf_error, valid)
+    weight_error, pdf_error, valid = bsdf_checks.sampling_consistency(bsdf, wi, n=WEIGHT_SAMPLES)
+    assert valid > 0.8 * WEIGHT_SAMPLES and weight_error < 1e-3 and pdf_error < 1e-3, (weight_error, pdf_error, valid)
     ctx = mi.BSDFContext()
 
     def tilted(wo):
@@ -137,7 +142,7 @@ def test_sampling_chi_square_and_weight(gold, theta_deg):
         return bsdf.pdf(ctx, si, wo) * (1 + 0.5 * wo.z)
 
     if theta_deg == 0:
-        assert not bsdf_checks.chi2_sampling(bsdf, wi, pdf_func=tilted)[0]
+        assert not bsdf_checks.chi2_sampling(bsdf, wi, pdf_func=tilted, sample_count=CHI2_SAMPLES, res=CHI2_RES)[0]
 
 
 # ---------------------------------------------------------------------------
@@ -158,21 +163,28 @@ def test_anisotropic_source_gets_an_anisotropic_file(tmp_path):
     assert good < 0.12 and bad > 2 * good, (good, bad)
 
 
+#: The spectral case, in-process: a coarse grid and three wavelengths (the file's and the evaluation's) keep it
+#: to a few kernels; gold's reflectance rises from 400 to 700 nm, so a wavelength order mix-up shows.
+SPECTRAL_WAVELENGTHS = (400.0, 550.0, 700.0)
+SPECTRAL_RES = rgl.Resolution(theta_i=8, sample=16, vndf=32, ndf=32)
+SPECTRAL_QUADRATURE = (64, 64)
+
+
+@pytest.mark.variant("llvm_ad_spectral")
 def test_spectral_file_from_a_spectral_variant(tmp_path):
-    """In llvm_ad_spectral the file holds spectra + wavelengths, loads in Mitsuba's spectral measured,
-    and its albedo is the source's; the RGB variant refuses it naming the fix."""
-    out = tmp_path / "spec.bsdf"
-    code = ("import mitsuba_shade; mitsuba_shade.set_variant('llvm_ad_spectral'); import mitsuba as mi; "
-            "from mitsuba_shade import rgl; import numpy as np; "
-            "src = mi.load_dict({'type': 'roughconductor', 'alpha': 0.4}); "
-            f"rgl.tabulate(src, {str(out)!r}, resolution=rgl.Resolution(theta_i=8, sample=16, vndf=32, ndf=32)); "
-            f"a = rgl.directional_albedo(mi.load_dict({{'type': 'measured', 'filename': {str(out)!r}}}), [0, 45]); "
-            "b = rgl.directional_albedo(src, [0, 45]); print(float(np.abs(a / b - 1).max()))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert float(done.stdout.split()[-1]) < 0.02
+    """In llvm_ad_spectral the file holds spectra + wavelengths, loads in Mitsuba's spectral measured, and its
+    albedo is the source's at each wavelength; control: gold's 400 nm albedo is far below its 700 nm one, so a
+    reversed or mixed wavelength axis fails the ratio. The RGB variant refuses the file naming the fix."""
+    source = mi.load_dict({"type": "roughconductor", "alpha": 0.4, "material": "Au"})
+    out = rgl.tabulate(source, tmp_path / "spec.bsdf", resolution=SPECTRAL_RES, wavelengths=SPECTRAL_WAVELENGTHS)
     f = rgl.read(out)
-    assert f.spectral and f.data.shape[2] == len(rgl.WAVELENGTHS)
+    assert f.spectral and f.data.shape[2] == len(SPECTRAL_WAVELENGTHS)
+    kw = {"quadrature": SPECTRAL_QUADRATURE, "wavelengths": SPECTRAL_WAVELENGTHS}
+    ours = rgl.directional_albedo(_measured(out), [0, 45], **kw)
+    theirs = rgl.directional_albedo(source, [0, 45], **kw)
+    assert np.abs(ours / theirs - 1).max() < 0.02, (ours, theirs)
+    assert theirs[0, 0] < 0.6 * theirs[0, -1], theirs  # the control's premise: a strongly coloured spectrum
+    assert np.abs(ours[:, ::-1] / theirs - 1).max() > 0.2
     with pytest.raises(rgl.RGLFileError, match="spectral variant.*llvm_ad_spectral"):
         rgl.check_variant(f, "llvm_ad_rgb")
 
@@ -338,3 +350,108 @@ def test_cli_tabulate_a_users_plugin_with_load(tmp_path, capsys):
     assert main(["rgl", "tabulate", "halfdiffuse", "--load", str(tmp_path / "none.py"), "-o",
                  str(tmp_path / "z.bsdf")]) == 2
     assert "--load" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------
+# the other tools: verify, scenes (render/regress/raster), the rasterizer's bsdf model
+
+
+#: verify's sizes in its CLI test: the file's lobe is broad (51 rows resolve it) and the weight check is exact
+#: per sample, so these counts see the bugs the command's 1M-sample defaults would.
+VERIFY_SIZES = Sizes(pairs=10_000, chi2_samples=100_000, chi2_res=51)
+
+
+def test_cli_verify_measured_file_passes_chi_square_and_weight(gold, tmp_path, monkeypatch, capsys):
+    """``verify measured:filename=FILE`` (spec parser, measured's declaration, the shared harness) passes the
+    sampling rows: catches a file whose warps disagree with its pdf. Only those two rows run, at the test sizes
+    (the command's 1M-sample battery takes minutes here); control: the same spec in a spectral variant is a
+    one-line usage error, exit 2."""
+    from mitsuba_shade.compare import verify
+
+    real = verify.check_bsdf
+
+    def sampling_rows(bsdf, checks=None, **options):
+        options["sizes"] = VERIFY_SIZES
+        return real(bsdf, checks=[c for c in checks if c in ("chi2", "weight")], **options)
+
+    monkeypatch.setattr(verify, "check_bsdf", sampling_rows)
+    out = tmp_path / "verify.json"
+    assert main(["verify", f"measured:filename={gold}", "--variant", "llvm_ad_rgb", "--json", str(out)]) == 0
+    (report,) = json.loads(out.read_text())["bsdfs"]
+    assert {r["check"]: r["status"] for r in report["results"]} == {"chi2": "pass", "weight": "pass"}, report
+    capsys.readouterr()
+    assert main(["verify", f"measured:filename={gold}", "--variant", "llvm_ad_spectral"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "RGB variant" in err
+
+
+def _measured_scene(folder, filename):
+    path = folder / "measured.xml"
+    path.write_text(f"""<scene version="3.0.0">
+    <sensor type="perspective">
+        <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <film type="hdrfilm"><integer name="width" value="8"/><integer name="height" value="8"/></film>
+    </sensor>
+    <emitter type="point"><point name="position" x="2" y="2" z="3"/></emitter>
+    <shape type="sphere"><bsdf type="twosided"><bsdf type="measured">
+        <string name="filename" value="{filename}"/></bsdf></bsdf></shape>
+</scene>""")
+    return path
+
+
+def test_scene_with_a_bad_measured_file_is_refused_before_mitsuba(gold, tmp_path, capsys):
+    """A scene's ``measured`` file goes through the RGL checker before Mitsuba reads it (whose reader trusts
+    the field sizes): one line naming the scene, the file and the field, from ``io.load_scene`` (render,
+    regress, raster) and from ``render``, which writes nothing; control: the good file's scene loads, and
+    the RGB file in a spectral variant is refused naming the fix."""
+    from mitsuba_shade import io
+
+    assert io.load_scene(_measured_scene(tmp_path, gold))
+    bad = _damaged(tmp_path / "bad.bsdf", gold, "dimensions")
+    scene = _measured_scene(tmp_path, "bad.bsdf")  # relative: resolved against the scene's folder
+    with pytest.raises(io.InputError, match=f"scene '{scene}'.*'{bad}'.*field 'luminance' has wrong dimensions"):
+        io.load_scene(scene)
+    out = tmp_path / "never.exr"
+    assert main(["render", str(scene), "-o", str(out), "--spp", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "field 'luminance'" in err and str(bad) in err and not out.exists()
+    mi.set_variant("llvm_ad_spectral")
+    with pytest.raises(io.InputError, match="RGB variant.*llvm_ad_rgb"):
+        io.load_scene(_measured_scene(tmp_path, gold))
+
+
+#: The rasterizer comparison: a 64 x 64 point-lit icosphere (Phong frequency), where the lit pixels' L1 must
+#: stay within the file's stated tabulation error (L1_BOUND on random pairs).
+RASTER_SIZE = 64
+
+
+def _raster_image(bsdf):
+    import trimesh
+
+    from mitsuba_shade import raster
+    from mitsuba_shade.raster.scene import Mesh, to_mitsuba_mesh
+
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    mesh = Mesh(ico.vertices, ico.faces, ico.vertex_normals, name="sphere")
+    scene = mi.load_dict({
+        "type": "scene",
+        "sensor": {"type": "perspective", "fov": 35,
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0.5, 1, 4], target=[0, 0, 0], up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": RASTER_SIZE, "height": RASTER_SIZE}},
+        "light": {"type": "point", "position": [3, 4, 5], "intensity": {"type": "rgb", "value": [30, 30, 30]}},
+        "sphere": to_mitsuba_mesh(mesh, mi.load_dict(bsdf)),
+    })
+    return raster.render(scene, shading="phong", model="bsdf")
+
+
+def test_raster_bsdf_model_renders_the_file_as_the_source(gold):
+    """The rasterizer's ``bsdf`` model on ``measured`` renders finite, and as the source within the stated
+    tabulation error (catches a frame or wi/wo mix-up in the raster path that random pairs cannot see);
+    control: the source with alpha 0.45 is found more than twice the bound away."""
+    ours = _raster_image({"type": "measured", "filename": str(gold)})
+    source = _raster_image(SOURCE)
+    other = _raster_image({**SOURCE, "alpha": 0.45})
+    assert np.isfinite(ours).all() and source.sum() > 0
+    l1 = float(np.abs(ours - source).sum() / source.sum())
+    assert l1 < L1_BOUND, l1
+    assert float(np.abs(other - source).sum() / source.sum()) > 2 * L1_BOUND

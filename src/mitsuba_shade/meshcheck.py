@@ -4,7 +4,9 @@ Mitsuba's PLY and OBJ loaders trust their input: a face index beyond the
 vertex count crashes the process (a segmentation fault, not an exception),
 and a file of random bytes fails with a decoding error that does not name the
 file. :func:`check_scene_meshes` reads the scene XML itself, finds every
-``ply`` and ``obj`` shape, and checks each mesh file:
+``ply`` and ``obj`` shape, and checks each mesh file (and each ``measured``
+BSDF's RGL file, with :func:`mitsuba_shade.rgl.read`: one line naming the
+file and the field):
 
 * it exists, is a regular file and is readable;
 * it parses: a PLY header (``ascii``, ``binary_little_endian`` or
@@ -39,6 +41,10 @@ import numpy as np
 
 #: Mesh shape types whose files are checked, and the checker of each.
 MESH_TYPES = ("ply", "obj")
+
+#: BSDF types whose data files are checked too (RGL ``.bsdf`` files, by :func:`mitsuba_shade.rgl.read`):
+#: Mitsuba's ``measured`` reader trusts field sizes, and a wrong one crashes or misreads.
+MEASURED_TYPES = ("measured",)
 
 #: PLY scalar types and their NumPy codes (both spellings of the PLY spec).
 _PLY_TYPES = {
@@ -79,7 +85,7 @@ def scene_parameters(root, defines=None) -> dict:
 
 
 def scene_mesh_files(path, defines=None) -> list[tuple[str, Path]]:
-    """The ``(type, file)`` of every ply/obj shape of the scene at ``path`` (resolved, maybe missing).
+    """The ``(type, file)`` of every ply/obj shape and ``measured`` BSDF of the scene at ``path`` (resolved, maybe missing).
 
     Returns an empty list for a scene that is not well-formed XML (Mitsuba reports that itself).
     """
@@ -134,7 +140,8 @@ def _collect(path: Path, defines, defaults, search, found, depth, files=None):
             value = substitute(element.get("value"), values)
             if not SCENE_PARAMETER.search(value):
                 files.append(_resolve(value, folders))
-        if element.tag == "shape" and substitute(element.get("type", ""), values) in MESH_TYPES:
+        if ((element.tag == "shape" and substitute(element.get("type", ""), values) in MESH_TYPES)
+                or (element.tag == "bsdf" and substitute(element.get("type", ""), values) in MEASURED_TYPES)):
             kind = substitute(element.get("type"), values)
             for child in element:
                 if child.tag == "string" and child.get("name") == "filename" and child.get("value") is not None:
@@ -159,10 +166,48 @@ def check_scene_meshes(path, defines=None) -> None:
     See the module docstring for what is checked and how the XML is read.
     """
     for kind, mesh_path in scene_mesh_files(path, defines):
+        if kind in MEASURED_TYPES:
+            _check_measured_file(path, mesh_path)
+            continue
         try:
             check_mesh_file(mesh_path, kind)
         except MeshError as exc:
             raise _input_error(f"scene '{path}': mesh file '{mesh_path}' {exc}") from None
+
+
+def _check_measured_file(scene, path: Path) -> None:
+    """An RGL file of a ``measured`` BSDF, through the RGL checker (one line naming the scene, file and field).
+
+    An RGB file in a non-RGB variant (or a spectral one outside a spectral
+    variant) is refused too, naming the variant to use, when a variant is active.
+    """
+    from mitsuba_shade import rgl
+
+    try:
+        stat = path.stat()
+    except OSError:
+        stat = None
+    key = ("measured", str(path.resolve()), stat.st_size, stat.st_mtime_ns) if stat else None
+    try:
+        table = _checked.get(key) if key else None
+        if table is None:
+            table = rgl.read(path)
+            _checked[key] = table
+        variant = _active_variant()
+        if variant:
+            rgl.check_variant(table, variant)
+    except rgl.RGLFileError as exc:
+        raise _input_error(f"scene '{scene}': measured BSDF: {exc}") from None
+
+
+def _active_variant():
+    import sys
+
+    mi = sys.modules.get("mitsuba")
+    try:
+        return mi.variant() if mi is not None else None
+    except Exception:  # noqa: BLE001  (no variant set yet)
+        return None
 
 
 _checked: dict = {}

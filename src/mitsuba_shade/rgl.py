@@ -579,14 +579,16 @@ def tabulate_fields(bsdf, *, isotropic: bool | None = None, resolution: Resoluti
 
 
 def tabulate(bsdf, path, *, force: bool = False, isotropic: bool | None = None,
-             resolution: Resolution | None = None, description: str = "") -> Path:
+             resolution: Resolution | None = None, description: str = "",
+             wavelengths=WAVELENGTHS) -> Path:
     """Write ``bsdf`` (a loaded Mitsuba BSDF: a plugin, a built-in, a MERL table) into the RGL file ``path``.
 
     Needs a JIT variant (``llvm_ad_rgb`` gives an RGB file, ``llvm_ad_spectral``
     a spectral one). The output is checked before any work (the ``.bsdf``
     suffix, an existing file without ``force``, a writable folder), the
     fields are checked by :func:`read`'s rules on the way out, and the file is
-    written atomically. Returns the path written.
+    written atomically. ``wavelengths`` (nm, increasing) are those of a
+    spectral file. Returns the path written.
     """
     import drjit as dr
     import mitsuba as mi
@@ -600,7 +602,8 @@ def tabulate(bsdf, path, *, force: bool = False, isotropic: bool | None = None,
                          f"llvm_ad_spectral), not '{variant}'")
     if not isinstance(bsdf, mi.BSDF):
         raise InputError(f"tabulate needs a loaded mi.BSDF, got {type(bsdf).__name__}")
-    fields = tabulate_fields(bsdf, isotropic=isotropic, resolution=resolution, description=description)
+    fields = tabulate_fields(bsdf, isotropic=isotropic, resolution=resolution, description=description,
+                             wavelengths=wavelengths)
     return write(path, fields, force=force)
 
 
@@ -613,12 +616,13 @@ ALBEDO_THETA_DEG = (0, 15, 30, 45, 60, 75, 85)
 ALBEDO_QUADRATURE = (128, 128)
 
 
-def directional_albedo(bsdf, theta_deg=ALBEDO_THETA_DEG, quadrature=ALBEDO_QUADRATURE) -> np.ndarray:
+def directional_albedo(bsdf, theta_deg=ALBEDO_THETA_DEG, quadrature=ALBEDO_QUADRATURE,
+                       wavelengths=WAVELENGTHS) -> np.ndarray:
     """``integral eval dwo`` at each incident angle: (len(theta_deg), channels) float64.
 
     A midpoint rule in the paper's ``(u_theta, u_phi)`` of ``wo`` (dense
     near the normal), on any loaded BSDF of the active JIT variant; in a
-    spectral variant the channels are :data:`WAVELENGTHS`.
+    spectral variant the channels are ``wavelengths`` (nm).
     """
     import mitsuba as mi
 
@@ -626,7 +630,7 @@ def directional_albedo(bsdf, theta_deg=ALBEDO_THETA_DEG, quadrature=ALBEDO_QUADR
     rows = []
     for theta in theta_deg:
         wi = np.broadcast_to(direction(math.radians(theta), 0.0), wo.shape)
-        value = _eval(bsdf, np.ascontiguousarray(wi), wo, list(WAVELENGTHS) if mi.is_spectral else None)
+        value = _eval(bsdf, np.ascontiguousarray(wi), wo, list(wavelengths) if mi.is_spectral else None)
         rows.append((value * weight[:, None]).sum(axis=0))
     return np.array(rows)
 

@@ -39,7 +39,8 @@ def add_arguments(parser) -> None:
                                   description="Tabulate a BSDF in RGL's parameterisation and write the file.")
     tabulate.add_argument("bsdf", metavar="BSDF", help="TYPE:name=value,... or FILE.xml or FILE.json")
     tabulate.add_argument("-o", "--output", required=True, metavar="FILE.bsdf", help="the file to write")
-    tabulate.add_argument("--load", metavar="FILE.py", help="a plugin file to register first (a user's BSDF)")
+    tabulate.add_argument("--load", action="append", default=[], metavar="FILE.py",
+                          help="a plugin file to run first, which registers a user's BSDF (repeatable)")
     symmetry = tabulate.add_mutually_exclusive_group()
     symmetry.add_argument("--isotropic", dest="isotropic", action="store_const", const=True, default=None,
                           help="tabulate as isotropic (default: decided by evaluating the BSDF)")
@@ -72,50 +73,16 @@ def _resolution(args):
     return rgl.Resolution(theta_i=args.theta_i, sample=args.sample_res)
 
 
-def _check_load(path):
-    from pathlib import Path
-
-    from mitsuba_shade.io import InputError
-
-    if path is None:
-        return None
-    path = Path(path)
-    if path.suffix != ".py" or not path.is_file():
-        raise InputError(f"--load '{path}': {'is not a .py file' if path.exists() else 'does not exist'}; "
-                         "give the Python file of a BSDF plugin")
-    return path
-
-
-def _register(path) -> None:
-    """Run a user's plugin file: it registers itself, or defines ``DECLARATION`` and the class it names."""
-    import runpy
-
-    import mitsuba as mi
-
-    from mitsuba_shade.commands._common import one_line
-    from mitsuba_shade.io import InputError
-
-    try:
-        namespace = runpy.run_path(str(path), run_name=f"mitsuba_shade_user_{path.stem}")
-    except Exception as exc:  # a user's file: any error is theirs to fix, in one line
-        raise InputError(f"--load '{path}': {type(exc).__name__}: {one_line(exc)}") from None
-    declaration = namespace.get("DECLARATION")
-    if declaration is not None and getattr(declaration, "class_name", None) in namespace:
-        cls = namespace[declaration.class_name]
-        mi.register_bsdf(declaration.name, lambda props: cls(props))
-
-
 def _tabulate(args) -> int:
     import time
 
-    from mitsuba_shade import io, rgl, spec
+    from mitsuba_shade import io, rgl, spec, userplugins
 
     source = spec.read_bsdf_argument(args.bsdf)
     output = io.check_output(args.output, args.force, extensions=(rgl.SUFFIX,))
-    plugin = _check_load(args.load)
+    plugins = userplugins.check_files(args.load)
     use_variant(args.variant, jit_only=True)
-    if plugin is not None:
-        _register(plugin)
+    userplugins.run_files(plugins)
     bsdf = source.load()
     start = time.perf_counter()
     rgl.tabulate(bsdf, output, force=args.force, isotropic=args.isotropic, resolution=_resolution(args),

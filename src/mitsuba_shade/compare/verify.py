@@ -816,65 +816,9 @@ def _bsdf_label(bsdf) -> str:
 # the command's inputs: user files, BSDF arguments, variants
 
 
-def check_load_files(paths) -> list:
-    """Refuse, before any work, a ``--load`` file that is missing, not ``.py``, unreadable or not Python."""
-    from pathlib import Path
-
-    from mitsuba_shade.io import InputError
-
-    files = []
-    for text in paths or ():
-        path = Path(text)
-        if path.suffix != ".py":
-            raise InputError(f"--load '{text}': expected a Python file (.py) that calls mi.register_bsdf")
-        if not path.is_file():
-            raise InputError(f"--load '{text}' {'is not a file' if path.exists() else 'does not exist'}")
-        try:
-            compile(path.read_text(), str(path), "exec")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"--load '{text}': cannot read it: {exc}") from None
-        except SyntaxError as exc:
-            raise InputError(f"--load '{text}': syntax error at line {exc.lineno}: {exc.msg}") from None
-        files.append(path.resolve())
-    return files
-
-
-def run_load_files(files) -> None:
-    """Execute each user file in the active variant (it registers its BSDFs there).
-
-    The file runs as a script would (``__name__ == "__main__"`` is not set:
-    it is ``"__mitsuba_shade_load__"``), with its own folder on ``sys.path``
-    while it runs, so it may import its neighbours. An exception in it, or a
-    file that changes the variant (``mi.set_variant``: verify runs it once in
-    each variant), is an :class:`~mitsuba_shade.io.InputError`.
-    """
-    import runpy
-    import sys
-    import traceback
-
-    import mitsuba as mi
-
-    from mitsuba_shade.io import InputError
-
-    for path in files:
-        variant = mi.variant()
-        sys.path.insert(0, str(path.parent))
-        try:
-            runpy.run_path(str(path), run_name="__mitsuba_shade_load__")
-        except BaseException as exc:
-            if isinstance(exc, KeyboardInterrupt):
-                raise
-            frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == str(path)]
-            where = f" (line {frames[-1].lineno})" if frames else ""
-            text = str(exc).strip().splitlines()
-            raise InputError(f"--load '{path}' failed in variant {variant}{where}: "
-                             f"{type(exc).__name__}: {text[-1] if text else ''}") from None
-        finally:
-            sys.path.remove(str(path.parent))
-        if mi.variant() != variant:
-            mi.set_variant(variant)
-            raise InputError(f"--load '{path}' switched the variant to another one; remove its mi.set_variant call "
-                             "(verify runs the file once in each variant it checks)")
+# ``--load`` files: one mechanism for every command (mitsuba_shade.userplugins), under verify's names.
+from mitsuba_shade.userplugins import check_files as check_load_files  # noqa: E402
+from mitsuba_shade.userplugins import run_files as run_load_files  # noqa: E402
 
 
 def read_bsdf_text(text: str):
