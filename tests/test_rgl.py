@@ -359,6 +359,9 @@ def test_cli_tabulate_a_users_plugin_with_load(tmp_path, capsys):
 #: verify's sizes in its CLI test: the file's lobe is broad (51 rows resolve it) and the weight check is exact
 #: per sample, so these counts see the bugs the command's 1M-sample defaults would.
 VERIFY_SIZES = Sizes(pairs=10_000, chi2_samples=100_000, chi2_res=51)
+#: ... and its incident angles: normal and grazing (the command's 30 and 60 degrees lie between; each angle
+#: costs several seconds of Mitsuba's measured pdf kernels here).
+VERIFY_ANGLES_DEG = (0.0, 85.0)
 
 
 def test_cli_verify_measured_file_passes_chi_square_and_weight(gold, tmp_path, monkeypatch, capsys):
@@ -375,6 +378,7 @@ def test_cli_verify_measured_file_passes_chi_square_and_weight(gold, tmp_path, m
         return real(bsdf, checks=[c for c in checks if c in ("chi2", "weight")], **options)
 
     monkeypatch.setattr(verify, "check_bsdf", sampling_rows)
+    monkeypatch.setattr(verify, "ANGLES_DEG", VERIFY_ANGLES_DEG)
     out = tmp_path / "verify.json"
     assert main(["verify", f"measured:filename={gold}", "--variant", "llvm_ad_rgb", "--json", str(out)]) == 0
     (report,) = json.loads(out.read_text())["bsdfs"]
