@@ -33,8 +33,9 @@ fi
 
 echo "setup.sh: installing mitsuba-shade and its dependencies into .venv" >&2
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e '.[test,plot,bench,cluster,anim,view,flip]'
+.venv/bin/python -m pip install --quiet -e '.[test,plot,bench,cluster,anim,view,flip,docs]'
 
 echo "setup.sh: rendering the demo scenes" >&2
 .venv/bin/mitsuba-shade demo --scenes scenes --output out/demo --force
 echo "setup.sh: done. Pictures are in $(pwd)/out/demo; run the tests with: .venv/bin/python -m pytest" >&2
+echo "setup.sh: build the docs with: .venv/bin/python -m sphinx -W --keep-going -b html docs docs/_build/html (the site: $(pwd)/docs/_build/html/index.html)" >&2

@@ -144,6 +144,8 @@ class Parameter:
 class Capabilities:
     """What a plugin promises, for the tools that choose what to check or draw.
 
+    Attributes
+    ----------
     reciprocal : f(wi, wo) == f(wo, wi) (the reciprocity check applies)
     energy_conserving : directional albedo <= 1 for allowed parameters (the furnace applies)
     classic : the plugin provides ``classic_coefficients()``/``classic_textures()``

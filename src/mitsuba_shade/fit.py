@@ -26,9 +26,9 @@ With ``f`` the model's BRDF, ``f'`` the target's, channel by channel,
 ``theta_o`` the light direction's polar angle (Mitsuba's ``eval`` returns
 ``f cos theta_o``) and ``w`` the solid-angle weights above:
 
-``ngan`` (the default), the metric of Ngan, Durand and Matusik,
-*Experimental Analysis of BRDF Models*, EGSR 2005:
-    ``E = sqrt( sum w (f cos theta_o - f' cos theta_o)^2 / sum w )``,
+``ngan`` (the default)
+    The metric of Ngan, Durand and Matusik, *Experimental Analysis of BRDF
+    Models*, EGSR 2005: ``E = sqrt( sum w (f cos theta_o - f' cos theta_o)^2 / sum w )``,
     the solid-angle weighted L2 distance of the cosine-weighted BRDF values
     (what a surface lit from ``theta_o`` sends towards ``theta_i``), directions
     beyond 80 degrees excluded. The cosine tempers the grazing values and

@@ -106,8 +106,11 @@ def render_batches(scene, spp: int = 16, batches: int = 8, seed: int = 0) -> np.
     spp : total samples per pixel, a multiple of ``batches`` (>= 2)
     seed : batch ``b`` uses seed ``seed + b * 104729``
 
-    Returns ``(h, w, 2c) float32``: the mean image, then the variance of one
-    batch's mean, channels side by side (the layout :func:`assert_render_matches` reads).
+    Returns
+    -------
+    (h, w, 2c) float32
+        The mean image, then the variance of one batch's mean, channels side
+        by side (the layout :func:`assert_render_matches` reads).
     """
     import mitsuba as mi
 
