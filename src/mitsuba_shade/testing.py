@@ -189,7 +189,8 @@ def assert_render_matches(image, reference, batches: int = 8, reference_batches:
     p = regress.sidak(p_values)
     files = {}
     if out is not None:
-        files = write_failure_pictures(Path(out), name, test[..., :c], ref[..., :c], p_values)
+        files = write_failure_pictures(Path(out), name, test[..., :c], ref[..., :c], p_values, level,
+                                       np.sqrt(test[..., c:] / batches + ref[..., c:] / (reference_batches or batches)))
     listing = "".join(f"\n  {kind}: {path}" for kind, path in files.items())
     raise RenderMismatchError(
         f"{name}: {failing} of {p_values.size} pixel-channels differ from the reference beyond noise "
@@ -197,9 +198,14 @@ def assert_render_matches(image, reference, batches: int = 8, reference_batches:
         + listing, p_values, mask, failing, allowed, p, files)
 
 
-def write_failure_pictures(out: Path, name: str, image, reference, p_values) -> dict:
+def write_failure_pictures(out: Path, name: str, image, reference, p_values, level: float,
+                           standard_error) -> dict:
     """``obtained``, ``reference``, ``difference`` (|mean difference|) and ``p_value`` (-log10 p of each
-    pixel's most significant channel) as ``NAME.KIND.exr`` and ``.png`` in ``out``; returns ``{kind: exr path}``."""
+    pixel's most significant channel) as ``NAME.KIND.exr`` and ``.png`` in ``out``; returns ``{kind: exr path}``.
+
+    The PNGs of the two maps are on ``regress``'s fixed false-colour scale, tied to what the test judges:
+    the p-value map's blue is the per-test ``level`` (-log10), the difference's is the median standard
+    error of the difference of the means (``standard_error``, per pixel-channel) times 3."""
     from mitsuba_shade.compare import regress
     from mitsuba_shade.io import write_image
 
@@ -208,8 +214,10 @@ def write_failure_pictures(out: Path, name: str, image, reference, p_values) -> 
     significance = -np.log10(np.maximum(p_values.min(axis=-1), 1e-300))
     data = {"obtained": image, "reference": reference, "difference": difference,
             "p_value": significance[..., None].repeat(3, axis=-1)}
-    looks = {"obtained": image, "reference": reference, "difference": regress.false_colour(difference.max(axis=-1)),
-             "p_value": regress.false_colour(significance)}
+    noise = float(np.median(np.nan_to_num(standard_error)))
+    looks = {"obtained": image, "reference": reference,
+             "difference": regress.false_colour(difference.max(axis=-1), 3 * noise if noise > 0 else 1e-6),
+             "p_value": regress.false_colour(significance, -np.log10(level))}
     files = {}
     for kind in data:
         exr = out / f"{name}.{kind}.exr"
