@@ -67,7 +67,6 @@ sphinx_gallery_conf = {
     "show_signature": False,
     "remove_config_comments": True,
     "download_all_examples": False,
-    "plot_gallery": "True",
     "within_subsection_order": "FileNameSortKey",
     "capture_repr": (),
     "matplotlib_animations": False,

@@ -219,8 +219,8 @@ def page(name: str, decl, doc: str, pictures: dict | None, module: str) -> str:
                 "``si.time``)" if decl.kind == "texture" else "The XML example above on a sphere")
         note = f" Here {pictures['note']}." if pictures["note"] else ""
         parts += [f".. figure:: _generated/{pictures['render'].name}", f"   :alt: {name} rendered", "",
-                  f"   {what}, path traced by Mitsuba ({SIZE}x{SIZE}, {SPP} samples per pixel, a constant sky "
-                  f"and a point light).{note}", ""]
+                  f"   {what}, path traced by Mitsuba ({SIZE}x{SIZE}, {SPP} samples per pixel) on a checkerboard "
+                  f"floor, lit by an area light, a point light and a dim sky.{note}", ""]
         if pictures["lobes"] is not None:
             parts += ["Lobes", "~~~~~", "",
                       f".. figure:: _generated/{pictures['lobes'].name}", f"   :alt: {name} lobes", "",
