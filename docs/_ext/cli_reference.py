@@ -16,7 +16,7 @@ from docutils import nodes
 from docutils.parsers.rst import Directive
 
 #: Help text width: argparse reads it from $COLUMNS.
-WIDTH = 100
+WIDTH = 86
 
 
 def _subcommands(parser):
