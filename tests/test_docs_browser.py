@@ -82,7 +82,7 @@ def site(tmp_path_factory):
     work = tmp_path_factory.mktemp("site")
     source = work / "src"
     shutil.copytree(ROOT / "docs", source / "docs",
-                    ignore=shutil.ignore_patterns("_build", "auto_examples", "*.rst.new"))
+                    ignore=shutil.ignore_patterns("_build", "auto_examples", "*.binary"))
     shutil.copytree(ROOT / "examples" / "gallery", source / "examples" / "gallery")
     (source / "scenes").symlink_to(ROOT / "scenes")
     out = work / "html"
