@@ -35,7 +35,6 @@ extensions = [
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 exclude_patterns = ["_build", "fit_image", "plugins/_generated", "auto_examples/*.ipynb", "**/*.py.md5"]
-templates_path = []
 html_static_path = ["_static"]
 
 html_theme = "alabaster"
@@ -47,9 +46,8 @@ html_copy_source = False
 html_math_renderer = "mathml"
 html_title = "mitsuba-shade"
 
+# Anchors for headings down to ###, so that links such as fitting.md#--optimizer-lmadam resolve.
 myst_heading_anchors = 3
-# Pages copied from the README keep its heading levels and code fences.
-suppress_warnings = []
 
 autodoc_member_order = "bysource"
 autodoc_default_options = {"undoc-members": False}
