@@ -86,10 +86,19 @@ def _opaque_point(values):
 
 
 def _color(values):
-    """A colour as literals, or a Dr.Jit colour (of a differentiable frame, which may carry gradients) as is."""
+    """A colour as opaque scalars, or a Dr.Jit colour (of a differentiable frame, which may carry gradients) as is.
+
+    Opaque, not literals: a literal is compiled into the kernel, so every new
+    kd, ks or light intensity (a slider of ``mitsuba-shade lab``) would compile
+    the frame's kernels again; an opaque value is read by the same kernel."""
     if dr.is_array_v(values):
         return mi.Color3f(values)
-    return mi.Color3f(*(float(v) for v in np.broadcast_to(values, (3,))))
+    return mi.Color3f(*(dr.opaque(mi.Float, float(v)) for v in np.broadcast_to(values, (3,))))
+
+
+def _scalar(value):
+    """A material's number (shininess, highlight cos) as an opaque scalar (see :func:`_color`); a Dr.Jit value as is."""
+    return value if dr.is_array_v(value) else dr.opaque(mi.Float, float(value))
 
 
 def _has_ambient(ambient) -> bool:
@@ -183,7 +192,7 @@ class ClassicModel(ShadingModel):
     name = "classic"
 
     def direct(self, cos_ln, cos_nh, kd, ks, material, intensity):
-        return classic.direct(cos_ln, cos_nh, kd, ks, material.shininess, intensity)
+        return classic.direct(cos_ln, cos_nh, kd, ks, _scalar(material.shininess), intensity)
 
     def shade(self, points, material, lights, ambient, eye, time=0.0, fresh_albedo=False):
         n = dr.normalize(points.normal)
@@ -212,7 +221,7 @@ class ToonModel(ClassicModel):
         highlight_cos = material.highlight_cos
         if highlight_cos is None:
             highlight_cos = classic.half_peak_cos(material.shininess)
-        return classic.toon_direct(cos_ln, cos_nh, kd, ks, highlight_cos, intensity, material.bands,
+        return classic.toon_direct(cos_ln, cos_nh, kd, ks, _scalar(highlight_cos), intensity, material.bands,
                                    material.smooth)
 
 
