@@ -26,7 +26,7 @@ from mitsuba_shade.commands._common import PROG, OneLineParser
 
 #: Subcommand modules, in the order of the help text.
 COMMANDS = ("render", "demo", "lobes", "raster", "verify", "regress", "figures", "report",
-            "merl", "fit", "animate", "fit-image", "view")
+            "merl", "fit", "animate", "fit-image", "view", "lab")
 
 
 def command_module(name: str):

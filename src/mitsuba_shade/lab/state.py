@@ -370,6 +370,10 @@ class Lab:
         self.bsdf_controls = bsdf_controls(declaration, self.spec) if declaration and self.source.editable else ()
         self.classic = {c.name: c.default for c in CLASSIC_CONTROLS}
         self._classic_from_bsdf()
+        # the toon highlight where the classic lobe falls to half its peak, as the rasterizer's default
+        from mitsuba_shade.brdf.classic import half_peak_cos
+
+        self.classic["highlight"] = float(min(max(half_peak_cos(self.classic["exponent"]), 0.5), 1.0))
         self.tessellations = [f"icosphere {n}" for n in range(SUBDIVISION_RANGE[0], SUBDIVISION_RANGE[1] + 1)]
         if self.source.meshes is not None:
             self.tessellations.append(self.source.label)
