@@ -14,9 +14,10 @@ against the control's range or choices, and either applies it entirely and
 returns the panels it changed, or raises :class:`~mitsuba_shade.io.InputError`
 with the message the page shows and changes nothing.
 
-Which control changes which panels (:data:`AFFECTS`): kd, ks and the
-exponent are the classic and toon models' coefficients (six panels), bands,
-smooth and the highlight the toon model's only (three), a parameter of the
+Which control changes which panels (:data:`AFFECTS`): kd and ks are the
+classic and toon models' coefficients (six panels), the exponent the classic
+model's (three: the toon highlight is its own threshold), bands, smooth and
+the highlight the toon model's only (three), a parameter of the
 object's BSDF (its controls come from the plugin's declaration,
 :func:`bsdf_controls`) the bsdf model's (three); the light and the
 tessellation change all nine.
@@ -164,7 +165,7 @@ CLASSIC_CONTROLS = (
     Control("highlight", "number", 0.95, 0.5, 1.0, label="toon highlight (n·h threshold)"),
 )
 #: control name -> the models whose panels it changes.
-AFFECTS = {"kd": CLASSIC_MODELS, "ks": CLASSIC_MODELS, "exponent": CLASSIC_MODELS,
+AFFECTS = {"kd": CLASSIC_MODELS, "ks": CLASSIC_MODELS, "exponent": ("classic",),
            "bands": TOON_MODELS, "smooth": TOON_MODELS, "highlight": TOON_MODELS}
 
 
