@@ -40,12 +40,7 @@ DRAG_TARGETS = ("light", "scanline")
 PANEL_PIXELS = 250
 
 
-def rgba(picture: np.ndarray) -> np.ndarray:
-    """An (h, w, 3) uint8 picture as Bokeh's ``image_rgba`` array: (h, w) uint32, rows bottom-up."""
-    out = np.empty(picture.shape[:2] + (4,), np.uint8)
-    out[..., :3] = picture
-    out[..., 3] = 255
-    return np.ascontiguousarray(out[::-1]).view(np.uint32).reshape(picture.shape[:2])
+rgba = state.rgba
 
 
 class Page:
@@ -136,7 +131,7 @@ class Page:
             fig.image_rgba("image", x=0, y=0, dw=n, dh=n, source=source)
             fig.segment("x0", "y0", "x1", "y1", source=normals, color="#ff40ff", line_width=1)
             span = Span(location=n - lab.scanline - 0.5, dimension="width", line_color="#ffcc00", line_width=1,
-                        line_dash="dashed")
+                        line_dash="dashed", name=f"scanline_{key}")
             fig.add_layout(span)
             for event in (events.Tap, events.Pan, events.PanEnd):
                 fig.on_event(event, self._guard(self.on_panel_event))
@@ -256,8 +251,10 @@ class Page:
         self.timings.append(time.perf_counter() - start)
 
     def push_panel(self, frequency: str, model: str) -> None:
-        self.sources[frequency, model].data = {"image": [rgba(self.lab.shown(frequency, model))]}
-        self.normal_sources[frequency, model].data = self.lab.normals(frequency)
+        self.sources[frequency, model].data = {"image": [self.lab.picture(frequency, model)]}
+        normals = self.lab.normals(frequency)
+        if normals["x0"] or self.normal_sources[frequency, model].data["x0"]:
+            self.normal_sources[frequency, model].data = normals
         title = f"{frequency} · {model}"
         if self.lab.overlays["difference"] and frequency != "phong":
             title += f": |L − L_phong| (yellow ≥ {state.DIFFERENCE_SCALE:g})"

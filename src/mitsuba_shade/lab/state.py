@@ -316,6 +316,33 @@ def _read_scene(path: Path) -> LabObject:
                      _normalised(meshes), spec, editable, bsdf)
 
 
+def rgba(picture: np.ndarray) -> np.ndarray:
+    """An (h, w, 3) uint8 picture packed as (h, w) uint32 RGBA (alpha 255), rows bottom-up: the layout of
+    an image plot (Bokeh's ``image_rgba``), whose y axis points up."""
+    out = np.empty(picture.shape[:2] + (4,), np.uint8)
+    out[..., :3] = picture
+    out[..., 3] = 255
+    return np.ascontiguousarray(out[::-1]).view(np.uint32).reshape(picture.shape[:2])
+
+
+def _packed_srgb(image, size: int):
+    """:func:`rgba` of :func:`srgb8` of a row-major (size, size, 3) linear image held by Dr.Jit (mi.Float of
+    width 3 size^2), computed on the device: mi.UInt32 of width size^2 (the sRGB curve exactly, no table)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    j = dr.arange(mi.UInt32, size * size)
+    row = j // size
+    source = ((size - 1 - row) * size + (j - row * size)) * 3  # destination rows bottom-up
+    packed = mi.UInt32(255 << 24)
+    for c in range(3):
+        v = dr.clip(dr.gather(mi.Float, image, source + c), 0.0, 1.0)
+        v = dr.select(dr.isnan(v), 0.0, v)
+        encoded = dr.select(v <= 0.0031308, 12.92 * v, 1.055 * dr.power(v, 1.0 / 2.4) - 0.055)
+        packed |= mi.UInt32(dr.round(encoded * 255.0)) << (8 * c)
+    return packed
+
+
 def icosphere_mesh(subdivisions: int):
     import trimesh
 
@@ -331,12 +358,26 @@ def light_direction(azimuth: float, elevation: float) -> np.ndarray:
     return np.array([math.cos(e) * math.cos(a), math.sin(e), math.cos(e) * math.sin(a)])
 
 
+#: Entries of the sRGB lookup table of :func:`srgb8` (linear steps of 1/16383: at most half an 8-bit level
+#: from the exact encoding, also near black where the curve is steepest).
+SRGB_TABLE_SIZE = 16384
+_SRGB_TABLE = None
+
+
 def srgb8(linear) -> np.ndarray:
-    """Linear values as 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1] first; NaN reads as 0."""
+    """Linear values as 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1] first; NaN reads as 0.
+
+    Through a table (:data:`SRGB_TABLE_SIZE` entries of the exact curve): a 384^2 panel in about a
+    millisecond, where the power function takes tens."""
     from mitsuba_shade.compare import plotting
 
-    linear = np.clip(np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0), 0.0, 1.0)
-    return np.round(plotting.srgb(linear) * 255.0).astype(np.uint8)
+    global _SRGB_TABLE
+    if _SRGB_TABLE is None:
+        levels = np.arange(SRGB_TABLE_SIZE) / (SRGB_TABLE_SIZE - 1)
+        _SRGB_TABLE = np.round(plotting.srgb(levels) * 255.0).astype(np.uint8)
+    scaled = np.nan_to_num(np.asarray(linear, dtype=np.float32), nan=0.0) * np.float32(SRGB_TABLE_SIZE - 1)
+    index = np.clip(scaled + np.float32(0.5), 0, SRGB_TABLE_SIZE - 1).astype(np.int32)
+    return _SRGB_TABLE[index]
 
 
 # --- the lab ----------------------------------------------------------------------------------------
@@ -386,6 +427,7 @@ class Lab:
         self.profile_model = "classic"
         self.bars = DEFAULT_BARS
         self.images: dict = {}  # (frequency, model) -> (size, size, 3) float32, linear
+        self.pictures: dict = {}  # (frequency, model) -> (size, size) uint32, see :meth:`picture`
         self.traced = None
         self._build()
 
@@ -448,17 +490,28 @@ class Lab:
     def render(self, panels=PANELS) -> list:
         """Shade ``panels`` (a list of (frequency, model)) from the kept visibility; returns them."""
         import drjit as dr
+        import mitsuba as mi
 
         background = np.asarray(self.renderer.scene.background, np.float32)
         n = self.size * self.size
         for frequency, model in panels:
-            image = np.empty((n, 3), np.float32)
-            image[...] = background
             if len(self.covered):
+                # shaded and laid out as (h, w, 3) on the device (one kernel), read back once
                 colors = self.renderer.shade_samples(self.geometry, self.visibility, frequency, model)
-                dr.eval(colors)
-                image[self.covered] = np.asarray(colors.numpy(), np.float32).reshape(3, -1).T
-            self.images[frequency, model] = np.nan_to_num(image.reshape(self.size, self.size, 3), nan=0.0)
+                image = dr.empty(mi.Float, 3 * n)
+                for c in range(3):
+                    dr.scatter(image, dr.full(mi.Float, float(background[c]), n), dr.arange(mi.UInt32, n) * 3 + c)
+                    dr.scatter(image, colors[c], self.visibility.covered * 3 + c)
+                dr.eval(image)
+                packed = _packed_srgb(image, self.size)
+                dr.eval(packed)
+                self.pictures[frequency, model] = packed.numpy().reshape(self.size, self.size)
+                image = image.numpy().reshape(self.size, self.size, 3)
+            else:
+                image = np.empty((self.size, self.size, 3), np.float32)
+                image[...] = background
+                self.pictures[frequency, model] = rgba(srgb8(image))
+            self.images[frequency, model] = np.nan_to_num(image, nan=0.0, copy=False)
         return list(panels)
 
     # -- changes from the page --------------------------------------------------------------------
@@ -571,6 +624,14 @@ class Lab:
         self.bars = int(Control("bars", "int", DEFAULT_BARS, *BARS_RANGE).value(raw))
 
     # -- what the page shows ----------------------------------------------------------------------
+
+    def picture(self, frequency: str, model: str) -> np.ndarray:
+        """A panel as shown, packed for an image plot: (size, size) uint32 RGBA (8-bit sRGB, alpha 255),
+        rows bottom-up. Without overlays it was encoded with the frame, on the device; with one,
+        :meth:`shown` draws it."""
+        if not any(self.overlays[k] for k in ("wireframe", "difference")):
+            return self.pictures[frequency, model]
+        return rgba(self.shown(frequency, model))
 
     def shown(self, frequency: str, model: str) -> np.ndarray:
         """The (size, size, 3) uint8 sRGB picture of a panel with the overlays drawn into it.
