@@ -16,7 +16,8 @@ Medians over ``--moves`` moves at values never used before, after a warm-up.
 The websocket transfer and the browser's drawing are not included;
 ``tests/test_lab_browser.py`` prints the end-to-end figure measured in Chromium.
 The machine's load average is printed beside the numbers: on a shared machine
-they are upper bounds.
+the wall times are upper bounds; the CPU time of the process (all of Dr.Jit's
+threads) is the work a move costs, whatever the load.
 
 Usage: ``.venv/bin/python bench/bench_lab.py [--size 384] [--moves 20] [--subdivision 3]``
 """
@@ -55,7 +56,7 @@ def main() -> None:
     fig = page.figures["phong", "classic"]
 
     def timed(action, values):
-        total, in_state = [], []
+        total, in_state, cpu = [], [], []
         original = state.Lab.render
 
         def render(self, panels=state.PANELS):
@@ -67,14 +68,15 @@ def main() -> None:
         state.Lab.render = render
         try:
             for value in values:
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 action(value)
                 total.append(time.perf_counter() - start)
+                cpu.append(time.process_time() - start_cpu)
                 if page.message.text:
                     raise SystemExit(f"the page refused a move: {page.message.text}")
         finally:
             state.Lab.render = original
-        return 1e3 * statistics.median(total), 1e3 * statistics.median(in_state)
+        return 1e3 * statistics.median(total), 1e3 * statistics.median(in_state), 1e3 * statistics.median(cpu)
 
     rng = np.random.default_rng(7)
     kd_values = rng.uniform(0.1, 0.9, args.moves + 3)
@@ -101,9 +103,10 @@ def main() -> None:
     print(f"mitsuba-shade lab, server side, {args.size}^2 panels, icosphere {args.subdivision} "
           f"({20 * 4 ** args.subdivision} triangles), medians of {args.moves} moves")
     print(f"load average {load[0]:.2f} before, {load_after[0]:.2f} after, on {cores} cores")
-    for what, ((total, in_state), target) in results.items():
+    for what, ((total, in_state, cpu), target) in results.items():
         verdict = "" if target is None else f"  target <= {target:.0f} ms: {'met' if total <= target else 'NOT met'}"
-        print(f"  {what:28s} {total:7.1f} ms  (state {in_state:6.1f} ms, page {total - in_state:6.1f} ms){verdict}")
+        print(f"  {what:28s} {total:7.1f} ms wall (state {in_state:6.1f}, page {total - in_state:5.1f}), "
+              f"{cpu:6.1f} ms CPU (all threads){verdict}")
 
 
 if __name__ == "__main__":

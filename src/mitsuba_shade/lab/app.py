@@ -153,13 +153,15 @@ class Page:
         self.profile.yaxis.axis_label = "luminance (linear)"
         self.chevreul_source = ColumnDataSource({"image": [np.zeros((2, 2), np.uint32)]}, name="chevreul")
         self.chevreul_profile = ColumnDataSource({"x": [], "level": []}, name="chevreul_profile")
-        self.chevreul = figure(title="Chevreul staircase: each bar is uniform", frame_width=300,
+        self.chevreul = figure(title="Chevreul staircase: each bar is uniform", frame_width=300, min_border_left=40,
                                frame_height=150, x_range=(0, n), y_range=(0, max(n // 2, 1)), tools="save",
-                               name="chevreul_plot", toolbar_location=None)
+                               name="chevreul_plot", toolbar_location=None, x_axis_location=None,
+                               y_axis_location=None)
         self.chevreul.axis.visible = False
         self.chevreul.grid.visible = False
         self.chevreul.image_rgba("image", x=0, y=0, dw=n, dh=max(n // 2, 1), source=self.chevreul_source)
         self.chevreul_plot = figure(title="its profile: a true staircase", frame_width=300, frame_height=90,
+                                    min_border_left=40,
                                     x_range=(0, n), y_range=(0, 1), tools="", toolbar_location=None,
                                     name="chevreul_profile_plot")
         self.chevreul_plot.step("x", "level", source=self.chevreul_profile, mode="after", line_width=2,
@@ -172,7 +174,7 @@ class Page:
         self.trace_fig = figure(title="path-traced", frame_width=PANEL_PIXELS, frame_height=PANEL_PIXELS,
                                 x_range=(0, n), y_range=(0, n), tools="save", name="traced_plot", visible=False,
                                 toolbar_location=None)
-        self.trace_diff_fig = figure(title=f"|path − phong · bsdf| (yellow: ≥ {state.DIFFERENCE_SCALE:g})",
+        self.trace_diff_fig = figure(title=f"|path − phong·bsdf|, yellow ≥ {state.DIFFERENCE_SCALE:g}",
                                      frame_width=PANEL_PIXELS, frame_height=PANEL_PIXELS, x_range=(0, n),
                                      y_range=(0, n), tools="save", name="traced_diff_plot", visible=False,
                                      toolbar_location=None)
@@ -181,6 +183,7 @@ class Page:
             fig.axis.visible = False
             fig.grid.visible = False
             fig.image_rgba("image", x=0, y=0, dw=n, dh=n, source=source)
+        self.trace_diff_fig.title.text_font_size = "9pt"
 
         title = Div(text=f"<h2 style='margin:4px 0'>mitsuba-shade lab</h2><div>{html.escape(lab.source.label)}: "
                          "rows flat, Gouraud, Phong frequency; columns classic, toon, bsdf model</div>", width=760)
@@ -189,7 +192,7 @@ class Page:
                           self.light_az, self.light_el, self.drag, Div(text="<b>overlays</b>"),
                           *self.overlay_boxes.values(), self.scanline, self.profile_model, self.bars,
                           self.trace_toggle, width=300)
-        below = row(self.profile, column(self.chevreul, self.chevreul_plot))
+        below = row(self.profile, column(self.chevreul, self.chevreul_plot, width=360))
         traced = row(self.trace_fig, self.trace_diff_fig)
         doc.add_root(row(controls, column(title, grid, below, traced)))
         doc.title = "mitsuba-shade lab"
@@ -242,10 +245,14 @@ class Page:
     def update(self, panels) -> None:
         """Push ``panels`` (already shaded by the state) and the profile to the page; time it."""
         start = time.perf_counter()
-        for frequency, model in panels:
-            self.push_panel(frequency, model)
-        self.update_profile()
-        self.clear_error()
+        self.doc.hold("combine")  # one message to the page for all of them: the browser draws once
+        try:
+            for frequency, model in panels:
+                self.push_panel(frequency, model)
+            self.update_profile()
+            self.clear_error()
+        finally:
+            self.doc.unhold()
         if self.trace_toggle.active and self.lab.traced is None:
             self.restart_trace()
         self.timings.append(time.perf_counter() - start)
@@ -366,6 +373,8 @@ class Page:
         self.trace_diff_source.data = {"image": [rgba(np.round(difference * np.array([255.0, 215.0, 40.0]))
                                                       .astype(np.uint8))]}
         self.trace_fig.title.text = f"path-traced (Mitsuba), {traced.spp} spp"
+        self.trace_diff_fig.title.text = (f"|path − phong·bsdf|: mean {self.lab.traced_difference().mean():.3f}, "
+                                          f"yellow ≥ {state.DIFFERENCE_SCALE:g}")
 
 
 def make_application(source, size: int):
