@@ -86,8 +86,11 @@ def main() -> None:
     def set_kd(v):
         kd.value = float(v)
 
-    def drag(p):
+    def drag(p):  # a pan event, then the next-tick callback that shades its point (as the server runs it)
         page.on_panel_event(events.Pan(fig, x=float(p[0]), y=float(p[1])))
+        for callback in list(doc.session_callbacks):
+            doc.remove_next_tick_callback(callback)
+            callback.callback()
 
     def set_exponent(v):
         exponent.value = float(v)

@@ -385,3 +385,33 @@ def test_path_traced_panel_agrees_with_phong_bsdf():
     to_phong = np.abs(blocks(traced.image) - blocks(lab.images["phong", "bsdf"])).mean()
     to_flat = np.abs(blocks(traced.image) - blocks(lab.images["flat", "bsdf"])).mean()
     assert math.isfinite(to_phong) and to_phong < 0.02 and to_phong < 0.7 * to_flat, (to_phong, to_flat)
+
+
+# -- the page (in-process, as the server builds it) ----------------------------------------------------------
+
+def test_a_drag_shades_only_its_latest_point():
+    """Pan events that arrive while the panels are being shaded are merged: three pan events, then the
+    server's next tick, shade once, at the last point. Catches a drag that queues one nine-panel update per
+    event (the panels would trail the pointer by seconds)."""
+    pytest.importorskip("bokeh", reason="the page needs the view extra (Bokeh)")
+    from bokeh import events
+    from bokeh.document import Document
+
+    from mitsuba_shade.lab import app, state
+
+    doc = Document()
+    page = app.Page(doc, state.Lab(size=SIZE))
+    fig = page.figures["phong", "classic"]
+    shaded = []
+    original = page.lab.render
+    page.lab.render = lambda panels=state.PANELS: shaded.append(panels) or original(panels)
+    for x in (10.0, 20.0, 50.0):
+        page.on_panel_event(events.Pan(fig, x=x, y=SIZE / 2))
+    assert not shaded  # nothing shaded before the next tick
+    for callback in list(doc.session_callbacks):
+        doc.remove_next_tick_callback(callback)
+        callback.callback()
+    expected = make_lab()
+    expected.set_light_from_point(50.0, SIZE / 2)
+    assert len(shaded) == 1 and page.lab.light == pytest.approx(expected.light)
+    assert page.message.text == ""

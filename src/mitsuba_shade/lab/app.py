@@ -305,7 +305,25 @@ class Page:
             self.update_profile()
             self.clear_error()
             return
-        self.update(self.lab.set_light_from_point(event.x, event.y))
+        if isinstance(event, events.Tap):
+            self.move_light(event.x, event.y)
+            return
+        # A drag sends pan events faster than nine panels are shaded: keep the latest point only, and shade
+        # it on the next tick, so that the panels follow the pointer instead of a queue of old positions.
+        pending, self._light_point = self._light_point, (event.x, event.y)
+        if pending is None:
+            self.doc.add_next_tick_callback(self._guard(self._drag_light))
+
+    _light_point = None
+
+    def _drag_light(self) -> None:
+        point, self._light_point = self._light_point, None
+        if point is not None:
+            self.move_light(*point)
+
+    def move_light(self, x, y) -> None:
+        """The light from a point of a panel (the state checks the coordinates), the sliders following."""
+        self.update(self.lab.set_light_from_point(x, y))
         self._syncing = True
         try:
             self.light_az.value = round(self.lab.light[0], 1)
