@@ -49,7 +49,7 @@ class Page:
     def __init__(self, doc, lab: state.Lab):
         from bokeh import events
         from bokeh.layouts import column, gridplot, row
-        from bokeh.models import (Button, Checkbox, ColumnDataSource, Div, RadioButtonGroup, Select, Slider, Span,
+        from bokeh.models import (Checkbox, ColumnDataSource, Div, RadioButtonGroup, Select, Slider, Span,
                                   Toggle)
         from bokeh.plotting import figure
 

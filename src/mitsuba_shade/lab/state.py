@@ -35,7 +35,7 @@ intensity ``pi LIGHT_DISTANCE^2`` (a white Lambertian facing it has radiance
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
