@@ -31,7 +31,7 @@ from mitsuba_shade.commands._common import PROG, OneLineParser, option_flags
 
 #: Subcommand modules, in the order of the help text.
 COMMANDS = ("render", "demo", "lobes", "raster", "verify", "regress", "figures", "report",
-            "merl", "rgl", "fit", "animate", "fit-image", "view")
+            "merl", "rgl", "fit", "animate", "fit-image", "view", "lab")
 
 
 def command_module(name: str):
