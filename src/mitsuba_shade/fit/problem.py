@@ -222,6 +222,9 @@ def fit(target, model="cooktorrance", init=None, fix=None, metric: str = _grid.D
         learning_rate: float = _optimizers.DEFAULT_LEARNING_RATE) -> FitResult:
     """Fit ``model`` to ``target`` (see :mod:`mitsuba_shade.fit` for the method).
 
+    Every option is checked before the target is evaluated; a bad one raises
+    :class:`~mitsuba_shade.fit.options.OptionError` naming the keyword argument and what is allowed.
+
     Parameters
     ----------
     target : a loaded ``mi.BSDF``, a ``mi.load_dict`` dict, a ``TYPE:name=value``
@@ -241,8 +244,6 @@ def fit(target, model="cooktorrance", init=None, fix=None, metric: str = _grid.D
         (reverse-mode gradient, ``mi.ad.Adam``), see :mod:`mitsuba_shade.fit.optimizers`
     learning_rate : Adam's step size in latent units (ignored by ``lm``)
 
-    Every option is checked before the target is evaluated; a bad one raises
-    :class:`~mitsuba_shade.fit.options.OptionError` naming the keyword argument and what is allowed.
     """
     _optimizers.check_optimizer(optimizer, learning_rate)
     iterations = _optimizers.check_iterations(iterations, optimizer)
