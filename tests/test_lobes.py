@@ -344,7 +344,8 @@ def test_demo_materials_come_from_the_scene_files(tmp_path):
     phong = list(materials["phong_vs_roughplastic"])
     assert "lobe=blinn" in phong[1] and "lobe=mirror" in phong[2] and "exponent=30" in phong[2]
     toon = list(materials["toon_vs_diffuse"])
-    assert "smoothdiffuse(reflectance=(0.2, 0.45, 0.8))" in toon[0]  # the sphere's, not the floor's
+    # the sphere's, not the floor's; named by its XML type (diffuse), not Mitsuba's class (SmoothDiffuse)
+    assert "diffuse: diffuse(reflectance=(0.2, 0.45, 0.8))" in toon[0] and "smoothdiffuse" not in toon[0]
 
     path = folder / "cooktorrance_vs_roughconductor.xml"
     text = path.read_text()

@@ -413,10 +413,7 @@ def grid_figure(path: Path, force: bool = False) -> Figure:
             ax.imshow(plotting.srgb(image), interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
-            if i == 0:
-                ax.set_title(freq, fontsize=11)
-            if j == 0:
-                ax.set_ylabel(model, fontsize=11)
+            ax.set_title(f"{freq} × {model}", fontsize=10)  # every panel named: frequency × model
     fig.suptitle(f"Shading frequency (columns) x model (rows): phong plugin, icosphere subdivision {GRID_SUBDIVISION}",
                  fontsize=10)
     with io.atomic_output(path, force) as tmp:

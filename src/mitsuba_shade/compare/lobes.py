@@ -180,7 +180,10 @@ def figure(data: dict, log: bool = False, title: str = ""):
     labels = _labels(data)
     n_bsdf = len(labels)
     compare = n_bsdf >= 2
-    heights = {"polar": 2.2 + (1.8 if compare else 0), "3d": 3.6, "slice": 3.0, "albedo": 2.8, "sphere": 2.6}
+    n_theta = len(data["polar"]["theta_i_deg"]) if "polar" in data else 0
+    polar_rows = math.ceil(n_theta / POLAR_COLUMNS) if n_theta else 1
+    heights = {"polar": POLAR_HEADER + polar_rows * (POLAR_HEIGHT + (POLAR_DIFFERENCE_HEIGHT if compare else 0)),
+               "3d": 4.0, "slice": 3.2, "albedo": 2.8, "sphere": 2.8}
     rows = views + (["metric"] if compare else [])
     heights["metric"] = 2.4
     width = 12.0
@@ -222,6 +225,38 @@ def _log_radius(values, floor):
     return np.log10(np.maximum(values, floor) / floor)
 
 
+#: The polar view's half-discs per row (two: each about half the figure wide, readable at README width),
+#: and the heights (inches) of one row of half-discs and of the difference plots under them.
+POLAR_COLUMNS = 2
+POLAR_HEIGHT = 3.4
+POLAR_DIFFERENCE_HEIGHT = 1.5
+#: Inches above the polar row for its two-line title.
+POLAR_HEADER = 0.9
+
+SUPERSCRIPTS = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def decade_label(exponent: int) -> str:
+    """``10⁻²`` for -2; ``peak`` for 0: the ring labels of the log polar view (decades below the panel's peak)."""
+    return "peak" if exponent == 0 else f"10{str(exponent).translate(SUPERSCRIPTS)}"
+
+
+def _half_disc_box(ax, cell, sub):
+    """Give the half-disc polar ``ax`` a 2:1 box as large as its gridspec ``cell`` allows, on the cell's floor.
+
+    A polar axes keeps a square box, and a half disc fills only its upper half, so the cell is half empty;
+    with ``aspect="auto"`` the wedge fills its box, so a 2:1 box gives a circular half disc twice the size.
+    Margins (inches) keep the title and the angle labels above it, the ring labels below it.
+    """
+    width_in, height_in = sub.bbox.width / sub.dpi, sub.bbox.height / sub.dpi
+    cell_w, cell_h = cell.width * width_in, cell.height * height_in
+    top, bottom, sides = 0.55, 0.25, 0.35
+    w = max(0.5, min(cell_w - 2 * sides, 2 * (cell_h - top - bottom)))
+    ax.set_aspect("auto")
+    ax.set_position([cell.x0 + (cell.width - w / width_in) / 2, cell.y0 + bottom / height_in,
+                     w / width_in, w / 2 / height_in])
+
+
 def _plot_polar(sub, data, labels, log):
     from matplotlib.ticker import MaxNLocator
 
@@ -229,12 +264,19 @@ def _plot_polar(sub, data, labels, log):
     thetas, theta_o = d["theta_i_deg"], np.radians(d["theta_o_deg"])
     compare = len(labels) >= 2
     n = len(thetas)
-    gs = sub.add_gridspec(2 if compare else 1, n, height_ratios=[2.2, 1.8] if compare else [1],
-                          hspace=0.22, wspace=0.32, left=0.06, right=0.98, top=0.88, bottom=0.09)
+    columns = min(POLAR_COLUMNS, n)
+    block_rows = math.ceil(n / columns)
+    per_block = [POLAR_HEIGHT, POLAR_DIFFERENCE_HEIGHT] if compare else [POLAR_HEIGHT]
+    height = POLAR_HEADER + block_rows * sum(per_block)
+    gs = sub.add_gridspec(block_rows * len(per_block), columns, height_ratios=per_block * block_rows,
+                          hspace=0.25, wspace=0.2, left=0.07, right=0.97, top=1 - POLAR_HEADER / height,
+                          bottom=0.35 / height)
     peak_all = max(float(c.max()) for c in d["curves"].values()) or 1.0
+    reference = d["curves"][labels[0]]
     for k, theta_i in enumerate(thetas):
-        ax = sub.add_subplot(gs[0, k], projection="polar")
-        ax.set_anchor("S")  # the half-disc sits on the difference plot below it, not in the middle of its cell
+        row, column = divmod(k, columns)
+        ax = sub.add_subplot(gs[row * len(per_block), column], projection="polar")
+        _half_disc_box(ax, gs[row * len(per_block), column].get_position(sub), sub)
         peak = max(float(c[k].max()) for c in d["curves"].values()) or 1.0
         floor = peak * 10.0 ** -LOG_DECADES
         for j, label in enumerate(labels):
@@ -248,38 +290,37 @@ def _plot_polar(sub, data, labels, log):
         ax.set_thetamax(90)
         ax.set_rlim(0, top)
         # Radial labels along the horizon on the wi side, away from the curves and the incident line.
-        ax.set_rlabel_position(-90 + 4)
-        if log:
-            ticks = list(range(LOG_DECADES, 0, -2))  # every other decade: labels do not crowd at the centre
+        ax.set_rlabel_position(-90 + 6)
+        if log:  # one ring per decade below this panel's peak, each labelled
+            ticks = list(range(1, LOG_DECADES + 1))
             ax.set_yticks(ticks)
-            ax.set_yticklabels([f"{floor * 10 ** e:.2g}" for e in ticks])
+            ax.set_yticklabels([decade_label(e - LOG_DECADES) for e in ticks])
         else:
             ax.yaxis.set_major_locator(MaxNLocator(3))
             ax.yaxis.set_major_formatter(matplotlib_formatter())
         ax.set_xticks(np.radians([-90, -45, 0, 45, 90]))
-        ax.tick_params(labelsize=6.5, pad=1)
-        ax.set_title(f"θi = {theta_i:g}°", fontsize=9, pad=-2)
-    sub.suptitle(f"polar: f·cos θo in the plane of incidence ({'log, ' + str(LOG_DECADES) + ' decades' if log else 'linear'}"
-                 f"; grey: ωi; θo < 0 on the side of ωi, > 0 on the mirror side; "
-                 f"each panel scaled to its own peak, overall peak {peak_all:.3g})", fontsize=9)
-    if compare:
-        reference = d["curves"][labels[0]]
-        for k, theta_i in enumerate(thetas):
+        ax.tick_params(labelsize=8, pad=2)
+        ax.set_title(f"θi = {theta_i:g}°, peak f·cos {peak:.3g}", fontsize=9.5, pad=14)
+        if compare:
             # Each panel its own labelled scale: the grazing angles' differences would flatten the others.
             span = max(float(np.abs(d["curves"][lb][k] - reference[k]).max()) for lb in labels[1:]) or 1.0
-            ax = sub.add_subplot(gs[1, k])
+            ax = sub.add_subplot(gs[row * len(per_block) + 1, column])
             ax.axhline(0, color="0.6", lw=0.7)
             for j, label in enumerate(labels[1:], start=1):
                 ax.plot(d["theta_o_deg"], d["curves"][label][k] - reference[k], **_style(j))
             ax.set_xlim(-90, 90)
             ax.set_ylim(-1.1 * span, 1.1 * span)
             ax.set_xticks([-90, -45, 0, 45, 90])
-            ax.yaxis.set_major_locator(MaxNLocator(4))
-            ax.tick_params(labelsize=6.5)
-            ax.set_xlabel("θo (°)", fontsize=7, labelpad=1)
-            if k == 0:
-                ax.set_ylabel("f·cos − reference", fontsize=7)
+            ax.yaxis.set_major_locator(MaxNLocator(5, symmetric=True, prune="both"))  # none at the corners
+            ax.tick_params(labelsize=7.5)
+            ax.set_xlabel(f"θo (°) at θi = {theta_i:g}°", fontsize=8, labelpad=1)
+            ax.set_ylabel("signed f·cos − ref.", fontsize=8)
             ax.grid(alpha=0.3)
+    scale = (f"log: rings are decades below each panel's peak, {LOG_DECADES} shown" if log
+             else "linear, each panel scaled to its own peak")
+    sub.suptitle(f"polar: f·cos θo in the plane of incidence ({scale}; overall peak {peak_all:.3g})\n"
+                 "grey line: ωi; θo < 0 on the side of ωi, > 0 on the mirror side"
+                 + ("; below each: the signed difference from the reference" if compare else ""), fontsize=9.5)
 
 
 def matplotlib_formatter():
@@ -288,8 +329,13 @@ def matplotlib_formatter():
     return FuncFormatter(lambda v, _: f"{v:.2g}")
 
 
+def _face_means(values):
+    """(n, m) corner values -> the (n-1)(m-1) face values of ``plot_surface(rstride=1, cstride=1)``, in its order."""
+    return (0.25 * (values[:-1, :-1] + values[1:, :-1] + values[:-1, 1:] + values[1:, 1:])).ravel()
+
+
 def _plot_3d(sub, data, labels, log):
-    from matplotlib import cm
+    from matplotlib.colors import Normalize
 
     d = data["3d"]
     t, p = np.meshgrid(np.radians(d["theta_o_deg"]), np.radians(d["phi_o_deg"]), indexing="ij")
@@ -297,32 +343,50 @@ def _plot_3d(sub, data, labels, log):
     reference = d["surfaces"][labels[0]]
     differences = [d["surfaces"][label] - reference for label in labels[1:]]
     span = max([float(np.abs(x).max()) for x in differences] + [0.0]) or 1.0
-    panels = [(j, d["surfaces"][label], cm.viridis(d["surfaces"][label] / peak), peak)
+    # The BSDFs: radius and colour f cos (one scale). The differences: radius |A - reference|, colour the signed
+    # difference on a diverging scale (red: A larger), so the panel is named as the signed difference.
+    panels = [(j, d["surfaces"][label], d["surfaces"][label], "viridis", Normalize(0, peak), peak)
               for j, label in enumerate(labels)]
-    # The differences: radius |f cos - reference|, red where larger, blue where smaller, own (labelled) scale.
-    panels += [(-j, np.abs(x), cm.RdBu_r(0.5 + 0.5 * x / span), span) for j, x in enumerate(differences, start=1)]
+    panels += [(-j, np.abs(x), x, "RdBu_r", Normalize(-span, span), span) for j, x in enumerate(differences, start=1)]
     wi = np.array([np.sin(np.radians(d["theta_i_deg"])), 0, np.cos(np.radians(d["theta_i_deg"]))])
-    for k, (j, r, colours, top) in enumerate(panels):
+    bsdf_axes, diff_axes, mappables = [], [], {}
+    for k, (j, r, value, cmap, norm, top) in enumerate(panels):
         ax = sub.add_subplot(1, len(panels), k + 1, projection="3d")
         x, y, z = r * np.sin(t) * np.cos(p), r * np.sin(t) * np.sin(p), r * np.cos(t)
-        ax.plot_surface(x, y, z, facecolors=colours, rstride=1, cstride=1, linewidth=0, antialiased=False,
-                        shade=False)
+        surface = ax.plot_surface(x, y, z, cmap=cmap, norm=norm, rstride=1, cstride=1, linewidth=0,
+                                  antialiased=False, shade=False)
+        surface.set_array(_face_means(value))
+        mappables[j >= 0] = surface
         ax.plot([0, top * wi[0]], [0, 0], [0, top * wi[2]], color="0.3", lw=1.2)
         ax.set_xlim(-top, top)
         ax.set_ylim(-top, top)
         ax.set_zlim(0, top)
-        ax.set_box_aspect((2, 2, 1))
+        ax.set_box_aspect((2, 2, 1), zoom=0.85)
         ax.view_init(elev=22, azim=-70)
-        ax.tick_params(labelsize=5.5, pad=0)
-        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-            axis.set_major_locator(matplotlib_locator(3))
+        ax.tick_params(labelsize=6.5, pad=0)
+        for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y"), (ax.zaxis, "z = n")):
+            axis.set_major_locator(matplotlib_locator(2))
+            axis.set_major_formatter(matplotlib_formatter())
+            axis.set_label_text(name, fontsize=7)
+            axis.labelpad = -4
         if j >= 0:
-            ax.set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
+            ax.set_title(_panel_name(j, labels), fontsize=9, color=COLOURS[j % len(COLOURS)])
+            bsdf_axes.append(ax)
         else:
-            ax.set_title(f"|{_panel_name(-j, labels)} − reference| (red: larger)", fontsize=8)
+            ax.set_title(f"{_panel_name(-j, labels)} − reference\n(radius: its size)", fontsize=9)
+            diff_axes.append(ax)
+    sub.subplots_adjust(left=0.01, right=0.95, top=0.8, bottom=0.06, wspace=0.05)
+    sub.colorbar(mappables[True], ax=bsdf_axes, fraction=0.02, pad=0.01, shrink=0.8).set_label("f·cos θo",
+                                                                                               fontsize=8)
+    if diff_axes:
+        sub.colorbar(mappables[False], ax=diff_axes, fraction=0.03, pad=0.01, shrink=0.8).set_label(
+            "signed f·cos − reference", fontsize=8)
+    for bar_axes in sub.axes:
+        if hasattr(bar_axes, "_colorbar"):
+            bar_axes.tick_params(labelsize=7)
     note = "; differences on their own axes" if differences else ""
     sub.suptitle(f"3d: f·cos θo over the hemisphere at θi = {d['theta_i_deg']:g}° (dark line: ωi; "
-                 f"same axes and colour scale for the BSDFs, peak {peak:.3g}{note})", fontsize=9)
+                 f"same axes and colour scale for the BSDFs, peak {peak:.3g}{note})", fontsize=9.5)
 
 
 def matplotlib_locator(n):
@@ -349,7 +413,7 @@ def _plot_slice(sub, data, labels, log):
     panels = len(labels) + (len(labels) - 1 if compare else 0)
     extent = (0, 90, 0, 90)
     axes = sub.subplots(1, panels, squeeze=False)[0]
-    sub.subplots_adjust(left=0.05, right=0.93, top=0.80, bottom=0.17, wspace=0.35)
+    sub.subplots_adjust(left=0.05, right=0.93, top=0.80, bottom=0.17, wspace=0.6 if compare else 0.35)
     mappable = None
     for j, label in enumerate(labels):
         ax = axes[j]
@@ -357,7 +421,8 @@ def _plot_slice(sub, data, labels, log):
         mappable = ax.imshow(image, origin="lower", extent=extent, norm=LogNorm(vmin, vmax), cmap="magma",
                              aspect="equal")
         ax.set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
-    sub.colorbar(mappable, ax=list(axes[:len(labels)]), fraction=0.025, pad=0.02).set_label("f (log)", fontsize=7)
+    sub.colorbar(mappable, ax=list(axes[:len(labels)]), fraction=0.025, pad=0.02).set_label("f (1/sr, log)",
+                                                                                           fontsize=7, labelpad=1)
     if compare:
         reference = images[labels[0]]
         ratios = []
@@ -376,8 +441,7 @@ def _plot_slice(sub, data, labels, log):
         ax.set_yticks([0, 30, 60, 90])
         ax.tick_params(labelsize=6.5)
         ax.set_xlabel("θh (°)", fontsize=7, labelpad=1)
-        if k == 0:
-            ax.set_ylabel("θd (°)", fontsize=7)
+        ax.set_ylabel("θd (°)", fontsize=7, labelpad=1)
         ax.set_facecolor("0.85")
     sub.suptitle("slice: f over half angle θh × difference angle θd at φd = 90° "
                  "(Rusinkiewicz coordinates; shared log scale)", fontsize=9)
@@ -412,7 +476,7 @@ def _plot_sphere(sub, data, labels, log):
     compare = len(labels) >= 2
     panels = len(labels) + (len(labels) - 1 if compare else 0)
     axes = sub.subplots(1, panels, squeeze=False)[0]
-    sub.subplots_adjust(left=0.02, right=0.98, top=0.80, bottom=0.04, wspace=0.08)
+    sub.subplots_adjust(left=0.02, right=0.92 if compare else 0.98, top=0.80, bottom=0.04, wspace=0.08)
     for j, label in enumerate(labels):
         axes[j].imshow(plotting.srgb(images[label]))
         axes[j].set_title(_panel_name(j, labels), fontsize=8, color=COLOURS[j % len(COLOURS)])
@@ -421,9 +485,11 @@ def _plot_sphere(sub, data, labels, log):
         diffs = [np.abs(images[label] - reference).mean(axis=2) for label in labels[1:]]
         top = max(float(x.max()) for x in diffs) or 1.0
         for j, diff in enumerate(diffs, start=1):
-            axes[len(labels) + j - 1].imshow(diff, cmap="inferno", vmin=0, vmax=top)
-            axes[len(labels) + j - 1].set_title(f"|{_panel_name(j, labels)} − reference| (max {top:.2g})",
-                                                fontsize=8)
+            shown = axes[len(labels) + j - 1].imshow(diff, cmap="inferno", vmin=0, vmax=top)
+            axes[len(labels) + j - 1].set_title(f"|{_panel_name(j, labels)} − reference|", fontsize=8)
+        bar = sub.colorbar(shown, ax=list(axes[len(labels):]), fraction=0.03, pad=0.02)
+        bar.set_label("|difference| (radiance)", fontsize=7)
+        bar.ax.tick_params(labelsize=6.5)
     for ax in axes:
         ax.set_axis_off()
     sub.suptitle("sphere: rasterized, bsdf model per fragment, one directional light from the upper right "

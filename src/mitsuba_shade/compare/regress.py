@@ -659,11 +659,14 @@ def _difference_figure(path: Path, row: "RegressionRow", difference: np.ndarray,
     bar = fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04)
     bar.set_ticks([x * threshold for x in (0, 1, 2, SCALE_MAX)])
     bar.set_ticklabels(["0", f"{threshold:.2g} threshold", "2x", f"\u2265{SCALE_MAX:g}x"], fontsize=7)
+    bar.set_label(f"{row.metric} difference", fontsize=7)
     if flip_map is not None:
         ax = axes[0, 1]
         shown = ax.imshow(flip_map, cmap="magma", vmin=0, vmax=1, interpolation="nearest")
         ax.set_title(f"FLIP (perceptual), mean {row.flip:.3g}\ninformation, not the test", fontsize=8)
-        fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04).ax.tick_params(labelsize=7)
+        bar = fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04)
+        bar.ax.tick_params(labelsize=7)
+        bar.set_label("FLIP error", fontsize=7)
     for ax in axes.ravel():
         ax.set_xticks([])
         ax.set_yticks([])

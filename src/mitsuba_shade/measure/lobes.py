@@ -35,6 +35,12 @@ ALBEDO_NODES = (64, 128)
 ALBEDO_THETAS = tuple(np.linspace(0.0, 88.0, 23))
 
 
+#: Mitsuba's C++ class names of built-in BSDFs whose XML ``type`` differs from the lower-cased class name
+#: (``class_name()`` of ``{"type": "diffuse"}`` is ``SmoothDiffuse``).
+XML_NAMES = {"SmoothDiffuse": "diffuse", "SmoothConductor": "conductor", "SmoothPlastic": "plastic",
+             "SmoothDielectric": "dielectric", "TwoSidedBRDF": "twosided", "PolarizedPlastic": "pplastic"}
+
+
 def describe(bsdf) -> str:
     """A short label naming a loaded BSDF's type and its scalar parameters, e.g. ``roughconductor(alpha=0.2)``.
 
@@ -43,8 +49,9 @@ def describe(bsdf) -> str:
     long spectra such as a conductor's eta and k are left out).
     """
     name = type(bsdf).__name__
-    if name == "BSDF":  # a built-in: its C++ class name
+    if name == "BSDF":  # a built-in: its C++ class name, shown as the XML type users write
         name = bsdf.class_name()
+        name = XML_NAMES.get(name, name)
     name = name.removesuffix("BSDF").lower()
     parts = []
     for attribute in ("m_lobe", "m_distribution", "m_shadowing", "m_material", "m_bands", "m_smooth"):
