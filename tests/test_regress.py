@@ -25,7 +25,8 @@ TEST_SPP = 128
 def _copy_scenes(folder: Path, alpha: str = "0.2") -> list:
     """Copies of two repo scenes in ``folder``; the Cook-Torrance one with ``$alpha`` (default ``alpha``)."""
     folder.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(REPO_SCENES / "meshes", folder / "meshes", dirs_exist_ok=True)
+    for shared in ("meshes", "environments", "textures"):  # what the scenes reference beside them
+        shutil.copytree(REPO_SCENES / shared, folder / shared, dirs_exist_ok=True)
     text = (REPO_SCENES / "cooktorrance_vs_roughconductor.xml").read_text()
     assert text.count('name="alpha" value="0.2"') == 3
     text = text.replace('name="alpha" value="0.2"', 'name="alpha" value="$alpha"')
