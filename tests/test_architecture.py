@@ -33,7 +33,7 @@ ALLOWED = {
     # busy: raster/ (the rasterizer's speed and shading-model work)
     "raster/api.py": {"--ssaa"},
     # busy: the verification battery from the declarations
-    "compare/verify.py": {"--reference", "--load"},
+    "compare/verify.py": {"--reference"},
     # busy: the RGL file work
     "rgl.py": {"--variant"},
     # busy: the scene/mesh checks

@@ -26,6 +26,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from mitsuba_shade.errors import LLVMUnavailableError  # noqa: F401 (raised here; importable from here)
+
 #: Oldest LLVM known not to abort on the kernels Mitsuba 3.9 emits: LLVM 15
 #: (Debian 12's default) aborts the process on the first render with
 #: ``LLVM ERROR: Cannot select: ... fminimum``; LLVM 19 and 23 were checked to work.
@@ -42,10 +44,6 @@ _llvm_load_messages: list[str] = []
 
 #: Dr.Jit's own lines about loading LLVM start with these.
 _LLVM_LOAD_PREFIXES = ("jit_find_library()", "jitc_llvm_init()")
-
-
-class LLVMUnavailableError(RuntimeError):
-    """The LLVM backend cannot be used safely; the message names the fix."""
 
 
 def bundled_libllvm() -> str | None:

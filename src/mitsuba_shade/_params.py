@@ -31,9 +31,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-
-class ParameterError(ValueError):
-    """A plugin parameter has a value the plugin does not allow."""
+from mitsuba_shade.errors import ParameterError  # noqa: F401 (raised here; importable from here)
 
 
 def fail(plugin: str, name: str, message: str):

@@ -45,13 +45,14 @@ def _interrupted() -> int:
 def main(argv=None) -> int:
     """Run ``mitsuba-shade ARGV`` (default ``sys.argv[1:]``); returns the exit status."""
     from mitsuba_shade.commands import chosen_command
-    from mitsuba_shade.commands._common import UsageError
+    from mitsuba_shade.commands._common import usage_hint
+    from mitsuba_shade.errors import UsageError
 
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = build_parser(argv).parse_args(argv)
     except UsageError as exc:
-        return _error(exc.hint(chosen_command(argv)))
+        return _error(usage_hint(exc, chosen_command(argv)))
     except SystemExit as exc:  # --help, --version
         return exc.code if isinstance(exc.code, int) else 0
     except KeyboardInterrupt:
@@ -69,10 +70,8 @@ def _failed(exc: Exception, flags: dict | None = None) -> int:
 
     An ``OptionError`` names a library parameter: ``flags`` (the command's, name -> flag) writes it as its flag.
     """
-    from mitsuba_shade import LLVMUnavailableError
-    from mitsuba_shade._params import ParameterError
     from mitsuba_shade.commands._common import one_line
-    from mitsuba_shade.errors import InputError, OptionError
+    from mitsuba_shade.errors import InputError, LLVMUnavailableError, OptionError, ParameterError
     from mitsuba_shade.io import interrupt_of
 
     if interrupt_of(exc) is not None:  # Ctrl-C that Dr.Jit re-raised as a RuntimeError

@@ -28,6 +28,8 @@ import math
 import re
 from dataclasses import dataclass, field, replace
 
+from mitsuba_shade.errors import SpecError  # noqa: F401 (raised here; importable from here)
+
 #: Parameter kinds. ``spectrum``: a colour (a number, ``rgb``, ``spectrum`` or any
 #: texture); ``texture``: a scalar that may vary over the surface (a number or a
 #: texture: roughness, exponent); ``float``/``int``/``bool``/``string``: a plain
@@ -392,19 +394,6 @@ BUILTINS: dict[str, Declaration] = {d.name: d for d in (
 
 # ---------------------------------------------------------------------------
 # validation of a spec dictionary against a declaration
-
-class SpecError(ValueError):
-    """A spec dictionary has a parameter its declaration does not allow.
-
-    The message is ``"PLUGIN: parameter 'NAME' is VALUE; allowed: ..."``, the
-    form of the plugins' load-time errors. ``plugin`` and ``parameter`` name
-    them, so a command can map the parameter to its own flag.
-    """
-
-    def __init__(self, plugin: str, parameter: str, message: str):
-        super().__init__(f"{plugin}: parameter '{parameter}' {message}")
-        self.plugin, self.parameter = plugin, parameter
-
 
 def _numbers(value) -> list[float] | None:
     """The numbers of a plain value in a spec: a number, a list of numbers, or

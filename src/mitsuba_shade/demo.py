@@ -15,7 +15,7 @@ import numpy as np
 
 from mitsuba_shade import io
 from mitsuba_shade.compare import lobes
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError
 from mitsuba_shade.measure.lobes import describe
 
 #: Each demo comparison: (name, title, scene file, [(label, selector)], reference first). A selector picks

@@ -28,16 +28,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from mitsuba_shade.errors import DenoiseError  # noqa: F401 (raised here; importable from here)
+
 #: Samples per pixel of the albedo and normal AOVs (first hits only: cheap, and enough to antialias edges).
 AUX_SPP = 16
 #: An albedo AOV below this (all channels) on a surface is replaced by 1 (a specular surface, see the module).
 MIN_ALBEDO = 1e-3
 #: The AOVs rendered: Mitsuba's aov integrator, albedo then shading normal (3 channels each).
 AOVS = "albedo:albedo,nn:sh_normal"
-
-
-class DenoiseError(ValueError):
-    """Denoising cannot run (pyoidn missing); the message says why."""
 
 
 def require() -> None:

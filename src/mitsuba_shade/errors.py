@@ -1,5 +1,12 @@
 """The user-facing exceptions of the library, and how a library message names an option.
 
+Every exception a user of the package may meet is defined here, and only here,
+so that any module can import it without importing the module that raises it
+(this module imports only the standard library: :mod:`mitsuba_shade.declaration`
+is stdlib-only too). Each is also importable from the module that raises it
+(``mitsuba_shade.merl.MERLFileError``, ``mitsuba_shade._params.ParameterError``
+...), where it used to be defined.
+
 :class:`InputError` is every error a user can fix (a file, a value, a path);
 ``mitsuba-shade`` prints it as one line and exits with status 2.
 
@@ -21,6 +28,9 @@ wraps its calls in :func:`flag_names`.
 from __future__ import annotations
 
 from contextlib import contextmanager
+
+#: The console script's name, as error messages and usage hints write it.
+PROG = "mitsuba-shade"
 
 
 class InputError(ValueError):
@@ -58,6 +68,105 @@ class OptionError(InputError):
         for name, own in self.mentions.items():
             detail = detail.replace("{" + name + "}", flags.get(name, own))
         return detail if self.option is None else f"{flags.get(self.option, self.option)}: {detail}"
+
+
+class UsageError(Exception):
+    """A command line that argparse rejected; ``main`` prints it as one line, exit status 2.
+
+    ``prog`` is the parser that rejected it (``mitsuba-shade`` or ``mitsuba-shade COMMAND``);
+    ``mitsuba_shade.commands._common.usage_hint`` adds where to read the usage.
+    """
+
+    def __init__(self, message: str, prog: str = PROG):
+        super().__init__(message)
+        self.message, self.prog = message, prog
+
+
+# --- plugins and their declarations ---------------------------------------------
+
+class ParameterError(ValueError):
+    """A plugin parameter has a value the plugin does not allow (raised at load time)."""
+
+
+class SpecError(ValueError):
+    """A spec dictionary has a parameter its declaration does not allow.
+
+    The message is ``"PLUGIN: parameter 'NAME' is VALUE; allowed: ..."``, the
+    form of the plugins' load-time errors. ``plugin`` and ``parameter`` name
+    them, so a command can map the parameter to its own flag.
+    """
+
+    def __init__(self, plugin: str, parameter: str, message: str):
+        super().__init__(f"{plugin}: parameter '{parameter}' {message}")
+        self.plugin, self.parameter = plugin, parameter
+
+
+# --- files and scenes ----------------------------------------------------------
+
+class MERLFileError(InputError):
+    """A MERL file that cannot be used; the message names the file and the defect."""
+
+
+class RGLFileError(InputError):
+    """An RGL file that cannot be used; the message names the file, the field and the defect."""
+
+
+class MeshError(ValueError):
+    """A mesh file's defect (the message names the defect; the caller adds the file)."""
+
+
+class SceneError(InputError):
+    """The scene cannot be rasterized (unsupported shape, bad mesh, no lights); the message says how to fix it."""
+
+
+# --- the environment and optional extras ---------------------------------------
+
+class LLVMUnavailableError(RuntimeError):
+    """The LLVM backend cannot be used safely; the message names the fix."""
+
+
+class ToneError(ValueError):
+    """A view transform that cannot be used (unknown view, OpenColorIO missing); the message says why."""
+
+
+class DenoiseError(ValueError):
+    """Denoising cannot run (pyoidn missing); the message says why."""
+
+
+# --- checks and fits -----------------------------------------------------------
+
+class BSDFCheckError(AssertionError):
+    """A BSDF failed a check; ``report`` is the :class:`mitsuba_shade.testing.BSDFReport`."""
+
+    def __init__(self, report):
+        failed = ", ".join(f"{r.check} ({r.figure})" for r in report.failures())
+        super().__init__(f"{report.label} failed {failed}\n{report.format_table()}")
+        self.report = report
+
+
+class RenderMismatchError(AssertionError):
+    """A render differs from its reference beyond noise.
+
+    Attributes: ``p_values`` (h, w, c) float64, ``mask`` (h, w) bool (pixels
+    with a channel below the per-test level), ``failing`` and ``allowed``
+    (pixel-channel counts), ``p_value`` (the Šidák-combined p-value),
+    ``files`` (the pictures written, by kind, when an ``out`` folder was given).
+    """
+
+    def __init__(self, message, p_values, mask, failing, allowed, p_value, files=None):
+        super().__init__(message)
+        self.p_values, self.mask, self.failing, self.allowed, self.p_value = p_values, mask, failing, allowed, p_value
+        self.files = files or {}
+
+
+class FitInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped :func:`mitsuba_shade.fit_image.fit`; ``result`` (a ``FitResult``, ``interrupted``
+    True) holds the best values so far, which the scene has been given. A ``KeyboardInterrupt``, so a
+    caller that does not look for it still stops as Ctrl-C asks."""
+
+    def __init__(self, result):
+        super().__init__(f"fit interrupted after {len(result.losses)} iterations")
+        self.result = result
 
 
 @contextmanager

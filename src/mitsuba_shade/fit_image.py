@@ -43,7 +43,7 @@ from mitsuba_shade import _registry, io
 from mitsuba_shade import declaration as _declaration
 from mitsuba_shade.fit.jobs import is_interrupt
 from mitsuba_shade.fit.parameters import fit_bounds
-from mitsuba_shade.errors import InputError, OptionError
+from mitsuba_shade.errors import FitInterrupted, InputError, OptionError
 
 RENDERERS = ("raster", "prb")
 #: Files :func:`run_fit` writes into its folder (checked before any work).
@@ -230,16 +230,6 @@ class FitResult:
     seconds: float = 0.0
     step_seconds: float = 0.0
     image: np.ndarray | None = None
-
-
-class FitInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped :func:`fit`; ``result`` (a :class:`FitResult`, ``interrupted`` True) holds the best
-    values so far, which the scene has been given. A ``KeyboardInterrupt``, so a caller that does not look
-    for it still stops as Ctrl-C asks."""
-
-    def __init__(self, result: FitResult):
-        super().__init__(f"fit interrupted after {len(result.losses)} iterations")
-        self.result = result
 
 
 def fit(scene, target, keys, iterations: int = 100, lr: float = 0.05, shading: str = "phong",

@@ -28,7 +28,7 @@ import numpy as np
 
 from mitsuba_shade import measure
 from mitsuba_shade.brdf import merl as merl_math
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, MERLFileError  # noqa: F401 (importable from here)
 
 HEADER_BYTES = 12
 FILE_BYTES = HEADER_BYTES + 3 * merl_math.SAMPLE_COUNT * 8
@@ -41,10 +41,6 @@ PROFILE_PHI_D_DEG = (60, 120)
 #: Bounds of the probability of sampling the data's half-vector lobe (the rest is cosine sampling),
 #: kept away from 0 and 1 so that each strategy covers what the other misses.
 LOBE_PROBABILITY_RANGE = (0.02, 0.95)
-
-
-class MERLFileError(InputError):
-    """A MERL file that cannot be used; the message names the file and the defect."""
 
 
 @dataclass

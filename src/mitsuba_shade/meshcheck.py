@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mitsuba_shade.errors import InputError, MeshError  # noqa: F401 (raised here; importable from here)
+
 #: Mesh shape types whose files are checked, and the checker of each.
 MESH_TYPES = ("ply", "obj")
 
@@ -58,16 +60,6 @@ _PLY_FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian":
 #: file without ``end_header`` in its first 64 KiB is not a PLY file.
 _PLY_MAX_HEADER = 1 << 16
 SCENE_PARAMETER = re.compile(r"\$(\w+)")
-
-
-class MeshError(ValueError):
-    """A mesh file's defect (the message names the defect; the caller adds the file)."""
-
-
-def _input_error(message):
-    from mitsuba_shade.io import InputError  # io imports this module: import it when needed
-
-    return InputError(message)
 
 
 # --- the scene XML --------------------------------------------------------------
@@ -172,7 +164,7 @@ def check_scene_meshes(path, defines=None) -> None:
         try:
             check_mesh_file(mesh_path, kind)
         except MeshError as exc:
-            raise _input_error(f"scene '{path}': mesh file '{mesh_path}' {exc}") from None
+            raise InputError(f"scene '{path}': mesh file '{mesh_path}' {exc}") from None
 
 
 def _check_measured_file(scene, path: Path) -> None:
@@ -197,7 +189,7 @@ def _check_measured_file(scene, path: Path) -> None:
         if variant:
             rgl.check_variant(table, variant)
     except rgl.RGLFileError as exc:
-        raise _input_error(f"scene '{scene}': measured BSDF: {exc}") from None
+        raise InputError(f"scene '{scene}': measured BSDF: {exc}") from None
 
 
 def _active_variant():

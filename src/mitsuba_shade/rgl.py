@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, RGLFileError  # noqa: F401 (importable from here)
 
 SUFFIX = ".bsdf"
 MAGIC = b"tensor_file\0"
@@ -93,10 +93,6 @@ WAVELENGTHS = tuple(float(w) for w in range(360, 831, 10))
 LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
 #: Relative difference of eval under a rotation about the normal below which a BSDF counts as isotropic.
 ISOTROPY_TOLERANCE = 1e-4
-
-
-class RGLFileError(InputError):
-    """An RGL file that cannot be used; the message names the file, the field and the defect."""
 
 
 @dataclass

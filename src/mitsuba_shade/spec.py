@@ -41,7 +41,7 @@ from pathlib import Path
 
 from mitsuba_shade import _registry
 from mitsuba_shade.declaration import SpecError
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError
 
 #: File suffixes read as a BSDF spec file.
 SPEC_FILE_SUFFIXES = (".xml", ".json")

@@ -30,34 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mitsuba_shade.errors import BSDFCheckError, RenderMismatchError  # noqa: F401 (public here)
+
 from mitsuba_shade.compare.verify import CHECKS, SMALL, BSDFReport, CheckResult, Sizes  # noqa: F401 (public)
 
 __all__ = ["CHECKS", "SMALL", "BSDFCheckError", "BSDFReport", "CheckResult", "RenderMismatchError", "Sizes",
            "assert_bsdf_equal", "assert_bsdf_valid", "assert_render_matches", "check_bsdf", "render_batches"]
-
-
-class BSDFCheckError(AssertionError):
-    """A BSDF failed a check; ``report`` is the :class:`BSDFReport`."""
-
-    def __init__(self, report: BSDFReport):
-        failed = ", ".join(f"{r.check} ({r.figure})" for r in report.failures())
-        super().__init__(f"{report.label} failed {failed}\n{report.format_table()}")
-        self.report = report
-
-
-class RenderMismatchError(AssertionError):
-    """A render differs from its reference beyond noise.
-
-    Attributes: ``p_values`` (h, w, c) float64, ``mask`` (h, w) bool (pixels
-    with a channel below the per-test level), ``failing`` and ``allowed``
-    (pixel-channel counts), ``p_value`` (the Šidák-combined p-value),
-    ``files`` (the pictures written, by kind, when an ``out`` folder was given).
-    """
-
-    def __init__(self, message, p_values, mask, failing, allowed, p_value, files=None):
-        super().__init__(message)
-        self.p_values, self.mask, self.failing, self.allowed, self.p_value = p_values, mask, failing, allowed, p_value
-        self.files = files or {}
 
 
 def _as_bsdf(bsdf):

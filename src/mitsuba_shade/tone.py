@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mitsuba_shade.errors import ToneError  # noqa: F401 (raised here; importable from here)
+
 #: The short view names of the command line -> OpenColorIO view names of the studio config.
 VIEWS = {"aces": "ACES 2.0 - SDR 100 nits (Rec.709)", "standard": "Un-tone-mapped"}
 DEFAULT_VIEW = "aces"
@@ -47,10 +49,6 @@ METADATA_KEY = "view_transform"
 PLAIN_SRGB = "sRGB (Mitsuba, no view transform)"
 #: Exposure bound (stops): 2**64 overflows nothing in float32 and no useful picture needs more.
 MAX_EXPOSURE = 64.0
-
-
-class ToneError(ValueError):
-    """A view transform that cannot be used (unknown view, OpenColorIO missing); the message says why."""
 
 
 def require() -> None:

@@ -1,6 +1,6 @@
-"""A user's BSDF plugin files (``--load FILE.py``): checked before any work, then run in a variant.
+"""A user's BSDF plugin files (the commands' ``load`` option, ``FILE.py``): checked before any work, then run in a variant.
 
-One mechanism for every command that takes ``--load`` (``verify``, ``rgl
+One mechanism for every command that takes a ``load`` option (``verify``, ``rgl
 tabulate``): :func:`check_files` refuses a bad file before any work, and
 :func:`run_files` executes each file in the active Mitsuba variant, where it
 registers its BSDFs.
@@ -23,29 +23,29 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import OptionError
 
 #: The ``__name__`` a user's file runs under (not ``"__main__"``: its script part does not run).
 RUN_NAME = "__mitsuba_shade_load__"
 
 
 def check_files(paths) -> list[Path]:
-    """The resolved paths of ``paths`` (``--load`` values), after refusing a missing, non-``.py``,
+    """The resolved paths of ``paths`` (the ``load`` option's values), after refusing a missing, non-``.py``,
     unreadable or not-Python file, before any work (an :class:`~mitsuba_shade.io.InputError` naming it)."""
     files = []
     for text in paths or ():
         path = Path(text)
         if path.suffix != ".py":
-            raise InputError(f"--load '{text}': expected a Python file (.py) that calls mi.register_bsdf "
+            raise OptionError("load", f"'{text}': expected a Python file (.py) that calls mi.register_bsdf "
                              "or defines a DECLARATION")
         if not path.is_file():
-            raise InputError(f"--load '{text}' {'is not a file' if path.exists() else 'does not exist'}")
+            raise OptionError("load", f"'{text}' {'is not a file' if path.exists() else 'does not exist'}")
         try:
             compile(path.read_text(), str(path), "exec")
         except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"--load '{text}': cannot read it: {exc}") from None
+            raise OptionError("load", f"'{text}': cannot read it: {exc}") from None
         except SyntaxError as exc:
-            raise InputError(f"--load '{text}': syntax error at line {exc.lineno}: {exc.msg}") from None
+            raise OptionError("load", f"'{text}': syntax error at line {exc.lineno}: {exc.msg}") from None
         files.append(path.resolve())
     return files
 
@@ -77,13 +77,13 @@ def run_files(files) -> None:
             frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == str(path)]
             where = f" (line {frames[-1].lineno})" if frames else ""
             text = str(exc).strip().splitlines()
-            raise InputError(f"--load '{path}' failed in variant {variant}{where}: "
+            raise OptionError("load", f"'{path}' failed in variant {variant}{where}: "
                              f"{type(exc).__name__}: {text[-1] if text else ''}") from None
         finally:
             sys.path.remove(str(path.parent))
         if mi.variant() != variant:
             mi.set_variant(variant)
-            raise InputError(f"--load '{path}' switched the variant to another one; remove its mi.set_variant call "
+            raise OptionError("load", f"'{path}' switched the variant to another one; remove its mi.set_variant call "
                              "(the file is run once in each variant a command uses)")
         _register_declared(path, namespace)
 
@@ -100,7 +100,7 @@ def _register_declared(path: Path, namespace: dict) -> None:
         return
     cls = namespace.get(class_name)
     if not isinstance(cls, type):
-        raise InputError(f"--load '{path}': its DECLARATION names class '{class_name}', which the file does not "
+        raise OptionError("load", f"'{path}': its DECLARATION names class '{class_name}', which the file does not "
                          "define")
     mi.register_bsdf(name, lambda props: cls(props))
 

@@ -13,26 +13,17 @@ import math
 import sys
 from pathlib import Path
 
-PROG = "mitsuba-shade"
+from mitsuba_shade.errors import PROG, UsageError  # noqa: F401 (importable from here)
+
 DEFAULT_VARIANT = "llvm_ad_rgb"
 #: Mitsuba's sample counts and seeds are 32-bit unsigned integers.
 MAX_UINT32 = (1 << 32) - 1
 
 
-class UsageError(Exception):
-    """A command line that argparse rejected; ``main`` prints it as one line, exit status 2.
-
-    ``prog`` is the parser that rejected it (``mitsuba-shade`` or ``mitsuba-shade COMMAND``).
-    """
-
-    def __init__(self, message: str, prog: str = PROG):
-        super().__init__(message)
-        self.message, self.prog = message, prog
-
-    def hint(self, command: str | None = None) -> str:
-        """The message and where to read the usage: the command's own ``--help`` where one was named."""
-        prog = f"{PROG} {command}" if self.prog == PROG and command else self.prog
-        return f"{self.message} (see '{prog} --help')"
+def usage_hint(error: UsageError, command: str | None = None) -> str:
+    """The message of ``error`` and where to read the usage: the command's own ``--help`` where one was named."""
+    prog = f"{PROG} {command}" if error.prog == PROG and command else error.prog
+    return f"{error.message} (see '{prog} --help')"
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -141,7 +132,7 @@ def check_variant(name: str, jit_only: bool | str = False) -> str:
     """
     import mitsuba as mi
 
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     available = list(mi.variants())
     if name not in available:
@@ -163,7 +154,7 @@ def check_variant(name: str, jit_only: bool | str = False) -> str:
 def use_variant(name: str, jit_only: bool | str = False) -> None:
     """:func:`check_variant`, then make it the active variant (with the LLVM check)."""
     import mitsuba_shade
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     check_variant(name, jit_only)
     try:
@@ -258,7 +249,7 @@ def picture_settings(args, pngs: bool = True):
     the pictures need (OpenColorIO; pyoidn with ``--denoise``): a one-line error before any work.
     ``pngs`` false (the command writes no PNG): nothing is required."""
     from mitsuba_shade import denoise, tone
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     if not pngs:
         return None

@@ -49,7 +49,7 @@ def add_arguments(parser) -> None:
 
 def parse_angles(text: str) -> list[float]:
     """``"0,30,60"`` -> ``[0.0, 30.0, 60.0]``, each finite and in [0, 90), at most :data:`MAX_ANGLES`."""
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     try:
         thetas = [float(t) for t in text.split(",")]
@@ -65,7 +65,7 @@ def parse_angles(text: str) -> list[float]:
 
 def parse_views(values) -> list[str]:
     """``["polar,slice", "3d"]`` -> ``["polar", "slice", "3d"]``; all views when none given."""
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     if not values:
         return list(VIEW_NAMES)

@@ -51,7 +51,7 @@ def add_arguments(parser) -> None:
 
 def expand_scenes(patterns) -> list[Path]:
     """Scene files and glob patterns -> paths (a pattern matching nothing is an error)."""
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     if not patterns:
         found = sorted(SCENES.glob("*.xml"))

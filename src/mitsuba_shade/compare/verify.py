@@ -48,7 +48,8 @@ from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: veri
     RGB,
 )
 from mitsuba_shade.declaration import BUILTINS, Declaration, Verification
-from mitsuba_shade.io import InputError, reraise_interrupt
+from mitsuba_shade.errors import InputError
+from mitsuba_shade.io import reraise_interrupt
 
 #: Samples per furnace estimate (standard error ~2e-4).
 N_FURNACE = 200_000
@@ -876,7 +877,7 @@ def read_bsdf_text(text: str):
     from xml.etree import ElementTree
 
     from mitsuba_shade.compare import lobes
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     stripped = text.strip()
     if stripped.startswith("{"):

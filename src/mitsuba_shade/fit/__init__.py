@@ -42,7 +42,8 @@ from mitsuba_shade.fit.optimizers import (DEFAULT_ITERATIONS, DEFAULT_ITERATIONS
                                           DEFAULT_OPTIMIZER, LAMBDA_MAX, LAMBDA_MIN, LAMBDA_START, MAX_ITERATIONS,
                                           OPTIMIZERS, RELATIVE_TOLERANCE, adam, check_iterations, check_optimizer,
                                           levenberg_marquardt)
-from mitsuba_shade.fit.options import OptionError, flag_names, parse_assignments, parse_names
+from mitsuba_shade.errors import OptionError, flag_names
+from mitsuba_shade.fit.options import parse_assignments, parse_names
 from mitsuba_shade.fit.parameters import (MODEL_SETTINGS, MODELS, Parameter, arrange, check_options, fit_bounds,
                                           fittable_models, model_label, model_parameters, parse_model, settings_of)
 from mitsuba_shade.fit.problem import (SUCCESS_THRESHOLD, FitProblem, FitResult, check_threshold, check_variant,

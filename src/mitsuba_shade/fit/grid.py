@@ -48,7 +48,7 @@ import drjit as dr
 import numpy as np
 
 from mitsuba_shade.brdf.rusinkiewicz import directions_numpy as rusinkiewicz_directions
-from mitsuba_shade.fit.options import OptionError
+from mitsuba_shade.errors import OptionError
 
 #: The metrics, the default first.
 METRICS = ("ngan", "l2", "log")

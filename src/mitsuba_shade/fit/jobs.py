@@ -10,11 +10,11 @@ import mitsuba as mi
 import mitsuba_shade
 from mitsuba_shade import merl
 from mitsuba_shade.compare import parallel
+from mitsuba_shade.errors import InputError, OptionError
 from mitsuba_shade.fit.optimizers import DEFAULT_LEARNING_RATE, DEFAULT_OPTIMIZER, check_optimizer
-from mitsuba_shade.fit.options import OptionError, parse_assignments, parse_names
+from mitsuba_shade.fit.options import parse_assignments, parse_names
 from mitsuba_shade.fit.parameters import check_options, model_parameters, parse_model
 from mitsuba_shade.fit.problem import FitResult, fit, load_model, load_target
-from mitsuba_shade.io import InputError
 from mitsuba_shade.spec import looks_like_spec, read_bsdf_argument, shown
 
 

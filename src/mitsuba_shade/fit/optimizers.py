@@ -36,7 +36,7 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade.fit.latents import LATENT_BOUND
-from mitsuba_shade.fit.options import OptionError
+from mitsuba_shade.errors import OptionError
 
 #: The optimisers, the default first.
 OPTIMIZERS = ("lm", "adam")

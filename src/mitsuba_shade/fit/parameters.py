@@ -30,7 +30,7 @@ import numpy as np
 
 from mitsuba_shade import _registry
 from mitsuba_shade import declaration as _declaration
-from mitsuba_shade.fit.options import OptionError
+from mitsuba_shade.errors import OptionError
 from mitsuba_shade.spec import parse_bsdf_spec
 
 #: The latent transforms whose value is a conductor's eta or k (through F0 and edge tint).

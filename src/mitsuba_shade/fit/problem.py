@@ -35,14 +35,14 @@ import numpy as np
 
 from mitsuba_shade.brdf import fresnel
 from mitsuba_shade.compare import bsdf_checks as bc
+from mitsuba_shade.errors import InputError, OptionError
 from mitsuba_shade.measure.lobes import describe
 from mitsuba_shade.fit import grid as _grid
 from mitsuba_shade.fit import latents as _latents
 from mitsuba_shade.fit import optimizers as _optimizers
-from mitsuba_shade.fit.options import OptionError, parse_assignments, parse_names
+from mitsuba_shade.fit.options import parse_assignments, parse_names
 from mitsuba_shade.fit.parameters import (CONDUCTOR_TRANSFORMS, Parameter, arrange, check_options, model_label,
                                           model_parameters, parse_model)
-from mitsuba_shade.io import InputError
 from mitsuba_shade.spec import BSDFSource, read_bsdf_argument
 
 #: A fit succeeds when its relative error is at most this.

@@ -7,7 +7,7 @@ from pathlib import Path
 from mitsuba_shade import io
 # compare.lobes is being split (measurement, plots); its comparison figure is read from its current place.
 from mitsuba_shade.compare import lobes
-from mitsuba_shade.fit.options import OptionError
+from mitsuba_shade.errors import OptionError
 from mitsuba_shade.fit.problem import FitResult, fitted_bsdf, format_value, load_target
 
 #: Views of the lobe comparison in a report (compare.lobes.VIEWS), and its incident angles.

@@ -18,7 +18,7 @@ import trimesh
 
 from mitsuba_shade import raster
 from mitsuba_shade.brdf.rusinkiewicz import directions_numpy
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError
 from mitsuba_shade.measure.albedo import albedo
 from mitsuba_shade.measure.quadrature import QUADRATURE_MU, QUADRATURE_PHI, direction, fcos, hemisphere_quadrature
 from mitsuba_shade.measure.quadrature import incident as _incident

@@ -8,7 +8,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError
 
 #: Gauss-Legendre nodes in cos(theta_o) and uniform nodes in phi_o of :func:`hemisphere_quadrature` (the metric's).
 QUADRATURE_MU, QUADRATURE_PHI = 128, 256

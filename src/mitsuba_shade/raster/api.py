@@ -13,7 +13,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.io import MEMORY_BUDGET_ENV, InputError, format_bytes, memory_budget
+from mitsuba_shade.errors import InputError
+from mitsuba_shade.io import MEMORY_BUDGET_ENV, format_bytes, memory_budget
 from mitsuba_shade.raster import differentiable, pipeline
 from mitsuba_shade.raster.scene import SPHERE_SUBDIVISIONS, DeviceScene, RasterScene, from_mitsuba, prepare
 from mitsuba_shade.raster.shade import MODELS, ShadingPoints, shade

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError
 
 
 @dataclass

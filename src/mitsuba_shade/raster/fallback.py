@@ -56,7 +56,7 @@ def fitted_coefficients(bsdf):
     if key in _CACHE:
         return _CACHE[key]
     from mitsuba_shade import fit
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     name = _describe(bsdf)
     try:

@@ -57,7 +57,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, SceneError  # noqa: F401 (importable from here)
 from mitsuba_shade.raster import fallback
 from mitsuba_shade.raster import normals as normals_mod
 from mitsuba_shade.raster.camera import Camera
@@ -69,10 +69,6 @@ MAX_SUBDIVISIONS = 7
 #: Segments of a tessellated disk.
 DISK_SEGMENTS = 64
 NORMAL_SOURCES = ("auto", "file") + normals_mod.WEIGHTINGS
-
-
-class SceneError(InputError):
-    """The scene cannot be rasterized (unsupported shape, bad mesh, no lights); the message says how to fix it."""
 
 
 @dataclass

@@ -30,7 +30,7 @@ import numpy as np
 from mitsuba_shade import measure
 from mitsuba_shade.brdf import clamp, classic, finite_or_zero
 from mitsuba_shade.brdf.phong import half_vector
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError
 
 #: The least cosine between the ``bsdf`` model's shading normal and the view direction (see
 #: :func:`visible_normal`).
