@@ -54,7 +54,7 @@ def peer(path, model):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    from mitsuba_shade.commands._common import bounded_int
+    from mitsuba_shade.argtypes import bounded_int
 
     parser.add_argument("--runs", type=bounded_int(1, 1000), default=5, help="timed runs of each (default 5)")
     args = parser.parse_args()

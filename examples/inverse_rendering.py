@@ -142,7 +142,7 @@ OUTPUT_NAMES = ("reference.png", "start.png", "final.png", "convergence.png", "h
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    from mitsuba_shade.commands._common import bounded_int
+    from mitsuba_shade.argtypes import bounded_int
 
     parser = argparse.ArgumentParser(
         description="Recover a cooktorrance sphere's roughness alpha from a rendered reference image "

@@ -19,7 +19,7 @@ import mitsuba_shade  # noqa: F401  (must precede mitsuba/drjit)
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.commands._common import bounded_int
+from mitsuba_shade.argtypes import bounded_int
 
 ROOT = Path(__file__).resolve().parents[1]
 MATERIALS = [

@@ -156,3 +156,181 @@ def test_a_library_error_names_the_parameter_and_the_command_its_flag(tmp_path, 
     assert main(["render", str(scene), "-o", str(existing)]) == 2
     assert f"output '{existing}' exists; pass --force to overwrite it" in capsys.readouterr().err
     assert existing.read_bytes() == b"keep"
+
+
+# --- the import graph ------------------------------------------------------------
+#
+# Read with ``ast`` (nothing is imported): each ``import`` / ``from ... import`` of every module of
+# ``src/`` and ``plugins/`` (installed as ``mitsuba_shade.plugins``), relative ones resolved, with
+# ``from P import name`` an edge to the module ``P.name`` where that is a module, else to ``P``.
+# Module-level imports run when the module is imported; function-level ones when the function runs.
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = {"mitsuba_shade": SRC, "mitsuba_shade.plugins": ROOT / "plugins"}
+
+
+def package_modules(packages: dict) -> dict:
+    """Module name -> file, for each ``{package name: folder}``."""
+    modules = {}
+    for package, folder in packages.items():
+        for path in sorted(folder.rglob("*.py")):
+            parts = list(path.relative_to(folder).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            modules[".".join([package, *parts])] = path
+    return modules
+
+
+def _is_type_checking(test) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
+        (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def imports_of(path: Path, module: str | None, modules) -> list[tuple]:
+    """``(target module, name or None, line, local)`` of each import in ``path``; ``local`` is True inside a
+    function. ``module`` is the file's module name (for relative imports); ``if TYPE_CHECKING:`` is skipped."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    package = module if path.name == "__init__.py" else (module or "").rpartition(".")[0]
+    found = []
+
+    def visit(node, local):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+                visit(child, True)
+            elif isinstance(child, ast.If) and _is_type_checking(child.test):
+                for other in child.orelse:
+                    visit(ast.Module(body=[other], type_ignores=[]), local)
+            elif isinstance(child, ast.Import):
+                found.extend((alias.name, None, child.lineno, local) for alias in child.names)
+            elif isinstance(child, ast.ImportFrom):
+                base = child.module or ""
+                if child.level:
+                    parts = package.split(".")
+                    base = ".".join(parts[:len(parts) - child.level + 1] + ([child.module] if child.module else []))
+                for alias in child.names:
+                    full = f"{base}.{alias.name}"
+                    found.append((full, None, child.lineno, local) if full in modules
+                                 else (base, alias.name, child.lineno, local))
+            else:
+                visit(child, local)
+
+    visit(tree, False)
+    return found
+
+
+def import_graph(packages: dict) -> dict:
+    """``{module: [(target, name, line, local), ...]}`` for every module of ``packages``."""
+    modules = package_modules(packages)
+    return {name: imports_of(path, name, modules) for name, path in modules.items()}
+
+
+def find_cycle(graph: dict) -> list | None:
+    """A cycle of module-level imports among the graph's own modules, as ``[a, b, ..., a]``; None if none."""
+    edges = {m: sorted({t for t, _, _, local in imports if not local and t in graph and t != m})
+             for m, imports in graph.items()}
+    state, stack = {}, []
+
+    def visit(m):
+        state[m] = "open"
+        stack.append(m)
+        for t in edges[m]:
+            if state.get(t) == "open":
+                return stack[stack.index(t):] + [t]
+            if t not in state and (cycle := visit(t)):
+                return cycle
+        state[m] = "done"
+        stack.pop()
+        return None
+
+    for m in sorted(edges):
+        if m not in state and (cycle := visit(m)):
+            return cycle
+    return None
+
+
+def command_imports(graph: dict, root: str = "mitsuba_shade") -> list[str]:
+    """Imports of ``ROOT.commands`` (at any level) by a library module: not ``commands/`` itself, nor
+    ``ROOT.cli``, the entry point that runs them."""
+    layer = f"{root}.commands"
+    return [f"{m}:{line}: imports {t}" for m, imports in graph.items()
+            if m != f"{root}.cli" and m != layer and not m.startswith(layer + ".")
+            for t, _, line, _ in imports if t == layer or t.startswith(layer + ".")]
+
+
+def _private(part: str) -> bool:
+    return part.startswith("_") and not (part.startswith("__") and part.endswith("__"))
+
+
+def private_imports(folders, modules: dict, root: str = "mitsuba_shade") -> list[str]:
+    """Imports of a ``_private`` module or name of ``root`` by the scripts in ``folders``."""
+    found = []
+    for folder in folders:
+        for path in sorted(Path(folder).rglob("*.py")):
+            for target, name, line, _ in imports_of(path, None, modules):
+                if target.split(".")[0] != root:
+                    continue
+                if any(map(_private, target.split("."))) or (name and _private(name)):
+                    found.append(f"{path.name}:{line}: {target}{'.' + name if name else ''}")
+    return found
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return import_graph(PACKAGES)
+
+
+def test_the_graph_reads_real_imports(graph):
+    """Negative control of the reader: edges every reader knows are there (module level, function level,
+    ``from P import module``, a plugin), so an empty or broken graph cannot pass the checks below."""
+    assert ("mitsuba_shade.errors", "InputError") in {(t, n) for t, n, _, local in graph["mitsuba_shade.io"]
+                                                       if not local}
+    assert any(t == "mitsuba_shade.commands" and local for t, _, _, local in graph["mitsuba_shade.cli"])
+    assert "mitsuba_shade.plugins.ward" in graph
+    assert len(graph) > 80
+
+
+def test_no_import_cycle(graph):
+    """Bug caught: two modules that import each other at module level (``io`` <-> ``meshcheck`` once), which
+    works only in one import order and forces function-local imports to break it."""
+    assert find_cycle(graph) is None, "import cycle: " + " -> ".join(find_cycle(graph))
+
+
+def test_no_library_module_imports_the_commands(graph):
+    """Bug caught: library code that reaches up into ``commands/`` (an argparse helper, a flag table), so the
+    library cannot be used, or tested, without the command layer."""
+    assert not command_imports(graph), "\n".join(command_imports(graph))
+
+
+def test_examples_and_benchmarks_use_public_names():
+    """Bug caught: ``examples/`` or ``bench/`` importing ``commands._common.bounded_int`` or a ``_private``
+    name, which a user copying the example cannot rely on (``mitsuba_shade.argtypes`` is its public home)."""
+    found = private_imports([ROOT / "examples", ROOT / "bench"], package_modules(PACKAGES))
+    assert not found, "private imports in examples/bench:\n" + "\n".join(found)
+
+
+def _package(tmp_path, files: dict) -> dict:
+    """A synthetic package ``pkg`` under ``tmp_path`` (``{relative path: source}``); returns its graph."""
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text(text)
+    return import_graph({"pkg": tmp_path / "pkg"})
+
+
+def test_the_checks_fail_on_a_broken_graph(tmp_path):
+    """Negative controls: each check reports the defect it exists for, in a small synthetic package."""
+    graph = _package(tmp_path, {
+        "pkg/__init__.py": "",
+        "pkg/a.py": "from . import b\n",
+        "pkg/b.py": "from pkg.c import thing\n",
+        "pkg/c.py": "import pkg.a\n\ndef f():\n    from pkg.commands import _common\n",
+        "pkg/d.py": "def later():\n    from pkg import a  # function level: not a cycle\n",
+        "pkg/commands/__init__.py": "from pkg.commands._common import helper\n",
+        "pkg/commands/_common.py": "from pkg import a\n",
+        "ex/example.py": "from pkg.commands._common import helper\nfrom pkg.a import _hidden\nimport pkg._x\n"
+                         "from pkg import __version__, a\n",
+    })
+    assert find_cycle(graph) == ["pkg.a", "pkg.b", "pkg.c", "pkg.a"]
+    assert find_cycle({m: i for m, i in graph.items() if m != "pkg.c"}) is None
+    assert command_imports(graph, root="pkg") == ["pkg.c:4: imports pkg.commands._common"]
+    found = private_imports([tmp_path / "ex"], package_modules({"pkg": tmp_path / "pkg"}), root="pkg")
+    assert found == ["example.py:1: pkg.commands._common.helper", "example.py:2: pkg.a._hidden", "example.py:3: pkg._x"]

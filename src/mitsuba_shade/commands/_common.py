@@ -9,10 +9,10 @@ commands that do not need them stay fast.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
+from mitsuba_shade.argtypes import bounded_int, finite_float  # noqa: F401 (their public home)
 from mitsuba_shade.errors import PROG, UsageError  # noqa: F401 (importable from here)
 
 DEFAULT_VARIANT = "llvm_ad_rgb"
@@ -37,33 +37,6 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message):
         raise UsageError(message, self.prog)
-
-
-def bounded_int(low: int, high: int):
-    """An argparse ``type``: an integer in ``[low, high]``, else a one-line error saying so."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text, 10)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer from {low} to {high}, got '{text}'") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"must be from {low} to {high}, got {value}")
-        return value
-
-    parse.__name__ = "integer"
-    return parse
-
-
-def finite_float(text: str) -> float:
-    """An argparse ``type``: a finite float (refuses nan and inf)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got '{text}'")
-    return value
 
 
 def option_flags(parser: argparse.ArgumentParser, extra: dict | None = None) -> dict:
