@@ -30,22 +30,9 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "mitsuba_shade"
 #: (module, flags it may still name): a new flag in one of them still fails. The lead empties this after
 #: merging those changes; an entry that is no longer needed fails ``test_allowlist_is_not_stale``.
 ALLOWED = {
-    # busy: raster/ (the rasterizer's speed and shading-model work)
-    "raster/api.py": {"--ssaa"},
-    # busy: the verification battery from the declarations
-    "compare/verify.py": {"--reference"},
-    # busy: the RGL file work
-    "rgl.py": {"--variant"},
-    # busy: the scene/mesh checks
-    "meshcheck.py": {"-D"},
-    # busy: the spec parser
-    "spec.py": {"--model"},
     # busy: the viewer
     "view/app.py": {"--data"},
     "view/params.py": {"--data"},
-    # not part of this change (no one assigned yet): the LLVM probe and the server's host check
-    "_llvm.py": {"--variant"},
-    "server_guard.py": {"--host", "--allow-websocket-origin"},
 }
 
 

@@ -201,7 +201,7 @@ def test_cli_reports_a_missing_llvm_and_exits_2(tmp_path):
     # one line, one prefix: the message is made for "mitsuba-shade: error: ..."
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].count("mitsuba-shade:") == 1, result.stderr
-    assert "needs a working LLVM" in lines[0] and "--variant scalar_rgb" in lines[0]
+    assert "needs a working LLVM" in lines[0] and "variant scalar_rgb" in lines[0]
     assert not (tmp_path / "x.png").exists()
 
 

@@ -265,7 +265,7 @@ def test_ssaa_16_at_4096_squared_is_refused_beyond_the_32_bit_sample_index():
     """Used to be a traceback: 4096^2 x 16^2 = 2^32 samples overflow the sample index."""
     message = assert_refused_without_allocating(raster.Renderer(big_frame(4096, 4096)), "32-bit sample index",
                                                 ssaa=16)
-    assert "4,294,967,296 samples" in message and "use --ssaa" in message
+    assert "4,294,967,296 samples" in message and "use ssaa " in message  # the parameter; the CLI says --ssaa
 
 
 def test_a_frame_over_the_default_budget_is_refused_with_the_estimate_and_the_fix():
@@ -277,7 +277,7 @@ def test_a_frame_over_the_default_budget_is_refused_with_the_estimate_and_the_fi
     side = int(np.sqrt(budget / api.BYTES_PER_SAMPLE / 4)) + 1  # at ssaa 2 the estimate exceeds the budget
     renderer = raster.Renderer(big_frame(side, side))
     message = assert_refused_without_allocating(renderer, r"GiB, more than the budget of .* GiB", ssaa=2)
-    assert "use --ssaa 1" in message
+    assert "use ssaa 1" in message  # the parameter; the CLI says --ssaa 1
     assert api.frame_memory_estimate(side, side, 2) > budget >= api.frame_memory_estimate(side // 2, side // 2, 2)
 
 

@@ -191,7 +191,7 @@ def test_spectral_file_from_a_spectral_variant(tmp_path):
 
 @pytest.mark.parametrize("variant_name", ["llvm_ad_spectral", "llvm_ad_mono", "scalar_mono"])
 def test_rgb_file_in_another_variant_is_refused_naming_the_fix(gold, variant_name):
-    with pytest.raises(rgl.RGLFileError, match=f"'{gold}'.*RGB variant.*--variant .*_ad_rgb"):
+    with pytest.raises(rgl.RGLFileError, match=f"'{gold}'.*RGB variant.*variant .*_ad_rgb"):
         rgl.check_variant(rgl.read(gold), variant_name)
 
 

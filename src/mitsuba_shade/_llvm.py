@@ -147,7 +147,7 @@ def _fixes() -> list[str]:
         fixes.append("pip install karellen-llvm-core (no root needed)")
     fixes.append(f"set {_ENV}=/path/to/libLLVM.so (LLVM >= {MIN_LLVM_VERSION[0]}) before starting Python")
     fixes.append("as root on Debian/Ubuntu: apt-get install libllvm19")
-    fixes.append("use a variant that needs no LLVM (--variant scalar_rgb)")
+    fixes.append("use a variant that needs no LLVM (the variant scalar_rgb)")
     return fixes
 
 

@@ -22,7 +22,7 @@ A defect raises :class:`mitsuba_shade.io.InputError` with one line naming the
 scene, the mesh file and the defect.
 
 How the scene XML is read (the subset of Mitsuba's rules that locates files):
-``$name`` in attribute values is replaced by the ``-D`` define of that name,
+``$name`` in attribute values is replaced by the define (``defines``) of that name,
 else by the scene's ``<default name=... value=...>``; ``<include
 filename=...>`` files are read the same way (relative to the including file);
 relative mesh paths are looked up in the folders of ``<path value=...>``
@@ -70,7 +70,7 @@ def substitute(text: str, values: dict) -> str:
 
 
 def scene_parameters(root, defines=None) -> dict:
-    """The ``$name`` values of a parsed scene file: its ``<default>`` elements, overridden by ``defines`` (``-D``)."""
+    """The ``$name`` values of a parsed scene file: its ``<default>`` elements, overridden by ``defines``."""
     values = {d.get("name"): d.get("value") for d in root.iter("default") if d.get("name")}
     values.update({k: str(v) for k, v in (defines or {}).items()})
     return values

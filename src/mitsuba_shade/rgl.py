@@ -310,12 +310,12 @@ def check_variant(rgl: RGLFile, variant: str) -> None:
                            f"variant '{variant}'; use {variant.replace('_polarized', '')}")
     if rgl.spectral and "spectral" not in variant:
         raise RGLFileError(f"RGL file '{rgl.path}' holds spectral data ('spectra' + 'wavelengths'), which Mitsuba "
-                           f"reads only in a spectral variant, not '{variant}': use --variant "
+                           f"reads only in a spectral variant, not '{variant}': use the variant "
                            f"{variant.split('_')[0]}_ad_spectral (or tabulate an RGB file)")
     if not rgl.spectral and "rgb" not in variant:
         raise RGLFileError(f"RGL file '{rgl.path}' holds RGB data (field 'rgb'), which Mitsuba reads only in an RGB "
-                           f"variant, not '{variant}': use --variant {variant.split('_')[0]}_ad_rgb (or tabulate "
-                           "a spectral file: 'rgl tabulate ... --variant llvm_ad_spectral')")
+                           f"variant, not '{variant}': use the variant {variant.split('_')[0]}_ad_rgb (or tabulate "
+                           "a spectral file in the variant llvm_ad_spectral)")
 
 
 # ---------------------------------------------------------------------------

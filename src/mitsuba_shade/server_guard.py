@@ -12,7 +12,7 @@ reaches a handler:
 
 * the ``Host`` header must be one of :attr:`HostGuard.allowed`: the bound
   address, ``localhost`` or ``127.0.0.1``, each with the bound port, or a host
-  the user named (``--host``, ``--allow-websocket-origin HOST[:PORT]``; a
+  the user named (``bokeh_server``'s ``host`` and ``extra_hosts``, ``HOST[:PORT]``; a
   host without a port gets the bound port);
 * an ``Origin`` header, where the browser sends one (always on a websocket),
   must name one of those same hosts (``Origin: null`` is refused);
@@ -20,7 +20,7 @@ reaches a handler:
 
 A request without ``Origin`` (a typed address, ``curl``) is judged by its
 ``Host`` alone. Serving another machine therefore needs its name given:
-``--host 0.0.0.0`` alone answers only ``localhost``/``127.0.0.1``.
+``host='0.0.0.0'`` alone answers only ``localhost``/``127.0.0.1``.
 
 Use :func:`bokeh_server` to start a Bokeh server with the guard in place, or
 :func:`install` for any other ``tornado.web.Application``.
@@ -61,9 +61,9 @@ class HostGuard:
 
     Parameters
     ----------
-    host : the address the server is bound to (``--host``)
+    host : the address the server is bound to (``host``)
     port : the port it listens on (the real one, not 0)
-    extra : more hosts the user named, ``HOST`` or ``HOST:PORT`` (``--allow-websocket-origin``)
+    extra : more hosts the user named, ``HOST`` or ``HOST:PORT``
     """
 
     def __init__(self, host: str, port: int, extra=()):
@@ -104,7 +104,7 @@ class HostGuard:
         """The one-line reason to refuse a request with these headers, or None to serve it."""
         if not self.host_allowed(host):
             return (f"refused: Host {host!r} is not this server; allowed: {', '.join(self.allowed)} "
-                    "(name others with --allow-websocket-origin)")
+                    "(name others as extra hosts of the server)")
         if not self.origin_allowed(origin):
             return f"refused: Origin {origin!r} is another site; allowed: pages of {', '.join(self.allowed)}"
         return None

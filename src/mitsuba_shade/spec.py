@@ -1,7 +1,7 @@
 """BSDF arguments, the one parser every command uses: ``TYPE:name=value,...``, an XML snippet, a JSON file.
 
 ``lobes``, ``merl tabulate``, ``view`` (its BSDFs and the values its page
-sends), ``fit`` (targets and ``--model``) all read BSDFs and numbers here, so
+sends), ``fit`` (targets and the model) all read BSDFs and numbers here, so
 one input gives one answer, and one message, everywhere.
 
 The number rule (:func:`to_number`)

@@ -502,7 +502,7 @@ CHECK_DESCRIPTIONS = {
               "judged where claimed, else information",
     "reciprocity": "f(wi, wo) = f(wo, wi); judged where claimed, else information",
     "sweep": "no NaN, Inf or negative output and no exception on hard and non-finite inputs",
-    "reference": "eval, pdf and sample equal those of --reference within rtol",
+    "reference": "eval, pdf and sample equal those of the reference BSDF within rtol",
 }
 #: Incident polar angles of the sampling checks, in degrees: normal incidence,
 #: two in between, and a grazing one (where Smith's G1(wi) < 1 and lobes are

@@ -13,7 +13,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade.errors import InputError
+from mitsuba_shade.errors import InputError, OptionError
 from mitsuba_shade.io import MEMORY_BUDGET_ENV, format_bytes, memory_budget
 from mitsuba_shade.raster import differentiable, pipeline
 from mitsuba_shade.raster.scene import SPHERE_SUBDIVISIONS, DeviceScene, RasterScene, from_mitsuba, prepare
@@ -95,13 +95,14 @@ def check_frame_memory(width: int, height: int, ssaa: int, options: pipeline.Ras
         return
     fits = [n for n in range(1, ssaa) if width * n * height * n <= MAX_SAMPLES
             and frame_memory_estimate(width, height, n, options, triangles, vertices) <= budget]
-    fix = f"use --ssaa {fits[-1]} or a smaller resolution" if fits else "use a smaller resolution"
+    fix = f"use {{ssaa}} {fits[-1]} or a smaller resolution" if fits else "use a smaller resolution"
     if samples > MAX_SAMPLES:
-        raise InputError(f"{width}x{height} pixels at ssaa {ssaa} are {samples:,} samples; the rasterizer's "
-                         f"32-bit sample index allows at most {MAX_SAMPLES:,}; {fix}")
+        raise OptionError(None, f"{width}x{height} pixels at ssaa {ssaa} are {samples:,} samples; the rasterizer's "
+                          f"32-bit sample index allows at most {MAX_SAMPLES:,}; {fix}", ("ssaa",))
     scene = f", {triangles:,} triangles" if triangles else ""
-    raise InputError(f"{width}x{height} pixels at ssaa {ssaa} ({samples:,} samples{scene}) need about "
-                     f"{format_bytes(estimate)}, more than the budget of {format_bytes(budget)} ({where}); {fix}")
+    raise OptionError(None, f"{width}x{height} pixels at ssaa {ssaa} ({samples:,} samples{scene}) need about "
+                          f"{format_bytes(estimate)}, more than the budget of {format_bytes(budget)} ({where}); {fix}",
+                      ("ssaa",))
 
 
 class Renderer:
