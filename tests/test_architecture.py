@@ -321,3 +321,98 @@ def test_the_checks_fail_on_a_broken_graph(tmp_path):
     assert command_imports(graph, root="pkg") == ["pkg.c:4: imports pkg.commands._common"]
     found = private_imports([tmp_path / "ex"], package_modules({"pkg": tmp_path / "pkg"}), root="pkg")
     assert found == ["example.py:1: pkg.commands._common.helper", "example.py:2: pkg.a._hidden", "example.py:3: pkg._x"]
+
+
+# --- function-local imports ------------------------------------------------------
+#
+# Imports go at the top of the module. A function-local import is kept only for an optional extra
+# (bokeh, dask, imageio, matplotlib, PyOpenColorIO, pyoidn, flip_evaluator, selenium, moderngl, scipy,
+# trimesh where it costs start-up), a measured start-up cost, or a real cycle, and says which in a one-line
+# ``# why`` comment: on the import itself, or on the line above a run of local imports.
+
+#: Modules another change is editing now; the lead empties this after merging them.
+PENDING = {
+    "lab/", "view/", "tone.py", "denoise.py", "environment.py", "compare/lobes.py", "compare/plotting.py",
+    "compare/figures.py", "compare/report.py", "raster/strip.py", "raster/scene.py",
+    "raster/differentiable.py", "commands/figures.py", "commands/demo.py", "animate.py",
+}
+
+#: Function-local imports still without a reason, per module: a ratchet, not a permission. A new
+#: unexplained import fails; so does a count that went down (lower it here). Hoist each one to the top of
+#: its module, or give it its ``# why``, and lower the count until this is empty.
+UNEXPLAINED = {
+    "compare/verify.py": 33, "compare/regress.py": 20, "commands/view.py": 14, "rgl.py": 13, "testing.py": 12,
+    "commands/_common.py": 9, "commands/rgl.py": 8, "commands/verify.py": 8, "server_guard.py": 8, "cli.py": 7,
+    "pytest_plugin.py": 5, "commands/fit.py": 4, "commands/lobes.py": 4, "commands/merl.py": 4,
+    "commands/regress.py": 4, "compare/parallel.py": 4, "merl.py": 4, "spec.py": 4, "_llvm.py": 3,
+    "commands/animate.py": 3, "commands/fit_image.py": 3, "commands/raster.py": 3, "compare/bsdf_checks.py": 3,
+    "brdf/toon.py": 2, "commands/render.py": 2, "commands/report.py": 2, "fit_image.py": 2, "io.py": 2,
+    "raster/fallback.py": 2, "_plugin.py": 1, "brdf/__init__.py": 1, "commands/__init__.py": 1,
+    "plugins/toon.py": 1, "raster/api.py": 1, "raster/shade.py": 1,
+}
+
+
+def unexplained_local_imports(path: Path) -> list[int]:
+    """Lines of the function-local imports of ``path`` that give no reason (no comment on the import's
+    lines, nor on the line above the run of local imports it belongs to)."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    local = [n for n in ast.walk(ast.parse("\n".join(lines), str(path)))
+             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))]
+    imports = {i for f in local for i in ast.walk(f) if isinstance(i, (ast.Import, ast.ImportFrom))}
+    import_lines = {k for i in imports for k in range(i.lineno, i.end_lineno + 1)}
+
+    def commented(k):  # 1-based line k holds a comment
+        text = lines[k - 1]
+        reason = re.sub(r"noqa(:\s*[A-Z]+\d+(,\s*[A-Z]+\d+)*)?", "", text.split("#", 1)[1]) if "#" in text else ""
+        return reason.strip(" :") != ""  # a bare '# noqa: F401' gives no reason
+
+    bad = []
+    for node in sorted(imports, key=lambda i: i.lineno):
+        if any(commented(k) for k in range(node.lineno, node.end_lineno + 1)):
+            continue
+        above = node.lineno - 1
+        while above in import_lines or (above > 0 and not lines[above - 1].strip()):
+            above -= 1
+        if not (above > 0 and lines[above - 1].lstrip().startswith("#")):
+            bad.append(node.lineno)
+    return bad
+
+
+def library_files():
+    """``{name: path}`` of every module of ``src/`` (commands too: their imports are start-up) and ``plugins/``."""
+    files = {p.relative_to(SRC).as_posix(): p for p in SRC.rglob("*.py")}
+    files.update({f"plugins/{p.name}": p for p in (ROOT / "plugins").glob("*.py")})
+    return files
+
+
+def test_function_local_imports_say_why():
+    """Bug caught: an import hidden in a function without a reason (it hides the dependency graph, and a
+    cycle or a start-up cost it once dodged cannot be checked)."""
+    counts = {}
+    for name, path in sorted(library_files().items()):
+        if not name.startswith(tuple(PENDING)) and (lines := unexplained_local_imports(path)):
+            counts[name] = len(lines)
+    changed = {name: (UNEXPLAINED.get(name, 0), counts.get(name, 0)) for name in set(counts) | set(UNEXPLAINED)
+               if UNEXPLAINED.get(name, 0) != counts.get(name, 0)}
+    assert not changed, ("function-local imports without a '# why' comment, module: (recorded, now); hoist "
+                         "them to the top or give the reason, and update UNEXPLAINED: " + repr(changed))
+
+
+def test_pending_names_real_modules():
+    """An entry of :data:`PENDING` that names no module is a typo that would exempt nothing (a folder such
+    as ``lab/`` may be new in another change, so only module entries are checked)."""
+    missing = [p for p in PENDING if p.endswith(".py") and p not in library_files()]
+    assert not missing, missing
+
+
+def test_the_local_import_check_sees_a_missing_reason(tmp_path):
+    """Negative control: an unexplained local import is reported; a commented one, a commented run and a
+    module-level import are not."""
+    path = tmp_path / "m.py"
+    path.write_text("import os\n\n"
+                    "def f():\n    import json\n    return json\n\n"
+                    "def g():\n    import bokeh  # optional: the `view` extra\n\n"
+                    "def h():\n    # start-up: Mitsuba is loaded only when the command runs\n"
+                    "    import mitsuba\n    from x import (a,\n        b)\n\n"
+                    "def k():\n    import csv  # noqa: F401\n")
+    assert unexplained_local_imports(path) == [4, 17]

@@ -34,11 +34,13 @@ unresolved ``$name``, is left to Mitsuba's own (clear) error.
 from __future__ import annotations
 
 import re
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
+from mitsuba_shade import rgl
 from mitsuba_shade.errors import InputError, MeshError  # noqa: F401 (raised here; importable from here)
 
 #: Mesh shape types whose files are checked, and the checker of each.
@@ -173,8 +175,6 @@ def _check_measured_file(scene, path: Path) -> None:
     An RGB file in a non-RGB variant (or a spectral one outside a spectral
     variant) is refused too, naming the variant to use, when a variant is active.
     """
-    from mitsuba_shade import rgl
-
     try:
         stat = path.stat()
     except OSError:
@@ -193,8 +193,6 @@ def _check_measured_file(scene, path: Path) -> None:
 
 
 def _active_variant():
-    import sys
-
     mi = sys.modules.get("mitsuba")
     try:
         return mi.variant() if mi is not None else None

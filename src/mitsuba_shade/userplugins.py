@@ -21,7 +21,12 @@ a file that switches the variant itself is refused.
 
 from __future__ import annotations
 
+import runpy
+import sys
+import traceback
 from pathlib import Path
+
+import mitsuba as mi
 
 from mitsuba_shade.errors import OptionError
 
@@ -59,12 +64,6 @@ def run_files(files) -> None:
     file's line), or a file that changes the variant, is an
     :class:`~mitsuba_shade.io.InputError`. Ctrl-C passes through.
     """
-    import runpy
-    import sys
-    import traceback
-
-    import mitsuba as mi
-
     for path in files:
         path = Path(path)
         variant = mi.variant()
@@ -90,8 +89,6 @@ def run_files(files) -> None:
 
 def _register_declared(path: Path, namespace: dict) -> None:
     """Register the class a file's ``DECLARATION`` names, under the declared name."""
-    import mitsuba as mi
-
     declaration = namespace.get("DECLARATION")
     if declaration is None or getattr(declaration, "kind", "bsdf") != "bsdf":
         return
