@@ -22,7 +22,7 @@ A defect raises :class:`mitsuba_shade.io.InputError` with one line naming the
 scene, the mesh file and the defect.
 
 How the scene XML is read (the subset of Mitsuba's rules that locates files):
-``$name`` in attribute values is replaced by the ``-D`` define of that name,
+``$name`` in attribute values is replaced by the define (``defines``) of that name,
 else by the scene's ``<default name=... value=...>``; ``<include
 filename=...>`` files are read the same way (relative to the including file);
 relative mesh paths are looked up in the folders of ``<path value=...>``
@@ -34,10 +34,14 @@ unresolved ``$name``, is left to Mitsuba's own (clear) error.
 from __future__ import annotations
 
 import re
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+
+from mitsuba_shade import rgl
+from mitsuba_shade.errors import InputError, MeshError  # noqa: F401 (raised here; importable from here)
 
 #: Mesh shape types whose files are checked, and the checker of each.
 MESH_TYPES = ("ply", "obj")
@@ -60,16 +64,6 @@ _PLY_MAX_HEADER = 1 << 16
 SCENE_PARAMETER = re.compile(r"\$(\w+)")
 
 
-class MeshError(ValueError):
-    """A mesh file's defect (the message names the defect; the caller adds the file)."""
-
-
-def _input_error(message):
-    from mitsuba_shade.io import InputError  # io imports this module: import it when needed
-
-    return InputError(message)
-
-
 # --- the scene XML --------------------------------------------------------------
 
 def substitute(text: str, values: dict) -> str:
@@ -78,7 +72,7 @@ def substitute(text: str, values: dict) -> str:
 
 
 def scene_parameters(root, defines=None) -> dict:
-    """The ``$name`` values of a parsed scene file: its ``<default>`` elements, overridden by ``defines`` (``-D``)."""
+    """The ``$name`` values of a parsed scene file: its ``<default>`` elements, overridden by ``defines``."""
     values = {d.get("name"): d.get("value") for d in root.iter("default") if d.get("name")}
     values.update({k: str(v) for k, v in (defines or {}).items()})
     return values
@@ -172,7 +166,7 @@ def check_scene_meshes(path, defines=None) -> None:
         try:
             check_mesh_file(mesh_path, kind)
         except MeshError as exc:
-            raise _input_error(f"scene '{path}': mesh file '{mesh_path}' {exc}") from None
+            raise InputError(f"scene '{path}': mesh file '{mesh_path}' {exc}") from None
 
 
 def _check_measured_file(scene, path: Path) -> None:
@@ -181,8 +175,6 @@ def _check_measured_file(scene, path: Path) -> None:
     An RGB file in a non-RGB variant (or a spectral one outside a spectral
     variant) is refused too, naming the variant to use, when a variant is active.
     """
-    from mitsuba_shade import rgl
-
     try:
         stat = path.stat()
     except OSError:
@@ -197,12 +189,10 @@ def _check_measured_file(scene, path: Path) -> None:
         if variant:
             rgl.check_variant(table, variant)
     except rgl.RGLFileError as exc:
-        raise _input_error(f"scene '{scene}': measured BSDF: {exc}") from None
+        raise InputError(f"scene '{scene}': measured BSDF: {exc}") from None
 
 
 def _active_variant():
-    import sys
-
     mi = sys.modules.get("mitsuba")
     try:
         return mi.variant() if mi is not None else None

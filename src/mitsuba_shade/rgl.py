@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError, RGLFileError  # noqa: F401 (importable from here)
 
 SUFFIX = ".bsdf"
 MAGIC = b"tensor_file\0"
@@ -93,10 +93,6 @@ WAVELENGTHS = tuple(float(w) for w in range(360, 831, 10))
 LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
 #: Relative difference of eval under a rotation about the normal below which a BSDF counts as isotropic.
 ISOTROPY_TOLERANCE = 1e-4
-
-
-class RGLFileError(InputError):
-    """An RGL file that cannot be used; the message names the file, the field and the defect."""
 
 
 @dataclass
@@ -314,12 +310,12 @@ def check_variant(rgl: RGLFile, variant: str) -> None:
                            f"variant '{variant}'; use {variant.replace('_polarized', '')}")
     if rgl.spectral and "spectral" not in variant:
         raise RGLFileError(f"RGL file '{rgl.path}' holds spectral data ('spectra' + 'wavelengths'), which Mitsuba "
-                           f"reads only in a spectral variant, not '{variant}': use --variant "
+                           f"reads only in a spectral variant, not '{variant}': use the variant "
                            f"{variant.split('_')[0]}_ad_spectral (or tabulate an RGB file)")
     if not rgl.spectral and "rgb" not in variant:
         raise RGLFileError(f"RGL file '{rgl.path}' holds RGB data (field 'rgb'), which Mitsuba reads only in an RGB "
-                           f"variant, not '{variant}': use --variant {variant.split('_')[0]}_ad_rgb (or tabulate "
-                           "a spectral file: 'rgl tabulate ... --variant llvm_ad_spectral')")
+                           f"variant, not '{variant}': use the variant {variant.split('_')[0]}_ad_rgb (or tabulate "
+                           "a spectral file in the variant llvm_ad_spectral)")
 
 
 # ---------------------------------------------------------------------------

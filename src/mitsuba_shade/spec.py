@@ -1,7 +1,7 @@
 """BSDF arguments, the one parser every command uses: ``TYPE:name=value,...``, an XML snippet, a JSON file.
 
 ``lobes``, ``merl tabulate``, ``view`` (its BSDFs and the values its page
-sends), ``fit`` (targets and ``--model``) all read BSDFs and numbers here, so
+sends), ``fit`` (targets and the model) all read BSDFs and numbers here, so
 one input gives one answer, and one message, everywhere.
 
 The number rule (:func:`to_number`)
@@ -41,7 +41,7 @@ from pathlib import Path
 
 from mitsuba_shade import _registry
 from mitsuba_shade.declaration import SpecError
-from mitsuba_shade.io import InputError
+from mitsuba_shade.errors import InputError
 
 #: File suffixes read as a BSDF spec file.
 SPEC_FILE_SUFFIXES = (".xml", ".json")

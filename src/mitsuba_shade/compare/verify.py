@@ -48,7 +48,8 @@ from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: veri
     RGB,
 )
 from mitsuba_shade.declaration import BUILTINS, Declaration, Verification
-from mitsuba_shade.io import InputError, reraise_interrupt
+from mitsuba_shade.errors import InputError
+from mitsuba_shade.io import reraise_interrupt
 
 #: Samples per furnace estimate (standard error ~2e-4).
 N_FURNACE = 200_000
@@ -501,7 +502,7 @@ CHECK_DESCRIPTIONS = {
               "judged where claimed, else information",
     "reciprocity": "f(wi, wo) = f(wo, wi); judged where claimed, else information",
     "sweep": "no NaN, Inf or negative output and no exception on hard and non-finite inputs",
-    "reference": "eval, pdf and sample equal those of --reference within rtol",
+    "reference": "eval, pdf and sample equal those of the reference BSDF within rtol",
 }
 #: Incident polar angles of the sampling checks, in degrees: normal incidence,
 #: two in between, and a grazing one (where Smith's G1(wi) < 1 and lobes are
@@ -876,7 +877,7 @@ def read_bsdf_text(text: str):
     from xml.etree import ElementTree
 
     from mitsuba_shade.compare import lobes
-    from mitsuba_shade.io import InputError
+    from mitsuba_shade.errors import InputError
 
     stripped = text.strip()
     if stripped.startswith("{"):
