@@ -67,7 +67,8 @@ for (const im of document.images) {
             spread = Math.max(spread, hi - lo);
         }
         r.spread = spread;
-        r.flat = spread <= FLAT_LEVELS;
+        // a difference image may be one colour (black: no error at all); any other image may not
+        r.flat = spread <= FLAT_LEVELS && !im.classList.contains('difference');
     } catch (e) { r.error = String(e); }
     out.push(r);
 }
@@ -301,7 +302,7 @@ def test_sections_of_the_other_tools_read_their_fields(results, tmp_path):
         Record(scene="tiny", renderer="raster", mode="phong x bsdf", metric="max abs error", value=0.2,
                threshold=1e-5, passed=False, note="changed", image=None, reference=None, difference=None)]
     s = report.regression_section(regress_rows)
-    assert s.tables[0].passed == [True, False] and s.passed is False
+    assert s.tables[0].passed == [False, True] and s.passed is False  # failures first
     assert [len(g.images) for g in s.groups] == [3]
     comparisons = [Record(name="a_vs_b", title="a against b", figure=paths["render"], csv=None,
                           metrics={"a vs b": {0: 0.01, 60: 0.2}, "a vs c": {0: 0.0, 30: 0.5}})]
@@ -311,9 +312,9 @@ def test_sections_of_the_other_tools_read_their_fields(results, tmp_path):
     figures = [Record(path=paths["reference"], title="Mach bands", caption="steps of 0.1",
                       numbers={"steps": 5, "peak": {"flat": [0.5, 0.25]}, "profile": list(range(100))})]
     s = report.figures_section(figures)
-    steps, peak, profile = s.groups[0].text.split("; ")
-    assert (steps, peak) == ("steps = 5", 'peak = {"flat": [0.5, 0.25]}') and s.groups[0].images[0].caption == "steps of 0.1"
-    assert profile.startswith("profile = [0, 1, 2") and profile.endswith("…") and len(profile) < 200
+    steps, peak, profile = s.groups[0].tables[0].rows
+    assert (steps, peak) == (["steps", "5"], ["peak: flat", "0.5, 0.25"]) and s.groups[0].images[0].caption == "steps of 0.1"
+    assert profile[1] == ", ".join(map(str, range(100)))  # whole, not cut off
     page = report.build_report(tmp_path / "r", sections=[report.regression_section(regress_rows),
                                                          report.lobes_section(comparisons),
                                                          report.figures_section(figures)]).read_text()
@@ -498,3 +499,96 @@ def test_verify_lets_a_wrapped_ctrl_c_through_its_per_check_catch():
     assert verify.run_checks([crash])[0].passed is False  # negative control: an ordinary error is a row
     with pytest.raises(KeyboardInterrupt):
         verify.run_checks([verify.Check("toon", "interrupted", "none", lambda row: _drjit_wrapped_ctrl_c())])
+
+
+# ---------------------------------------------------------------------------
+# the regression section at a glance: fixed scale, failures first, passes folded, a grid as wide as the page
+
+#: The regression set of these tests: the tiny phong sphere at this width; reference and test samples.
+REGRESS_SIZE = {"width": 32, "reference_spp": 256}
+REGRESS_SPP = 64
+#: The page budget: the full report (140 regression rows, lobe and teaching figures) must stay under 5 MB,
+#: of which the lobe and teaching figures take about 2 MB: at most this many bytes of images per row.
+ROW_BYTES = 20_000
+#: At 1400 px the cards of the grid sit at least this many to a row (one column wasted the width).
+MIN_COLUMNS = 3
+
+
+@pytest.fixture(scope="module")
+def regression_rows(tmp_path_factory):
+    """Real regression rows of the tiny scene: references at exponent 20, then a run at exponent 20
+    (its rows pass) and one at exponent 80 (its rows fail)."""
+    from mitsuba_shade.compare import regress
+
+    from conftest import TINY_SCENE
+
+    mitsuba_shade.set_variant("llvm_ad_rgb")
+    root = tmp_path_factory.mktemp("regress")
+    scene = root / "tiny.xml"
+    scene.write_text(TINY_SCENE.format(spp=16, res_x=48, res_y=32, exponent=20))
+    regress.run_regression([scene], root / "refs", update=True, spp=REGRESS_SPP, log=lambda line: None,
+                           **REGRESS_SIZE)
+    rows = []
+    for exponent in ("20", "80"):  # unchanged: all pass; changed: all fail
+        rows += regress.run_regression([scene], root / "refs", spp=REGRESS_SPP, defines={"exponent": exponent},
+                                       out=root / f"pictures-{exponent}", keep_images=True,
+                                       difference_figures=False)
+    assert any(not r.passed for r in rows) and any(r.passed for r in rows)
+    return rows
+
+
+def test_regression_cards_fixed_scale_failures_first_passes_folded(browser, regression_rows, tmp_path):
+    """The regression cards read at a glance.
+
+    Catches: difference thumbnails scaled per image (a passing row's tiny error shown saturated: here a
+    passing row's difference must have no pixel past the blue of the threshold, while a failing row shows
+    red or brighter), a page without the shared colour bar, passing cards listed before the failures or
+    left open, cards in one column of a wide window, and thumbnails too heavy for the 5 MB page.
+    """
+    from mitsuba_shade.compare import regress
+
+    section = report.regression_section(list(reversed(regression_rows)))  # passes first in: the page reorders
+    index = report.build_report(tmp_path / "r", sections=[section])
+    browser.set_window_size(1400, 900)
+    assert page_problems(browser, index) == []
+
+    cards = browser.execute_script(
+        "return [...document.querySelectorAll('.group')].map(g => ({fail: g.classList.contains('fail'), "
+        "folded: g.closest('details') !== null && !g.closest('details').open}))")
+    fails = [c["fail"] for c in cards]
+    assert fails == sorted(fails, reverse=True)  # every failure before every pass
+    assert all(c["folded"] for c in cards if not c["fail"]) and not any(c["folded"] for c in cards if c["fail"])
+    assert browser.execute_script("return document.querySelector('.scale .bar').style.background").count("rgb") >= 4
+
+    browser.execute_script("document.querySelector('details.passes').open = true")
+    tops = browser.execute_script("return [...document.querySelectorAll('details .group')]"
+                                  ".map(g => Math.round(g.getBoundingClientRect().top))")
+    assert tops.count(tops[0]) >= min(MIN_COLUMNS, len(tops))
+
+    blue = regress.SCALE_COLOURS[1]
+    for r in regression_rows:
+        diff = np.asarray(__import__("mitsuba").Bitmap(r.difference), dtype=np.float64) / 255.0
+        assert diff.shape[:2] == io.read_image(r.image).shape[:2]  # a plain image at the render's size, no figure
+        if r.passed:
+            assert np.all(diff[..., 0] <= blue[0] + 0.02), r.mode  # calm: black to blue
+        elif r.value > 2.5 * r.threshold:
+            assert diff[..., 0].max() > 0.5, r.mode  # a failure stands out: red, yellow or white (all red > 0.5)
+    images = sum(Path(p).stat().st_size for r in regression_rows for p in (r.image, r.reference, r.difference))
+    assert images / len(regression_rows) <= ROW_BYTES
+
+
+def test_numbers_are_tables_to_three_significant_digits():
+    """The teaching figures' numbers: a table, one row per quantity (dict values per key), floats to
+    3 significant digits. Catches: raw dicts with 16-digit floats, or a number cut off mid-key."""
+    numbers = {"peak": {"flat x classic": 0.123456789, "phong x bsdf": 1.0}, "steps": 17,
+               "step_values": [0.1234567, 2.0 / 3.0], "name": "x" * 300}
+    table = report.numbers_table(numbers)
+    assert table.columns == ["quantity", "value"]
+    assert table.rows == [["peak: flat x classic", "0.123"], ["peak: phong x bsdf", "1"], ["steps", "17"],
+                          ["step_values", "0.123, 0.667"], ["name", "x" * 300]]
+    section = report.figures_section([type("F", (), {"title": "t", "caption": "c", "path": "p.png",
+                                                      "numbers": numbers})()])
+    assert section.groups[0].tables[0].rows == table.rows
+    verify_row = report.verify_section([]).tables[0]
+    assert verify_row.columns[3] == "eval err"
+    assert report._num(1.23456e-5) == "1.23e-05" and report._num(0.98765) == "0.988"

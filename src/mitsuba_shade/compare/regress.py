@@ -71,7 +71,10 @@ its reference and a difference figure: the row's own error per pixel on a
 fixed scale tied to its threshold (black, blue at the threshold, red, yellow,
 white from 4x), with a colour bar, and beside it NVIDIA FLIP's perceptual
 error map (the optional ``flip`` extra), whose mean is the table's FLIP
-column: information beside the test, which alone decides.
+column: information beside the test, which alone decides. With
+``difference_figures=False`` the difference PNG is the plain false-colour image
+on the same scale, at the render's size, without the figure (the report page
+shows one shared colour bar; a figure per row costs most of a second).
 """
 
 from __future__ import annotations
@@ -694,17 +697,23 @@ def _difference_figure(path: Path, row: "RegressionRow", difference: np.ndarray,
 
 
 def _write_pictures(out: Path, row: RegressionRow, image: np.ndarray, ref: np.ndarray, diff: np.ndarray,
-                    threshold: float, label: str, flip_map: np.ndarray | None) -> None:
-    """The row's image, reference and difference PNGs; ``diff`` (h, w) is drawn on the scale of ``threshold``."""
+                    threshold: float, label: str, flip_map: np.ndarray | None, figure: bool = True) -> None:
+    """The row's image, reference and difference PNGs; ``diff`` (h, w) is drawn on the scale of ``threshold``
+    (``figure``: as a matplotlib figure with a colour bar, else the plain :func:`false_colour` image)."""
     from mitsuba_shade.io import write_image
 
     base = f"{row.scene}.{row.renderer}" + ("" if row.renderer == "path" else "." + row.mode.replace(" x ", "_"))
     names = {k: Path(out) / f"{base}.{k}.png" for k in ("image", "reference", "difference")}
     write_image(names["image"], np.clip(np.nan_to_num(image), 0, None), force=True)
     write_image(names["reference"], np.clip(np.nan_to_num(ref), 0, None), force=True)
-    try:
-        _difference_figure(names["difference"], row, diff, threshold, label, flip_map)
-    except InputError:  # no matplotlib: the same fixed scale, without the colour bar's labels
+    drawn = False
+    if figure:
+        try:
+            _difference_figure(names["difference"], row, diff, threshold, label, flip_map)
+            drawn = True
+        except InputError:  # no matplotlib: the same fixed scale, without the colour bar's labels
+            pass
+    if not drawn:
         write_image(names["difference"], false_colour(diff, threshold), force=True)
     row.image, row.reference, row.difference = (str(names[k]) for k in ("image", "reference", "difference"))
 
@@ -756,7 +765,7 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
                    keep_images: bool = False, progress=None, width: int | None = None,
                    reference_spp: int | None = None, defines: dict | None = None,
                    seed: int | None = None, log=print, warn=_warn_stderr,
-                   fix=update_call) -> list[RegressionRow]:
+                   fix=update_call, difference_figures: bool = True) -> list[RegressionRow]:
     """Render ``scenes`` and compare each with its reference (or, with ``update``, store new references).
 
     Every check runs before any rendering: the references folder (a folder,
@@ -778,6 +787,8 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     scene at another path).
     ``fix(scene_paths, references, variant=None) -> str`` writes the fix that
     messages offer (default :func:`update_call`; the command line passes its command).
+    ``difference_figures``: the difference PNGs as figures with a colour bar (default), or
+    plain false-colour images on the same scale (cheap; the report page's thumbnails).
 
     A scene whose film or aspect no longer matches its reference is not
     rendered: its row says "reference is stale" and fails.
@@ -901,7 +912,7 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
             # -log10 p of each pixel's most significant channel, on the scale of -log10 of the pixel level
             _write_pictures(out, row, result["path"][..., :3], ref[..., :3],
                             -np.log10(np.maximum(p_values.min(axis=-1), 1e-300)), -math.log10(level),
-                            "-log10 p per pixel; threshold: the Šidák level", flip_map)
+                            "-log10 p per pixel; threshold: the Šidák level", flip_map, difference_figures)
         for mode, image in result["raster"].items():
             ref_image = _read(references / entry["raster"][mode], hint)
             if ref_image.shape != image.shape:
@@ -914,7 +925,7 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
             rows.append(row)
             if out is not None and (keep_images or not row.passed):
                 _write_pictures(out, row, image, ref_image, raster_error_map(image, ref_image), tolerance,
-                                "relative error per pixel", flip_map)
+                                "relative error per pixel", flip_map, difference_figures)
     return sorted(rows, key=lambda r: r.passed)  # failures first; stable, so scene order otherwise
 
 

@@ -88,11 +88,22 @@ class Image:
 
 @dataclass
 class Group:
-    """Images shown side by side under one heading (e.g. reference, render, difference)."""
+    """Images shown side by side under one heading (e.g. reference, render, difference), then its tables."""
     title: str
     images: list[Image]
     passed: bool | None = None
     text: str = ""
+    tables: list[Table] = field(default_factory=list)
+
+
+@dataclass
+class ColourScale:
+    """A colour bar drawn in CSS (no image): ``colours`` (r, g, b in 0..1, sRGB) at ``stops`` (ascending),
+    ``labels`` {stop: text} under it, ``title`` beside it."""
+    stops: Sequence[float]
+    colours: Sequence[Sequence[float]]
+    labels: dict
+    title: str
 
 
 @dataclass
@@ -107,6 +118,7 @@ class Section:
     tables: list[Table] = field(default_factory=list)
     groups: list[Group] = field(default_factory=list)
     unavailable: str | None = None
+    scale: ColourScale | None = None
 
     @property
     def passed(self) -> bool | None:
@@ -121,7 +133,7 @@ class Section:
 
 
 STYLE = """
-body { font-family: sans-serif; margin: 1.5em auto; max-width: 75em; padding: 0 1em; color: #222; }
+body { font-family: sans-serif; margin: 1.5em auto; max-width: 140em; padding: 0 1.5em; color: #222; }
 h1 { margin-bottom: 0.2em; }
 h2 { border-bottom: 2px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
 .meta { color: #555; font-size: 0.9em; }
@@ -135,17 +147,25 @@ tr.fail td, .fail { background: #f8d7d5; }
 span.badge { padding: 0.1em 0.5em; border-radius: 0.3em; font-weight: bold; }
 span.badge.pass { color: #1d6b1a; } span.badge.fail { color: #a3261d; }
 .note { background: #fff4d6; border-left: 4px solid #e0b000; padding: 0.5em 1em; }
-.groups { display: flex; flex-wrap: wrap; gap: 1em; }
-.group { border: 1px solid #ccc; padding: 0.5em; border-radius: 0.3em; }
+.groups { display: grid; grid-template-columns: repeat(auto-fill, minmax(26em, 1fr)); gap: 0.8em;
+          margin: 0.8em 0; align-items: start; }
+.groups.wide { grid-template-columns: repeat(auto-fill, minmax(40em, 1fr)); }
+.group { border: 1px solid #ccc; padding: 0.5em; border-radius: 0.3em; min-width: 0; }
+.group p { font-size: 0.8em; margin: 0.2em 0; }
+.group table.data { font-size: 0.75em; }
+details.passes > summary { cursor: pointer; font-weight: bold; margin: 0.8em 0; }
+.scale { display: flex; align-items: center; gap: 0.8em; font-size: 0.8em; margin: 0.6em 0; }
+.scale .bar { position: relative; width: 24em; height: 1em; border: 1px solid #888; margin-bottom: 1.3em; }
+.scale .bar span { position: absolute; top: 1.15em; transform: translateX(-50%); white-space: nowrap; }
 .group.fail { border-color: #a3261d; }
 .group h3 { font-size: 0.95em; margin: 0 0 0.4em 0; }
-figure { display: inline-block; margin: 0.3em; vertical-align: top; }
+figure { display: inline-block; margin: 0.2em; vertical-align: top; }
 figure img { max-width: 100%; image-rendering: auto; }
-figure.thumb img { height: 160px; width: auto; max-width: 480px; object-fit: contain; }
+figure.thumb img { height: 80px; width: auto; max-width: 100%; object-fit: contain; }
 img.pixelated { image-rendering: pixelated; }
 figure.full { display: block; }
 figcaption { font-size: 0.8em; color: #444; max-width: 60em; }
-figure.thumb figcaption { max-width: 240px; }
+figure.thumb figcaption { max-width: 9em; }
 """
 
 
@@ -193,6 +213,48 @@ def _image_html(image: Image, src: str) -> str:
     return f'<figure class="{kind}">{img}<figcaption>{_e(image.caption)}</figcaption></figure>'
 
 
+def _hex(colour) -> str:
+    return "#" + "".join(f"{round(255 * min(max(float(c), 0.0), 1.0)):02x}" for c in colour)
+
+
+def _scale_html(scale: ColourScale) -> str:
+    lo, hi = float(scale.stops[0]), float(scale.stops[-1])
+    where = lambda x: 100.0 * (float(x) - lo) / (hi - lo)  # noqa: E731
+    gradient = ", ".join(f"{_hex(c)} {where(x):.1f}%" for x, c in zip(scale.stops, scale.colours))
+    ticks = "".join(f'<span style="left: {where(x):.1f}%">{_e(t)}</span>' for x, t in scale.labels.items())
+    return (f'<div class="scale"><span>{_e(scale.title)}</span>'
+            f'<div class="bar" style="background: linear-gradient(to right, {gradient})">{ticks}</div></div>')
+
+
+def _group_html(g: Group, image_src: Callable[[Path], str]) -> str:
+    out = [f'<div class="group{_status(g.passed)}"><h3>{_e(g.title)}{_badge(g.passed)}</h3>']
+    if g.text:
+        out.append(f"<p>{_e(g.text)}</p>")
+    out += [_image_html(im, image_src(im.path)) for im in g.images]
+    out += [_table_html(t) for t in g.tables]
+    out.append("</div>")
+    return "\n".join(out)
+
+
+def _groups_html(groups: Sequence[Group], image_src: Callable[[Path], str]) -> str:
+    """The cards in a grid as wide as the page: failures first, then the unmarked ones, then the passes,
+    folded into a closed <details> (a calm row need not be scrolled past to find a failure)."""
+    failed = [g for g in groups if g.passed is False]
+    plain = [g for g in groups if g.passed is None]
+    passed = [g for g in groups if g.passed is True]
+    wide = " wide" if any(not im.thumbnail for g in plain for im in g.images) else ""
+    out = []
+    if failed or plain:
+        out.append(f'<div class="groups{wide}">')
+        out += [_group_html(g, image_src) for g in failed + plain]
+        out.append("</div>")
+    if passed:
+        out.append(f'<details class="passes"><summary>{len(passed)} passing</summary><div class="groups">')
+        out += [_group_html(g, image_src) for g in passed]
+        out.append("</div></details>")
+    return "\n".join(out)
+
+
 def render_page(sections: Sequence[Section], meta: dict, image_src: Callable[[Path], str]) -> str:
     """The page's HTML: a header with ``meta`` (label -> value), a summary, then each section.
 
@@ -217,15 +279,10 @@ def render_page(sections: Sequence[Section], meta: dict, image_src: Callable[[Pa
         if s.text:
             out.append(f"<p>{_e(s.text)}</p>")
         out += [_table_html(t) for t in s.tables]
+        if s.scale is not None and s.groups:
+            out.append(_scale_html(s.scale))
         if s.groups:
-            out.append('<div class="groups">')
-            for g in s.groups:
-                out.append(f'<div class="group{_status(g.passed)}"><h3>{_e(g.title)}{_badge(g.passed)}</h3>')
-                if g.text:
-                    out.append(f"<p>{_e(g.text)}</p>")
-                out += [_image_html(im, image_src(im.path)) for im in g.images]
-                out.append("</div>")
-            out.append("</div>")
+            out.append(_groups_html(s.groups, image_src))
     out += ["</body>", "</html>", ""]
     return "\n".join(out)
 
@@ -234,7 +291,7 @@ def render_page(sections: Sequence[Section], meta: dict, image_src: Callable[[Pa
 # sections from each tool's results
 
 
-def _num(value, spec=".2e") -> str:
+def _num(value, spec=".3g") -> str:
     if value is None:
         return "-"
     value = float(value)
@@ -249,7 +306,7 @@ def verify_section(rows, variant: str | None = None, seconds: float | None = Non
         ["plugin", "configuration", "reference", "eval err", "pdf err", "sample err", "chi2 p", "max albedo",
          "result", "note"],
         [[r.plugin, r.configuration, r.reference, _num(r.eval_error), _num(r.pdf_error), _num(r.sample_error),
-          _num(r.chi2_p, ".3f"), _num(r.albedo, ".4f"), "pass" if r.passed else "FAIL", r.note] for r in rows],
+          _num(r.chi2_p), _num(r.albedo), "pass" if r.passed else "FAIL", r.note] for r in rows],
         [bool(r.passed) for r in rows])
     failed = sum(not r.passed for r in rows)
     text = (f"Each plugin configuration against Mitsuba's built-in reference (largest relative error of eval, "
@@ -284,11 +341,26 @@ def plugins_table(rows, plugins=None) -> Table:
                  caption="The plugins the registry discovers (their declarations) and their verify rows")
 
 
+def regression_scale() -> ColourScale:
+    """The difference thumbnails' colour bar: :func:`mitsuba_shade.compare.regress.false_colour`'s stops, in
+    multiples of each row's own threshold (one bar serves every row)."""
+    from mitsuba_shade.compare import regress
+
+    top = regress.SCALE_MAX
+    return ColourScale(regress.SCALE_STOPS, regress.SCALE_COLOURS,
+                       {0.0: "0", 1.0: "1x threshold", 2.0: "2x", top: f"\u2265{top:g}x"},
+                       "difference, in multiples of the row's threshold:")
+
+
 def regression_section(rows) -> Section:
     """The regression table and, per row that has them, reference / render / difference thumbnails.
 
-    ``rows``: :class:`mitsuba_shade.compare.regress.RegressionRow` s (image paths as strings).
+    ``rows``: :class:`mitsuba_shade.compare.regress.RegressionRow` s (image paths as strings). The
+    difference images are expected on the fixed scale of :func:`regression_scale` (what
+    ``run_regression`` writes); failed rows come first, in the table and among the cards, and the
+    passing cards are folded away.
     """
+    rows = sorted(rows, key=lambda r: bool(r.passed))  # failures first; stable
     table = Table(["scene", "renderer", "mode", "metric", "value", "threshold", "result", "note"],
                   [[r.scene, r.renderer, r.mode, r.metric, _num(r.value, ".3g"), _num(r.threshold, ".3g"),
                     "pass" if r.passed else "FAIL", r.note] for r in rows],
@@ -296,15 +368,16 @@ def regression_section(rows) -> Section:
     groups = []
     for r in rows:
         images = [Image(Path(p), label, thumbnail=True, pixelated=True)
-                  for p, label in ((r.reference, "reference"), (r.image, "render"), (r.difference, "difference"))
-                  if p]
+                  for p, label in ((r.reference, "reference"), (r.image, "render"),
+                                   (r.difference, "difference")) if p]
         if images:
             groups.append(Group(f"{r.scene}: {r.mode}", images, bool(r.passed),
                                 f"{r.metric} {_num(r.value, '.3g')} (threshold {_num(r.threshold, '.3g')})"))
     failed = sum(not r.passed for r in rows)
     text = (f"Each scene's path-traced render and rasterizer modes against the stored references: "
             f"{len(rows)} rows, {len(rows) - failed} passed, {failed} failed.")
-    return Section("regress", "Regression renders (mitsuba-shade regress)", text, tables=[table], groups=groups)
+    return Section("regress", "Regression renders (mitsuba-shade regress)", text, tables=[table], groups=groups,
+                   scale=regression_scale())
 
 
 def _metric_table(comparison) -> Table | None:
@@ -333,20 +406,37 @@ def lobes_section(comparisons) -> Section:
                    tables=tables, groups=groups)
 
 
-def _short(value, limit: int = 160) -> str:
-    """A figure's number as compact JSON, cut (with an ellipsis) past ``limit`` characters."""
-    import json
+def _value_text(value) -> str:
+    """A figure's number for a table cell: floats to 3 significant digits, lists comma-separated."""
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, float):
+        return _num(value)
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_value_text(v) for v in value)
+    if isinstance(value, dict):
+        return "; ".join(f"{k} {_value_text(v)}" for k, v in value.items())
+    return str(value)
 
-    text = value if isinstance(value, str) else json.dumps(value, separators=(", ", ": "), default=str)
-    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+def numbers_table(numbers: dict, caption: str = "") -> Table:
+    """A teaching figure's numbers as a two-column table; a dict value becomes one row per key
+    (``name: key``). Every float to 3 significant digits, nothing cut off."""
+    rows = []
+    for name, value in (numbers or {}).items():
+        if isinstance(value, dict):
+            rows += [[f"{name}: {k}", _value_text(v)] for k, v in value.items()]
+        else:
+            rows.append([str(name), _value_text(value)])
+    return Table(["quantity", "value"], rows, caption=caption)
 
 
 def figures_section(figures) -> Section:
-    """Each teaching :class:`mitsuba_shade.compare.figures.Figure` with its caption and key numbers."""
+    """Each teaching :class:`mitsuba_shade.compare.figures.Figure` with its caption and its numbers as a table."""
     groups = []
     for f in figures:
-        numbers = "; ".join(f"{k} = {_short(v)}" for k, v in (f.numbers or {}).items())
-        groups.append(Group(f.title, [Image(Path(f.path), f.caption)], text=numbers))
+        tables = [numbers_table(f.numbers)] if f.numbers else []
+        groups.append(Group(f.title, [Image(Path(f.path), f.caption)], tables=tables))
     return Section("figures", "Teaching figures (mitsuba-shade figures)",
                    "The phenomena of a shading course, measured.", groups=groups)
 
@@ -390,8 +480,9 @@ def gather_regress(out_dir: Path, force: bool = False, variant: str | None = Non
     if regress is None:
         return unavailable_section("regress", title, "mitsuba_shade.compare.regress", missing)
     scenes = sorted(SCENES_DIR.glob("*.xml"))
+    # plain false-colour differences (one shared colour bar on the page), not a matplotlib figure per row
     rows = regress.run_regression(scenes, out=Path(out_dir) / SECTION_FOLDERS["regress"],
-                                  variant=variant or "llvm_ad_rgb", keep_images=True)
+                                  variant=variant or "llvm_ad_rgb", keep_images=True, difference_figures=False)
     return regression_section(rows)
 
 
