@@ -242,8 +242,24 @@ def frame_inputs(scene, device, params=None, bound=None, positions_inputs=None, 
         corners = [dr.gather(mi.Point3f, positions, f) for f in device.faces]
         cross = dr.cross(corners[1] - corners[0], corners[2] - corners[0])
         length = dr.norm(cross)
-        face_normals = dr.select(length > 0, cross / dr.select(length > 0, length, 1.0), 0.0)
         face_centroids = (corners[0] + corners[1] + corners[2]) * (1.0 / 3.0)
+        polygon = getattr(device, "face_polygon", None)
+        if polygon is not None and device.polygon_count < dr.width(polygon):
+            # One shading point per flat polygon, as prepare() computes it (scene.polygon_points): the summed
+            # area vector, and the area-weighted centroid; differentiable (scatter-add, gather).
+            count = device.polygon_count
+
+            def polygon_sum(value):  # each face gets the sum of its polygon's faces' values
+                total = dr.zeros(mi.Float, count)
+                dr.scatter_add(total, value, polygon)
+                return dr.gather(mi.Float, total, polygon)
+
+            area = polygon_sum(length)
+            weighted = mi.Point3f(*(polygon_sum(face_centroids[k] * length) for k in range(3)))
+            face_centroids = dr.select(area > 0, weighted / dr.select(area > 0, area, 1.0), face_centroids)
+            cross = mi.Vector3f(*(polygon_sum(cross[k]) for k in range(3)))
+            length = dr.norm(cross)
+        face_normals = dr.select(length > 0, cross / dr.select(length > 0, length, 1.0), 0.0)
     lights = []
     intensities, light_positions = bound.get("light_intensity", {}), bound.get("light_position", {})
     for index, light in enumerate(scene.lights):

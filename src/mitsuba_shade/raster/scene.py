@@ -609,6 +609,9 @@ class DeviceScene:
     faces : list of 3 mi.UInt32 of width m
     face_normals : mi.Vector3f of width m (Newell, unit); face_centroids : mi.Point3f of width m
     face_uvs : mi.Point2f of width m (centroid uv)
+        Flat shading's points: one per *polygon* (see :func:`flat_polygons`), so every face of a
+        polygon carries its polygon's normal, area-weighted centroid and centroid uv.
+    face_polygon : mi.UInt32 of width m, the polygon of each face; polygon_count : int
     vertex_shape, face_shape : mi.UInt32, mesh index of each vertex / face
     vertex_source : mi.UInt32 of width n, the vertex of the concatenated input
         meshes each device vertex comes from (they differ where creases split vertices)
@@ -629,6 +632,93 @@ class DeviceScene:
     vertex_source: object = None
     source_offsets: list = field(default_factory=list)
     colors: object = None
+    face_polygon: object = None
+    polygon_count: int = 0
+
+
+#: Two faces sharing an edge are one flat polygon where their unit normals' dot product is at least
+#: 1 - this, and the line between their centroids leaves their plane by at most this (its sine).
+COPLANAR_TOLERANCE = 1e-5
+
+
+def flat_polygons(positions: np.ndarray, faces: np.ndarray, face_shape: np.ndarray | None = None,
+                  tolerance: float = COPLANAR_TOLERANCE) -> np.ndarray:
+    """The flat polygon of each face: faces of one mesh joined across shared edges where coplanar.
+
+    A rectangle stored as two triangles is one polygon: flat shading evaluates it
+    once (at its area-weighted centroid), not once per triangle, which under a
+    point light would draw a seam along the diagonal. Faces of different meshes
+    (``face_shape``) never join; vertices at the same position count as one (a
+    mesh split at uv seams still joins). A curved mesh (an icosphere) has no two
+    coplanar neighbours: every face is its own polygon.
+
+    Parameters
+    ----------
+    positions : (n, 3) float; faces : (m, 3) int; face_shape : (m,) int or None (one mesh)
+
+    Returns
+    -------
+    (m,) int64 polygon labels 0 .. k-1
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    m = len(faces)
+    if m == 0:
+        return np.zeros(0, np.int64)
+    positions = np.asarray(positions, dtype=np.float64)
+    shape = np.zeros(m, np.int64) if face_shape is None else np.asarray(face_shape, np.int64)
+    corners = positions[faces].reshape(-1, 3)
+    _, vertex = np.unique(np.column_stack([corners, np.repeat(shape, 3)]), axis=0, return_inverse=True)
+    vertex = vertex.reshape(m, 3)
+    edges = np.sort(np.stack([vertex[:, [0, 1]], vertex[:, [1, 2]], vertex[:, [2, 0]]], axis=1).reshape(-1, 2),
+                    axis=1)
+    owner = np.repeat(np.arange(m), 3)
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    edges, owner = edges[order], owner[order]
+    shared = np.all(edges[1:] == edges[:-1], axis=1)
+    a, b = owner[:-1][shared], owner[1:][shared]
+    normals = normals_mod.face_normals(positions, faces)
+    centroids = positions[faces].mean(axis=1)
+    between = centroids[b] - centroids[a]
+    distance = np.linalg.norm(between, axis=1)
+    joined = ((normals[a] * normals[b]).sum(axis=1) >= 1.0 - tolerance) \
+        & (np.abs((normals[a] * between).sum(axis=1)) <= tolerance * np.maximum(distance, 1e-30))
+    a, b = a[joined], b[joined]
+    labels = np.arange(m)
+    while True:  # connected components: propagate the smallest label, with pointer jumping
+        low = np.minimum(labels[a], labels[b])
+        new = labels.copy()
+        np.minimum.at(new, a, low)
+        np.minimum.at(new, b, low)
+        new = new[new]
+        if np.array_equal(new, labels):
+            break
+        labels = new
+    return np.unique(labels, return_inverse=True)[1].astype(np.int64)
+
+
+def polygon_points(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray, polygon: np.ndarray):
+    """Each face's flat shading point from its polygon: (normals (m, 3), centroids (m, 3), uvs (m, 2)).
+
+    The polygon's normal is its summed Newell vector, normalised; its centroid and uv are the faces'
+    centroids weighted by their areas (a face of zero area: its own centroid).
+    """
+    count = int(polygon.max()) + 1
+    newell = normals_mod.newell_vectors(positions, faces)
+    area = np.linalg.norm(newell, axis=1)
+    sums = np.zeros((count, 3))
+    np.add.at(sums, polygon, newell)
+    total = np.zeros(count)
+    np.add.at(total, polygon, area)
+    centroid, uv = positions[faces].mean(axis=1), uvs[faces].mean(axis=1)
+    weighted_c, weighted_uv = np.zeros((count, 3)), np.zeros((count, 2))
+    np.add.at(weighted_c, polygon, centroid * area[:, None])
+    np.add.at(weighted_uv, polygon, uv * area[:, None])
+    has_area = (total > 0)[polygon][:, None]
+    safe = np.where(total > 0, total, 1.0)[:, None]
+    length = np.linalg.norm(sums, axis=1, keepdims=True)
+    normals = np.where(length > 0, sums / np.where(length > 0, length, 1.0), 0.0)[polygon]
+    return (normals, np.where(has_area, (weighted_c / safe)[polygon], centroid),
+            np.where(has_area, (weighted_uv / safe)[polygon], uv))
 
 
 def mesh_normals(mesh: Mesh, source: str = "auto", crease_angle: float | None = None):
@@ -695,9 +785,11 @@ def prepare(scene: RasterScene, normals: str = "auto", crease_angle: float | Non
     positions, faces, vnormals, uvs = cat(all_p, 3), cat(all_f, 3).astype(np.int64), cat(all_n, 3), cat(all_uv, 2)
     vertex_shape = np.concatenate(v_shape) if v_shape else np.zeros(0, np.uint32)
     face_shape = np.concatenate(f_shape) if f_shape else np.zeros(0, np.uint32)
-    fnormals = normals_mod.face_normals(positions, faces) if len(faces) else np.zeros((0, 3))
-    centroids = positions[faces].mean(axis=1) if len(faces) else np.zeros((0, 3))
-    face_uvs = uvs[faces].mean(axis=1) if len(faces) else np.zeros((0, 2))
+    polygon = flat_polygons(positions, faces, face_shape)
+    if len(faces):
+        fnormals, centroids, face_uvs = polygon_points(positions, faces, uvs, polygon)
+    else:
+        fnormals, centroids, face_uvs = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2))
 
     def vec(array, kind):
         array = np.ascontiguousarray(np.asarray(array, dtype=np.float32))
@@ -710,7 +802,8 @@ def prepare(scene: RasterScene, normals: str = "auto", crease_angle: float | Non
         face_uvs=vec(face_uvs, mi.Point2f), vertex_shape=mi.UInt32(vertex_shape), face_shape=mi.UInt32(face_shape),
         vertex_source=mi.UInt32(np.concatenate(sources).astype(np.uint32) if sources else np.zeros(0, np.uint32)),
         source_offsets=source_offsets,
-        colors=vec(np.concatenate(all_colors), mi.Color3f) if has_colors else None)
+        colors=vec(np.concatenate(all_colors), mi.Color3f) if has_colors else None,
+        face_polygon=mi.UInt32(polygon.astype(np.uint32)), polygon_count=int(polygon.max()) + 1 if len(polygon) else 0)
     dr.eval(device.positions, device.normals, device.uvs, device.faces, device.face_normals,
             device.face_centroids, device.face_uvs, device.vertex_shape, device.face_shape, device.vertex_source)
     if device.colors is not None:
