@@ -242,3 +242,23 @@ def _numbers(value):
     if isinstance(value, list):
         return [n for v in value for n in _numbers(v)]
     return [value] if isinstance(value, (int, float)) and not isinstance(value, bool) else []
+
+
+def test_a_json_null_is_refused_before_mitsuba_sees_it(tmp_path):
+    """Bug caught: ``{"type": "phong", "exponent": null}`` reached ``mi.load_dict``, which takes None and
+    crashes the whole process (a segfault, found by the snippet fuzz test). It runs in a subprocess so that
+    a regression fails this test instead of killing the suite."""
+    import subprocess
+    import sys
+
+    for text in ('{"type": "phong", "exponent": null}', '{"type": "phong", "x": [1, null]}'):
+        path = tmp_path / "null.json"
+        path.write_text(text)
+        run = subprocess.run([sys.executable, "-m", "mitsuba_shade.cli", "lobes", str(path), "--theta", "0",
+                              "-o", str(tmp_path / "lobes.png")], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 2, (run.returncode, run.stderr[-2000:])
+        assert run.stderr.count("\n") == 1 and "is null" in run.stderr, run.stderr
+        assert not (tmp_path / "lobes.png").exists()
+    # control: the same file with a number loads and plots
+    path.write_text('{"type": "phong", "exponent": 30}')
+    assert lobes.read_bsdf_argument(str(path)).content["exponent"] == 30

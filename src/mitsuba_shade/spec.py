@@ -302,7 +302,23 @@ def _read_json_spec(text: str, content: str) -> dict:
     if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
         raise InputError(f"BSDF file '{shown(text)}' must hold a JSON object with a \"type\" "
                          "(e.g. {\"type\": \"phong\", \"exponent\": 30})")
+    null = _null_path(spec)
+    if null is not None:  # mi.load_dict takes None for a value and crashes the process (a segfault)
+        raise InputError(f"BSDF file '{shown(text)}': '{shown(null)}' is null; allowed: a number, a string, "
+                         "a list of numbers or a nested object")
     return spec
+
+
+def _null_path(value, path: str = "") -> str | None:
+    """The dotted name of the first JSON null in ``value`` (a parsed spec), or None when there is none."""
+    if value is None:
+        return path or "(the file)"
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, item in items:
+        found = _null_path(item, f"{path}.{key}" if path else str(key))
+        if found is not None:
+            return found
+    return None
 
 
 def _read_xml_spec(text: str, content: str) -> str:
