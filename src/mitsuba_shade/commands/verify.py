@@ -55,7 +55,7 @@ def run(args) -> int:
     from mitsuba_shade import io
 
     out = io.check_output(args.json, args.force, extensions=(".json",)) if args.json else None
-    if args.spec or args.load or args.reference:
+    if args.spec or args.load or args.reference is not None:  # --reference '' is a SPEC to refuse, not none
         return _run_specs(args, out)
     for name in ("claims", "rtol", "out"):
         if getattr(args, name) is not None:
@@ -82,7 +82,9 @@ def _run_specs(args, out) -> int:
         raise io.InputError("--load and --reference need a SPEC to check (e.g. the type the file registers)")
     files = verify.check_load_files(args.load)
     sources = [verify.read_bsdf_text(text) for text in args.spec]
-    reference = verify.read_bsdf_text(args.reference) if args.reference else None
+    if args.rtol is not None and args.reference is None:
+        raise io.InputError("--rtol is the tolerance of --reference; give --reference SPEC too")
+    reference = verify.read_bsdf_text(args.reference) if args.reference is not None else None
     variants = list(dict.fromkeys(args.variant)) if args.variant else verify.default_variants()
     for variant in variants:
         check_variant(variant)

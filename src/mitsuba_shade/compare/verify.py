@@ -48,6 +48,7 @@ from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: veri
     RGB,
 )
 from mitsuba_shade.declaration import BUILTINS, Declaration, Verification
+from mitsuba_shade.errors import OptionError
 from mitsuba_shade.io import InputError, reraise_interrupt
 
 #: Samples per furnace estimate (standard error ~2e-4).
@@ -792,6 +793,23 @@ def _check_reference(bsdf, reference, sizes, ctx, rtol):
     return ("pass" if ok else "FAIL"), figure, detail, worst, []
 
 
+def check_rtol(rtol) -> float:
+    """Refuse a tolerance of the ``reference`` check that no comparison can meet or fail honestly.
+
+    The check passes where the worst relative difference is ``<= rtol``: a negative, zero or NaN
+    ``rtol`` would fail every BSDF (even one compared with itself), an infinite one pass every
+    BSDF. Raises :class:`~mitsuba_shade.errors.OptionError` (option ``rtol``); returns it as a float.
+    """
+    try:
+        value = float(rtol)
+    except (TypeError, ValueError):
+        raise OptionError("rtol", f"must be a number, got {rtol!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise OptionError("rtol", f"must be a finite number > 0 (a relative tolerance, e.g. {MATCH_TOL:g}), "
+                          f"got {rtol!r}")
+    return value
+
+
 def check_bsdf(bsdf, checks=None, reference=None, claims=None, sizes: Sizes = Sizes(), ctx=None,
                rtol: float = MATCH_TOL, keep_dir=None, label: str | None = None) -> BSDFReport:
     """Run the checks of :data:`CHECKS` on a loaded BSDF, in the active variant.
@@ -823,6 +841,8 @@ def check_bsdf(bsdf, checks=None, reference=None, claims=None, sizes: Sizes = Si
         raise ValueError(f"unknown check(s) {', '.join(unknown)}; known: {', '.join(CHECKS)}")
     if "reference" in checks and reference is None:
         raise ValueError("the 'reference' check needs a reference BSDF")
+    if "reference" in checks:
+        rtol = check_rtol(rtol)
     if scalar and set(checks) - set(SCALAR_CHECKS):
         raise ValueError(f"in scalar variants only {', '.join(SCALAR_CHECKS)} run (the others need a JIT variant)")
     claimed = claims_of(bsdf, claims)
@@ -931,6 +951,8 @@ def verify_sources(sources, variants, load_files=(), reference=None, claims=None
     """
     import mitsuba_shade
 
+    if reference is not None:
+        rtol = check_rtol(rtol)  # before any variant switch or check
     for variant in variants:
         mitsuba_shade.set_variant(variant)
         run_load_files(load_files)

@@ -1,0 +1,65 @@
+"""Bad input found by an adversarial pass over the commands (the probe log of each is in the
+commit that added the test): each is refused with one line on stderr and exit status 2, before
+any work, naming the flag on the command line and the parameter in the library.
+"""
+
+import math
+
+import pytest
+
+from mitsuba_shade import testing
+from mitsuba_shade.cli import main
+from mitsuba_shade.compare import verify
+from mitsuba_shade.errors import OptionError
+
+#: A check row's progress line on stderr ("  pass  diffuse [llvm_ad_rgb] chi2: ..."): its
+#: absence shows that a refusal came before any check ran.
+ROW_MARKS = ("  pass  ", "  FAIL  ", "  info  ")
+
+
+def run(args, capsys):
+    status = main(args)
+    err = capsys.readouterr().err.strip().splitlines()
+    return status, err
+
+
+# Catches: verify --rtol -1 / 0 (or the library's rtol=nan) accepted; the reference check passes
+# where the worst difference is <= rtol, so every BSDF then failed it, even one compared with itself,
+# after a full run of every check in every variant.
+@pytest.mark.parametrize("rtol", ["-1", "0"])
+def test_verify_refuses_a_tolerance_no_comparison_can_meet(rtol, capsys):
+    status, err = run(["verify", "diffuse", "--reference", "diffuse", "--rtol", rtol, "--variant", "scalar_rgb"],
+                      capsys)
+    assert status == 2 and len(err) == 1, err
+    assert err[0].startswith("mitsuba-shade: error: --rtol: must be a finite number > 0"), err
+    assert not any(line.startswith(ROW_MARKS) for line in err)
+
+
+# Catches: the library side of the same bug (testing.assert_bsdf_equal, verify.check_bsdf), where a
+# NaN tolerance fails every comparison and an infinite one passes every comparison. Negative
+# control: the default tolerance passes diffuse against itself.
+@pytest.mark.parametrize("rtol", [-1e-4, 0.0, math.nan, math.inf, "abc"])
+def test_library_reference_check_refuses_a_bad_rtol_naming_the_parameter(rtol):
+    with pytest.raises(OptionError, match=r"^rtol: must be") as caught:
+        testing.assert_bsdf_equal("diffuse", "diffuse", rtol=rtol, sizes=verify.SMALL)
+    assert caught.value.option == "rtol"
+
+
+def test_library_reference_check_accepts_a_positive_rtol():
+    report = testing.assert_bsdf_equal("diffuse", "diffuse", sizes=verify.SMALL)
+    assert report.passed and report.result("reference").value < 1e-6
+
+
+# Catches: verify --reference '' silently dropped (an empty string is false), so the run checked
+# without the comparison the user asked for and could print "all checks passed".
+def test_verify_refuses_an_empty_reference(capsys):
+    status, err = run(["verify", "diffuse", "--reference", "", "--variant", "scalar_rgb"], capsys)
+    assert status == 2 and len(err) == 1, err
+    assert "BSDF spec ''" in err[0]
+
+
+# Catches: verify SPEC --rtol without --reference: the tolerance was silently ignored.
+def test_verify_refuses_rtol_without_reference(capsys):
+    status, err = run(["verify", "diffuse", "--rtol", "1e-3", "--variant", "scalar_rgb"], capsys)
+    assert status == 2 and len(err) == 1, err
+    assert "--rtol" in err[0] and "--reference" in err[0]
