@@ -4,6 +4,7 @@ any work, naming the flag on the command line and the parameter in the library.
 """
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -55,7 +56,7 @@ def test_library_reference_check_accepts_a_positive_rtol():
 def test_verify_refuses_an_empty_reference(capsys):
     status, err = run(["verify", "diffuse", "--reference", "", "--variant", "scalar_rgb"], capsys)
     assert status == 2 and len(err) == 1, err
-    assert "BSDF spec ''" in err[0]
+    assert "--reference is empty" in err[0]
 
 
 # Catches: verify SPEC --rtol without --reference: the tolerance was silently ignored.
@@ -63,3 +64,41 @@ def test_verify_refuses_rtol_without_reference(capsys):
     status, err = run(["verify", "diffuse", "--rtol", "1e-3", "--variant", "scalar_rgb"], capsys)
     assert status == 2 and len(err) == 1, err
     assert "--rtol" in err[0] and "--reference" in err[0]
+
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+
+# Catches: an empty value ('' from an unset shell variable, -o "$OUT") read as "not given" because
+# '' is false: --json '' wrote no JSON and exited 0, --references '' with --update meant the
+# repository's own scenes/references, fit --json/-o '' wrote nothing, raster -o '' the default
+# output. One rule in the shared parser now refuses '' for every argument, before any work.
+@pytest.mark.parametrize("args, flag", [
+    (["verify", "diffuse", "--json", "", "--variant", "scalar_rgb"], "--json"),
+    # (with --update it rewrote them: not run here, a failing test must not touch the source tree)
+    (["regress", str(SCENES / "toon.xml"), "--references", ""], "--references"),
+    (["regress", str(SCENES / "toon.xml"), "--out", ""], "--out"),
+    (["fit", "roughconductor:alpha=0.15", "--json", ""], "--json"),
+    (["fit", "roughconductor:alpha=0.15", "-o", ""], "-o/--output"),
+    (["raster", str(SCENES / "phong.xml"), "-o", ""], "-o/--output"),
+    (["fit-image", str(SCENES / "phong.xml"), "t.exr", "--params", "x", "--json", ""], "--json"),
+    (["render", ""], "scene"),
+    (["lobes", "diffuse", "--csv", ""], "--csv"),
+])
+def test_an_empty_value_is_refused_not_taken_as_absent(args, flag, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a default output, were '' taken as absent, lands here
+    status, err = run(args, capsys)
+    assert status == 2 and len(err) == 1, err
+    assert err[0].startswith(f"mitsuba-shade: error: {flag} is empty; give a value"), err
+    assert not list(tmp_path.iterdir())
+
+
+# Negative control: an option whose value is a text, not a path, still takes ''; and an option's
+# own type keeps its more specific message about ''.
+def test_an_empty_text_option_is_still_accepted_and_types_keep_their_message(capsys):
+    from mitsuba_shade.commands import build_parser
+
+    argv = ["rgl", "tabulate", "diffuse", "-o", "x.bsdf", "--description", ""]
+    assert build_parser(argv).parse_args(argv).description == ""
+    status, err = run(["render", str(SCENES / "phong.xml"), "--exposure", ""], capsys)
+    assert status == 2 and "argument --exposure: expected a number, got ''" in err[0]

@@ -70,7 +70,7 @@ CASES = [
     (["render", "{tmp}/missing.xml", "-o", "{tmp}/x.exr"], "does not exist"),
     (["render", "/dev/null", "-o", "{tmp}/x.exr"], "'/dev/null' is not a regular file"),
     # Was: an empty -o silently meant the default output beside the scene.
-    (["render", "{scene}", "-o", ""], "must end in one of .exr, .png"),
+    (["render", "{scene}", "-o", ""], "-o/--output is empty"),
     (["raster", "{scene}", "-o", "{tmp}/x.exr", "--resolution", "65536x65536"], "use a smaller resolution"),
     # Was: rendered every scene, then FileExistsError.
     (["demo", "--scenes", "{tmp}/scenes", "-o", "{file}", "--spp", "1"], "output folder '{file}' is a file"),

@@ -47,6 +47,23 @@ class OneLineParser(argparse.ArgumentParser):
     def error(self, message):
         raise UsageError(message, self.prog)
 
+    def _get_values(self, action, arg_strings):
+        # An empty value ('' from an unset shell variable: -o "$OUT") is refused for every argument:
+        # falsy, it read as "not given" (--json '' wrote nothing, --references '' meant the
+        # repository's own references, -o '' the default output), and as a path it is '.'.
+        # After the option's own type, whose message about '' is the more specific one.
+        values = super()._get_values(action, arg_strings)
+        own = not isinstance(action, argparse._SubParsersAction)  # a subcommand's words are its parser's
+        if own and action.dest not in EMPTY_ALLOWED and "" in (arg_strings or ()):
+            name = "/".join(action.option_strings) or action.metavar or action.dest
+            raise UsageError(f"{name} is empty; give a value" + (", or leave the option out" if action.option_strings
+                                                                 else ""), self.prog)
+        return values
+
+
+#: The ``dest`` of the options whose value may be empty (a text, not a path or a choice).
+EMPTY_ALLOWED = frozenset({"description"})
+
 
 def bounded_int(low: int, high: int):
     """An argparse ``type``: an integer in ``[low, high]``, else a one-line error saying so."""
