@@ -66,6 +66,8 @@ def test_verify_refuses_rtol_without_reference(capsys):
     assert "--rtol" in err[0] and "--reference" in err[0]
 
 
+pytest_plugins = ["pytester"]
+
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
@@ -102,3 +104,34 @@ def test_an_empty_text_option_is_still_accepted_and_types_keep_their_message(cap
     assert build_parser(argv).parse_args(argv).description == ""
     status, err = run(["render", str(SCENES / "phong.xml"), "--exposure", ""], capsys)
     assert status == 2 and "argument --exposure: expected a number, got ''" in err[0]
+
+
+VARIANT_TEST = """
+def test_v(mitsuba_variant):
+    import mitsuba as mi
+    assert mi.variant() == mitsuba_variant
+"""
+
+
+# Catches: the pytest plugin's --mitsuba-variants with a name Mitsuba lacks (or a cuda_* variant
+# without a GPU): every test errored with an ImportError traceback of its own; with ',' (no name)
+# every test was skipped in silence. Now one usage error before collection. Negative control: a
+# good list runs the test once per variant.
+@pytest.mark.parametrize("option, message", [
+    ("nope", "'nope' is not a variant of this Mitsuba"),
+    ("scalar_rgb,nope", "'nope' is not a variant of this Mitsuba"),
+    (",", "names no variant"),
+])
+def test_pytest_plugin_refuses_a_bad_variant_list_once(option, message, pytester):
+    pytester.makepyfile(VARIANT_TEST)
+    result = pytester.runpytest_subprocess(f"--mitsuba-variants={option}", "-p", "no:cacheprovider")
+    assert result.ret == pytest.ExitCode.USAGE_ERROR, result.stdout.str() + result.stderr.str()
+    errors = [line for line in result.stderr.lines if line.startswith("ERROR: --mitsuba-variants")]
+    assert len(errors) == 1 and message in errors[0], result.stderr.str()
+    assert "Traceback" not in result.stdout.str() + result.stderr.str()
+
+
+def test_pytest_plugin_runs_a_good_variant_list(pytester):
+    pytester.makepyfile(VARIANT_TEST)
+    result = pytester.runpytest_subprocess("--mitsuba-variants=scalar_rgb, llvm_ad_rgb", "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=2)

@@ -60,10 +60,38 @@ def runnable_variants(names=CANDIDATE_VARIANTS) -> list:
     return found
 
 
+def chosen_variants(option: str | None) -> list:
+    """The variants of ``--mitsuba-variants`` (``None``: :func:`runnable_variants`).
+
+    Raises :class:`pytest.UsageError` (one message, before any test) for a list that names no
+    variant (every test would be skipped in silence), a name Mitsuba lacks, or one whose backend
+    does not start here (every test would error with an ``ImportError`` traceback of its own).
+    """
+    if option is None:
+        return runnable_variants()
+    names = list(dict.fromkeys(v.strip() for v in option.split(",") if v.strip()))
+    if not names:
+        raise pytest.UsageError(f"--mitsuba-variants={option!r} names no variant; give e.g. "
+                                "--mitsuba-variants=scalar_rgb,llvm_ad_rgb, or leave it out for every runnable one")
+    import mitsuba_shade  # noqa: F401  (picks libLLVM before Dr.Jit loads)
+    import mitsuba as mi
+
+    runnable = runnable_variants(tuple(mi.variants()))
+    bad = [n for n in names if n not in runnable]
+    if bad:
+        why = "is not a variant of this Mitsuba" if bad[0] not in mi.variants() else "cannot start on this machine"
+        raise pytest.UsageError(f"--mitsuba-variants: '{bad[0]}' {why}; runnable here: {', '.join(runnable)}")
+    return names
+
+
+def pytest_configure(config):
+    if config.getoption("mitsuba_variants", default=None) is not None:  # a bad list: one error, before collection
+        config._mitsuba_shade_variants = chosen_variants(config.getoption("mitsuba_variants"))
+
+
 def pytest_generate_tests(metafunc):
     if "mitsuba_variant" in metafunc.fixturenames:
-        option = metafunc.config.getoption("mitsuba_variants")
-        names = [v.strip() for v in option.split(",") if v.strip()] if option else runnable_variants()
+        names = getattr(metafunc.config, "_mitsuba_shade_variants", None) or runnable_variants()
         metafunc.parametrize("mitsuba_variant", names, indirect=True)
 
 
