@@ -1,6 +1,6 @@
-"""Bad input found by an adversarial pass over the commands (the probe log of each is in the
-commit that added the test): each is refused with one line on stderr and exit status 2, before
-any work, naming the flag on the command line and the parameter in the library.
+"""Bad input found by an adversarial pass over the commands: each is refused with one line on
+stderr and exit status 2 (a usage error for the pytest plugin), before any work, naming the flag
+on the command line and the parameter in the library.
 """
 
 import math
