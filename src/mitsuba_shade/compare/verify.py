@@ -48,7 +48,6 @@ from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: veri
     RGB,
 )
 from mitsuba_shade.declaration import BUILTINS, Declaration, Verification
-from mitsuba_shade.errors import OptionError
 from mitsuba_shade.io import InputError, reraise_interrupt
 
 #: Samples per furnace estimate (standard error ~2e-4).
@@ -800,6 +799,8 @@ def check_rtol(rtol) -> float:
     ``rtol`` would fail every BSDF (even one compared with itself), an infinite one pass every
     BSDF. Raises :class:`~mitsuba_shade.errors.OptionError` (option ``rtol``); returns it as a float.
     """
+    from mitsuba_shade.errors import OptionError  # here, not at the top: that import line changes on main
+
     try:
         value = float(rtol)
     except (TypeError, ValueError):
