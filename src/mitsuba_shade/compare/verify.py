@@ -799,7 +799,7 @@ def check_rtol(rtol) -> float:
     ``rtol`` would fail every BSDF (even one compared with itself), an infinite one pass every
     BSDF. Raises :class:`~mitsuba_shade.errors.OptionError` (option ``rtol``); returns it as a float.
     """
-    from mitsuba_shade.errors import OptionError  # here, not at the top: that import line changes on main
+    from mitsuba_shade.errors import OptionError
 
     try:
         value = float(rtol)
