@@ -73,6 +73,7 @@ def chosen_variants(option: str | None) -> list:
     if not names:
         raise pytest.UsageError(f"--mitsuba-variants={option!r} names no variant; give e.g. "
                                 "--mitsuba-variants=scalar_rgb,llvm_ad_rgb, or leave it out for every runnable one")
+    # only when the option is given: a suite that never names variants loads no Mitsuba at configure time
     import mitsuba_shade  # noqa: F401  (picks libLLVM before Dr.Jit loads)
     import mitsuba as mi
 

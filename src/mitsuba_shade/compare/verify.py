@@ -47,6 +47,7 @@ from mitsuba_shade.compare.references import (  # noqa: F401  (re-exported: veri
     NOISE_FLOOR,
     RGB,
 )
+from mitsuba_shade.errors import OptionError
 from mitsuba_shade.declaration import BUILTINS, Declaration, Verification
 from mitsuba_shade.io import InputError, reraise_interrupt
 
@@ -799,8 +800,6 @@ def check_rtol(rtol) -> float:
     ``rtol`` would fail every BSDF (even one compared with itself), an infinite one pass every
     BSDF. Raises :class:`~mitsuba_shade.errors.OptionError` (option ``rtol``); returns it as a float.
     """
-    from mitsuba_shade.errors import OptionError
-
     try:
         value = float(rtol)
     except (TypeError, ValueError):
