@@ -358,3 +358,40 @@ def test_directional_irradiance_gradient_matches_finite_differences(model):
                          antialias=False)
     assert abs(fd) > 1e-3
     assert relative_error(ad, fd) < RELATIVE_BOUND["linear"], (ad, fd)
+
+
+@pytest.mark.parametrize("shading", ["flat", "phong"])
+def test_render_tensor_of_a_face_normals_mesh_equals_render(shading, tmp_path):
+    """Catches: render_tensor failing ("gather from an empty array") on an OBJ loaded with face_normals=true,
+    whose mi.traverse 'vertex_normals' is an empty buffer that was bound as if it held one normal per vertex.
+    The frame must equal Renderer.render's (which uses the mesh's flat normals) and still differentiate the
+    vertex positions. Negative control: the same OBJ with vertex normals renders a different Phong frame, so
+    the equality is not met by ignoring face_normals."""
+    import trimesh
+
+    from mitsuba_shade import raster
+
+    obj = tmp_path / "ball.obj"
+    trimesh.creation.icosphere(subdivisions=2).export(obj)
+    shape = (f'<shape type="obj" id="ball"><string name="filename" value="{obj}"/>'
+             '<boolean name="face_normals" value="{flat}"/><bsdf type="diffuse"/></shape>')
+    scene = mi.load_string(scene_xml("", shape=shape.replace("{flat}", "true")))
+    params = mi.traverse(scene)
+    assert dr.width(params["ball.vertex_normals"]) == 0  # the case: the parameter exists but is empty
+    dr.enable_grad(params["ball.vertex_positions"])
+    frame = raster.render_tensor(scene, params, shading=shading, antialias=False)
+    expected = raster.render(scene, shading, "bsdf")
+    assert np.isfinite(frame.numpy()).all() and frame.numpy().max() > 0.05
+    assert np.allclose(frame.numpy(), expected, atol=1e-6)
+    dr.backward(dr.sum(frame, axis=None))
+    grad = dr.grad(params["ball.vertex_positions"]).numpy()
+    assert np.isfinite(grad).all() and np.abs(grad).max() > 0
+    if shading == "phong":
+        smooth = mi.load_string(scene_xml("", shape=shape.replace("{flat}", "false")))
+        reference = raster.render(smooth, shading, "bsdf")
+        smooth_params = mi.traverse(smooth)
+        count = dr.width(smooth_params["ball.vertex_normals"]) // 3
+        assert count > 0
+        smooth_params["ball.vertex_normals"] = mi.Float(np.tile([0.0, 0.0, 1.0], count).astype(np.float32))
+        changed = raster.render_tensor(smooth, smooth_params, shading=shading, antialias=False).numpy()
+        assert reference.max() > 0.05 and np.abs(changed - reference).max() > 0.05

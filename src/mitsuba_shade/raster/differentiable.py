@@ -172,13 +172,24 @@ def _lookup(params, key):
 
 
 def bound_parameters(scene, params) -> dict:
-    """What ``params`` gives for the scene's parameter map: {what: {index: value}} (see :func:`frame_inputs`)."""
+    """What ``params`` gives for the scene's parameter map: {what: {index: value}} (see :func:`frame_inputs`).
+
+    An empty per-vertex buffer is not bound: Mitsuba lists ``vertex_normals``
+    (and ``vertex_color``) of every mesh, empty where the mesh has none (an OBJ
+    or PLY loaded with ``face_normals=true``), and such a mesh keeps the normals
+    it was uploaded with, as :meth:`Renderer.render` uses them.
+    """
     bound = {}
     for key, (what, index) in scene.parameter_map.items():
         value = _lookup(params, key)
-        if value is not None:
-            bound.setdefault(what, {})[index] = value
+        if value is None or (what in _VERTEX_ATTRIBUTES and dr.width(value) == 0):
+            continue
+        bound.setdefault(what, {})[index] = value
     return bound
+
+
+#: The per-vertex attributes a mesh may lack (an empty buffer in ``mi.traverse``).
+_VERTEX_ATTRIBUTES = ("vertex_normals", "vertex_colors")
 
 
 def geometry_stamp(bound: dict):
