@@ -35,12 +35,15 @@ Material mapping (documented contract of the ``classic`` and ``toon`` models)
   emitter's radiance; Id = Is = each light's :attr:`Light.classic_intensity`,
   without per-fragment distance falloff (the OpenGL-style classic formula
   of docs/conventions.md). For
-  lights read from a Mitsuba scene that is ``I / (pi d^2)`` for a point light
-  of intensity I at distance d from the centre of the meshes' bounding box,
-  and ``E / pi`` for a directional light of irradiance E: the value for which
-  the classic diffuse term ``kd Id (l.n)`` equals the radiance of a Lambertian
-  surface of albedo kd there, so classic, toon and bsdf pictures share one
-  exposure. Lights built by hand default to ``classic_intensity = intensity``.
+  lights read from a Mitsuba scene that is ``I / (pi r2)`` for a point light
+  of intensity I, with r2 the area-weighted mean squared distance from the
+  light to the meshes' surface, and ``E / pi`` for a directional light of
+  irradiance E: the value for which the classic diffuse term ``kd Id (l.n)``
+  equals the radiance of a Lambertian surface of albedo kd at the scene's
+  typical distance, so classic, toon and bsdf pictures share one exposure. (A
+  point light scaled for the path tracer inside a Cornell box is much closer
+  to the box's centre than to its walls; without falloff, ``I / (pi d^2)`` at
+  the centre lit every wall as brightly as the nearest and blew them to white.) Lights built by hand default to ``classic_intensity = intensity``.
 
 For the ``bsdf`` model the shape's BSDF object is evaluated itself; its
 ambient term is the ``constant`` radiance times the BSDF's directional albedo
@@ -578,18 +581,48 @@ def _check_bsdf_values(bsdf, what) -> None:
 
 
 def _set_classic_intensities(lights, meshes) -> None:
-    """Id of the classic/toon models for scene lights: Lambertian-equivalent at the meshes' centre."""
-    points = [m.positions for m in meshes if len(m.positions)]
-    centre = None
-    if points:
-        stacked = np.concatenate(points)
-        centre = 0.5 * (stacked.min(axis=0) + stacked.max(axis=0))
+    """Id of the classic/toon models for scene lights: Lambertian-equivalent at the meshes' mean squared distance.
+
+    A point light gets ``I / (pi r2)``, ``r2`` the area-weighted mean of the squared distance from the light
+    to the meshes' surface (:func:`mean_squared_distance`); a directional light ``E / pi``.
+    """
     for light in lights:
         if light.kind == "directional":
             light.classic_intensity = light.intensity / np.pi
-        elif centre is not None:
-            distance2 = max(float(np.sum((light.vector - centre) ** 2)), 1e-12)
-            light.classic_intensity = light.intensity / (np.pi * distance2)
+        else:
+            distance2 = mean_squared_distance(meshes, light.vector)
+            if distance2 is not None:
+                light.classic_intensity = light.intensity / (np.pi * max(distance2, 1e-12))
+
+
+def mean_squared_distance(meshes, point):
+    """The area-weighted mean of ``|p - point|^2`` over the surface of ``meshes`` (None: no area).
+
+    Exact per triangle: ``|c - point|^2 + sum_k |v_k - c|^2 / 12``, with c its centroid and v_k its corners
+    (the second moment of a uniform point on a triangle). Where the meshes have no area (degenerate or
+    none), the squared distance to the centre of their bounding box, or None without vertices.
+    """
+    point = np.asarray(point, dtype=np.float64)
+    total_area = total = 0.0
+    corners = []
+    for mesh in meshes:
+        if len(mesh.positions) == 0 or len(mesh.faces) == 0:
+            continue
+        v = np.asarray(mesh.positions, dtype=np.float64)[np.asarray(mesh.faces)]  # (f, 3, 3)
+        corners.append(v.reshape(-1, 3))
+        centroid = v.mean(axis=1)
+        area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+        second = np.sum((centroid - point) ** 2, axis=1) + np.sum((v - centroid[:, None]) ** 2, axis=(1, 2)) / 12
+        total_area += float(area.sum())
+        total += float(np.dot(area, second))
+    if total_area > 0:
+        return total / total_area
+    points = [m.positions for m in meshes if len(m.positions)]
+    if not points:
+        return None
+    stacked = np.concatenate(points)
+    centre = 0.5 * (stacked.min(axis=0) + stacked.max(axis=0))
+    return float(np.sum((point - centre) ** 2))
 
 
 # --- device arrays -------------------------------------------------------------

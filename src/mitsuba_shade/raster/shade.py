@@ -214,7 +214,16 @@ def register_model(cls):
 
 @register_model
 class ClassicModel(ShadingModel):
-    """I = ka Ia + sum over lights of :func:`mitsuba_shade.brdf.classic.direct` (kd, ks, shininess of the material)."""
+    """I = ka Ia + sum over lights of :func:`mitsuba_shade.brdf.classic.direct` (kd, ks, shininess of the material).
+
+    Id = Is is each light's ``classic_intensity``, with no per-fragment falloff. For a point light read from
+    a Mitsuba scene it is ``I / (pi r2)``, r2 the area-weighted mean squared distance from the light to the
+    meshes' surface (:func:`mitsuba_shade.raster.scene.mean_squared_distance`): a Lambertian surface of albedo
+    kd at that distance has the radiance ``kd Id (l.n)``, so a light scaled for the path tracer exposes the
+    classic panels as it does the bsdf one. (Taken at the distance to the meshes' centre instead, a point
+    light near a Cornell box's ceiling lit every wall as if it were that close, and blew them to white.)
+    A directional light of irradiance E gives ``E / pi``.
+    """
 
     name = "classic"
 
