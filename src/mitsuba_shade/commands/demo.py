@@ -213,8 +213,12 @@ def _demo_raster_row(scene):
     from mitsuba_shade.raster import strip
     from mitsuba_shade.raster.scene import from_mitsuba
 
-    renderer = raster.Renderer(from_mitsuba(scene, DEMO_RASTER_SUBDIVISIONS))
+    raster_scene = from_mitsuba(scene, DEMO_RASTER_SUBDIVISIONS)
+    renderer = raster.Renderer(raster_scene)
     panels = [renderer.render(shading, model) for shading, model in DEMO_RASTER_PANELS]
+    objects = strip.object_labels(raster_scene)  # the shading comparison's spheres: their subdivision
+    for panel in panels:
+        strip.draw_object_labels(panel, objects)
     labels = [strip.panel_label(shading, model, renderer.uses_fitted_phong(model))
               for shading, model in DEMO_RASTER_PANELS]
     return strip.labelled_strip(panels, labels)

@@ -7,7 +7,8 @@ so that a label stays legible when a README shows the strip at ~830 px. Panels
 are laid out in a grid of at most :data:`MAX_STRIP_WIDTH` pixels' width
 (wide panels, such as the shading comparison's 480x200, go in rows).
 Strips hold linear radiance like the panels; the label band is dark grey with
-white text.
+white text. :func:`draw_text` writes a label into a panel itself (the demo
+names each object of a scene that compares tessellations by its subdivision).
 """
 
 from __future__ import annotations
@@ -126,6 +127,94 @@ def labelled_strip(panels, labels, columns: int | None = None) -> np.ndarray:
     return strip
 
 
+def draw_text(image, text: str, x_centre: float, top: float, scale: int) -> None:
+    """Write ``text`` (lines split at newlines) into the linear ``(h, w, 3)`` ``image`` in place, each line
+    centred on column ``x_centre``, the first one's top at row ``top``: white text on a box of the band's dark
+    grey (legible on any panel). Whatever falls outside the image is cut off."""
+    lines = text.split("\n")
+    masks = [text_mask(line, scale) for line in lines]
+    line_height = (GLYPH_H + 1) * scale
+    widest = max(m.shape[1] for m in masks)
+    height, width = image.shape[:2]
+
+    def clipped(y0, x0, h, w):
+        y0, x0 = int(round(y0)), int(round(x0))
+        ys, xs = max(y0, 0), max(x0, 0)
+        ye, xe = min(y0 + h, height), min(x0 + w, width)
+        return (ys, ye, xs, xe, ys - y0, xs - x0) if ye > ys and xe > xs else None
+
+    box = clipped(top - scale, x_centre - widest / 2 - scale, len(lines) * line_height + scale, widest + 2 * scale)
+    if box is not None:
+        image[box[0]:box[1], box[2]:box[3]] = BAND_VALUE
+    for j, mask in enumerate(masks):
+        region = clipped(top + j * line_height, x_centre - mask.shape[1] / 2, *mask.shape)
+        if region is None:
+            continue
+        ys, ye, xs, xe, dy, dx = region
+        view = image[ys:ye, xs:xe]
+        view[mask[dy:dy + ye - ys, dx:dx + xe - xs]] = TEXT_VALUE
+
+
 def panel_label(shading: str, model: str, fitted: bool = False) -> str:
     """A panel's label: ``frequency × model``, with ``(fitted phong)`` where the model used fitted coefficients."""
     return f"{shading} × {model}" + ("\n(fitted phong)" if fitted else "")
+
+
+#: Integer scales of the bitmap font of the object labels: the subdivision (12 px per character: "sub 4"
+#: is 58 px, less than the 94 px between the shading comparison's objects) over the triangle count (6 px).
+OBJECT_LABEL_SCALE, OBJECT_DETAIL_SCALE = 2, 1
+
+
+def icosphere_level(vertices: int, faces: int):
+    """The subdivision s of a closed icosphere of ``vertices`` and ``faces`` (10 4^s + 2 and 20 4^s), or None."""
+    for level in range(9):
+        if faces == 20 * 4 ** level and vertices == 10 * 4 ** level + 2:
+            return level
+    return None
+
+
+def object_labels(raster_scene) -> list:
+    """Labels naming each object of a scene that compares tessellations: ``[(x, top, title, detail)]``.
+
+    The objects are the connected pieces of the scene's meshes (Mitsuba merges shapes with equal BSDFs into
+    one mesh). Only a scene with icospheres of two or more subdivisions is labelled (the shading
+    comparison); then an icosphere's title is ``sub S`` and any piece's detail its triangle count, centred
+    (pixel column ``x``) under the piece's projected outline (row ``top``), in the raster scene's camera.
+    Pieces behind the camera's near plane are left out.
+    """
+    import trimesh
+
+    camera = raster_scene.camera
+    pieces = []
+    for mesh in raster_scene.meshes:
+        if len(mesh.faces) == 0:
+            continue
+        labels = trimesh.graph.connected_component_labels(trimesh.graph.face_adjacency(mesh.faces),
+                                                          node_count=len(mesh.faces))
+        for label in np.unique(labels):
+            faces = mesh.faces[labels == label]
+            used = np.unique(faces)
+            level = icosphere_level(len(used), len(faces))
+            pieces.append((mesh.positions[used].astype(np.float64), len(faces), level))
+    if len({level for _, _, level in pieces if level is not None}) < 2:
+        return []
+    result = []
+    for points, faces, level in pieces:
+        local = np.c_[points, np.ones(len(points))] @ np.asarray(camera.world_to_camera).T
+        if np.any(local[:, 2] <= camera.near):
+            continue
+        x = 0.5 * camera.width - camera.focal_pixels * local[:, 0] / local[:, 2]
+        y = 0.5 * camera.height - camera.focal_pixels * local[:, 1] / local[:, 2]
+        title = f"sub {level}" if level is not None else ""
+        result.append((float(0.5 * (x.min() + x.max())), float(y.max()) + 3 * OBJECT_LABEL_SCALE, title,
+                       f"{faces} triangles"))
+    return result
+
+
+def draw_object_labels(panel, labels) -> None:
+    """Write :func:`object_labels` into ``panel`` in place: each title, and its detail in the smaller font under it."""
+    for x, top, title, detail in labels:
+        if title:
+            draw_text(panel, title, x, top, OBJECT_LABEL_SCALE)
+            top += (GLYPH_H + 1) * OBJECT_LABEL_SCALE
+        draw_text(panel, detail, x, top, OBJECT_DETAIL_SCALE)
