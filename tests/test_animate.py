@@ -116,15 +116,23 @@ def test_frames_are_exr_and_png_at_their_times_and_the_gif_holds_them(scene_file
 
 
 def test_the_strip_shows_evenly_spaced_frames_side_by_side(scene_file, tmp_path):
-    """--strip with 3 of 5 frames: frames 0, 2, 4 side by side with 2-pixel gaps, each equal to its EXR.
-    Catches: the wrong frames picked (not the first and last), a strip of the wrong width."""
+    """--strip with 3 of 5 frames: frames 0, 2, 4 side by side with 2-pixel gaps, each equal to its EXR, under
+    a band with its time. Catches: the wrong frames picked (not the first and last), a strip of the wrong
+    width, the t labels missing or all alike (the band would be the same over every frame)."""
+    from mitsuba_shade.raster import strip as strips
+
     out = tmp_path / "f"
     assert cli(scene_file, "--frames", 5, "-o", out, "--strip", tmp_path / "s.exr", "--strip-frames", 3) == 0
     strip = io.read_image(tmp_path / "s.exr")[..., :3]
-    assert strip.shape == (24, 3 * 24 + 2 * 2, 3)
+    band = strip.shape[0] - 24
+    assert band > 0 and strip.shape[1] == 3 * 24 + 2 * 2
+    bands = []
     for slot, k in enumerate((0, 2, 4)):
         frame = io.read_image(out / f"frame_000{k}.exr")[..., :3]
-        np.testing.assert_array_equal(strip[:, slot * 26:slot * 26 + 24], frame)
+        np.testing.assert_array_equal(strip[band:, slot * 26:slot * 26 + 24], frame)
+        bands.append(strip[:band, slot * 26:slot * 26 + 24, 0])
+        assert (bands[-1] == strips.TEXT_VALUE).sum() > 5
+    assert not np.array_equal(bands[0], bands[1]) and not np.array_equal(bands[1], bands[2])
     assert animate.strip_indices(12, 5) == [0, 3, 6, 8, 11] and animate.strip_indices(2, 5) == [0, 1]
 
 
@@ -527,3 +535,29 @@ def test_a_ctrl_c_that_drjit_wrapped_during_a_frame_is_interrupted_exit_130(scen
     err = capsys.readouterr().err
     assert err.strip().splitlines()[-1] == "mitsuba-shade: interrupted" and "unexpected" not in err
     assert sorted(p.name for p in out.iterdir()) == ["animation.json", "frame_0000.exr", "frame_0000.png"]
+
+
+def test_strip_labels_read_each_frames_time():
+    """frame_strip with times: each frame under the bitmap text of ``t = T`` (two decimals), drawn at a scale
+    that fits the frame. Catches: a label of the wrong time or format, text cut off by too large a font, a
+    strip whose frames are shifted by the band. Negative control: without times the strip is the bare frames."""
+    from mitsuba_shade.raster import strip as strips
+
+    frames = [np.full((30, 120, 3), 0.25 * (k + 1), np.float32) for k in range(3)]
+    times = (0.0, 0.5, 1.0)
+    made = animate.frame_strip(frames, times)
+    scale = max(1, min(4, 120 // (animate.STRIP_LABEL_CHARS * (strips.GLYPH_W + 1) + 4)))
+    assert scale == 2
+    band = made.shape[0] - 30
+    for slot, (frame, t) in enumerate(zip(frames, times)):
+        cell = made[:, slot * 122: slot * 122 + 120]
+        np.testing.assert_array_equal(cell[band:], frame)
+        mask = strips.text_mask(f"t = {t:.2f}", scale)
+        assert mask.shape[1] <= 120  # the whole label fits
+        lit = cell[:band, :, 0] == strips.TEXT_VALUE
+        assert lit.sum() == mask.sum()
+        rows, cols = np.nonzero(lit)
+        found = lit[rows.min(): rows.min() + mask.shape[0], cols.min(): cols.min() + mask.shape[1]]
+        assert found.shape == mask.shape and (found == mask).sum() >= 0.99 * mask.size
+    bare = animate.frame_strip(frames)
+    assert bare.shape == (30, 3 * 120 + 2 * 2, 3)

@@ -330,9 +330,26 @@ def strip_indices(frames: int, count: int = 5) -> list[int]:
     return sorted({round(k * (frames - 1) / max(count - 1, 1)) for k in range(count)})
 
 
-def frame_strip(images, gap: int = 2) -> np.ndarray:
-    """Linear ``(h, w, 3)`` images side by side, separated by ``gap`` white columns: ``(h, W, 3) float32``."""
+#: Characters a strip frame's label needs ("t = 0.27"): its font scale is the largest that fits them.
+STRIP_LABEL_CHARS = 9
+
+
+def frame_strip(images, times=None, gap: int = 2) -> np.ndarray:
+    """Linear ``(h, w, 3)`` images side by side, separated by ``gap`` white columns: ``(H, W, 3) float32``.
+
+    ``times``: one time per image; each frame then stands under a dark band reading ``t = 0.27``
+    (:func:`mitsuba_shade.raster.strip.labelled_strip`'s bitmap font, as large as fits the frame's width).
+    """
+    from mitsuba_shade.raster import strip
+
     images = [np.asarray(img, np.float32)[..., :3] for img in images]
+    if times is not None:
+        if len(times) != len(images):
+            raise ValueError("frame_strip needs one time per image")
+        width = images[0].shape[1]
+        scale = max(1, min(4, width // (STRIP_LABEL_CHARS * (strip.GLYPH_W + 1) + 4)))
+        images = [strip.labelled_strip([image], [f"t = {time:.2f}"], columns=1, scale=scale)
+                  for image, time in zip(images, times)]
     h = images[0].shape[0]
     white = np.ones((h, gap, 3), np.float32)
     parts = []

@@ -104,6 +104,7 @@ def run(args) -> int:
             if settings.denoise:
                 animate.set_shutter(scene, times[k], args.shutter)
             images.append(animate.display_image(scene, io.read_image(animate.frame_paths(outdir, k)[0]), settings))
-        io.write_image(args.strip, animate.frame_strip(images), force=replace, view=view)
+        io.write_image(args.strip, animate.frame_strip(images, [times[k] for k in chosen]), force=replace,
+                       view=view)
         print(f"wrote {args.strip} (frames {', '.join(map(str, chosen))})")
     return 0

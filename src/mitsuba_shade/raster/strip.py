@@ -93,11 +93,12 @@ def _wrap(text: str, per_line: int) -> list:
     return lines + ([line] if line else [])
 
 
-def labelled_strip(panels, labels, columns: int | None = None) -> np.ndarray:
+def labelled_strip(panels, labels, columns: int | None = None, scale: int | None = None) -> np.ndarray:
     """Panels (each (h, w, 3) linear, all the same shape) laid out in a grid, each under a band with its label.
 
     ``columns`` default: as many as fit in :data:`MAX_STRIP_WIDTH` (at most
-    ``len(panels)``). Empty grid cells are the band's grey. Returns (H, W, 3) float32.
+    ``len(panels)``). ``scale``: the font's integer scale (default :func:`label_scale` of the panel width).
+    Empty grid cells are the band's grey. Returns (H, W, 3) float32.
     """
     panels = [np.asarray(p, dtype=np.float32) for p in panels]
     if not panels or len(labels) != len(panels):
@@ -107,7 +108,7 @@ def labelled_strip(panels, labels, columns: int | None = None) -> np.ndarray:
         raise ValueError("labelled_strip needs panels of one shape")
     if columns is None:
         columns = max(1, min(len(panels), MAX_STRIP_WIDTH // max(width, 1)))
-    scale = label_scale(width)
+    scale = label_scale(width) if scale is None else max(1, int(scale))
     wrapped = [label_lines(label, width, scale) for label in labels]
     line_height = (GLYPH_H + 1) * scale
     band = max(len(lines) for lines in wrapped) * line_height + 2 * scale
