@@ -546,7 +546,7 @@ def test_strip_labels_read_each_frames_time():
     frames = [np.full((30, 120, 3), 0.25 * (k + 1), np.float32) for k in range(3)]
     times = (0.0, 0.5, 1.0)
     made = animate.frame_strip(frames, times)
-    scale = max(1, min(4, 120 // (animate.STRIP_LABEL_CHARS * (strips.GLYPH_W + 1) + 4)))
+    scale = max(1, min(animate.STRIP_LABEL_MAX_SCALE, 120 // (animate.STRIP_LABEL_CHARS * (strips.GLYPH_W + 1) + 4)))
     assert scale == 2
     band = made.shape[0] - 30
     for slot, (frame, t) in enumerate(zip(frames, times)):

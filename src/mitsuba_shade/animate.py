@@ -330,8 +330,10 @@ def strip_indices(frames: int, count: int = 5) -> list[int]:
     return sorted({round(k * (frames - 1) / max(count - 1, 1)) for k in range(count)})
 
 
-#: Characters a strip frame's label needs ("t = 0.27"): its font scale is the largest that fits them.
-STRIP_LABEL_CHARS = 9
+#: Characters a strip frame's label needs ("t = 0.27"): its font scale is the largest that fits them, up to
+#: STRIP_LABEL_MAX_SCALE (12 px characters: legible at README width without a band taller than a third
+#: of a 108-px frame).
+STRIP_LABEL_CHARS, STRIP_LABEL_MAX_SCALE = 9, 2
 
 
 def frame_strip(images, times=None, gap: int = 2) -> np.ndarray:
@@ -347,7 +349,7 @@ def frame_strip(images, times=None, gap: int = 2) -> np.ndarray:
         if len(times) != len(images):
             raise ValueError("frame_strip needs one time per image")
         width = images[0].shape[1]
-        scale = max(1, min(4, width // (STRIP_LABEL_CHARS * (strip.GLYPH_W + 1) + 4)))
+        scale = max(1, min(STRIP_LABEL_MAX_SCALE, width // (STRIP_LABEL_CHARS * (strip.GLYPH_W + 1) + 4)))
         images = [strip.labelled_strip([image], [f"t = {time:.2f}"], columns=1, scale=scale)
                   for image, time in zip(images, times)]
     h = images[0].shape[0]
