@@ -177,3 +177,30 @@ def test_missing_matplotlib_is_a_clear_error(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "matplotlib" in err and "mitsuba-shade[plot]" in err and err.count("\n") == 1
     assert not (tmp_path / "f").exists()
+
+
+def test_chevreul_staircase_is_uniform_bands_of_increasing_grey():
+    """The Mach-band figure's point: the staircase has no light or dark edge in its values. Each band is one
+    value over all its pixels and rows, the bands increase, and the profile plotted under it is that row.
+    Catches: a staircase drawn with a gradient or an edge overshoot (which would put the bands the eye sees
+    into the picture), bands of unequal width. Negative control: the same staircase with a Mach-band-like
+    overshoot of one pixel at an edge fails the uniform-band check."""
+    image, values = figures.chevreul_staircase(bands=5, band_pixels=7, height=9)
+    assert image.shape == (9, 35, 3)
+    assert np.array_equal(image[:, :, 0], np.broadcast_to(values, (9, 35)))  # every row is the profile
+    levels = values.reshape(5, 7)
+    assert np.all(levels == levels[:, :1])  # uniform within a band
+    assert np.all(np.diff(levels[:, 0]) > 0)  # increasing grey
+    assert np.count_nonzero(np.diff(values)) == 4  # changes only at the four band edges
+    banded = values.copy()
+    banded[7] += 0.05  # a light edge on the second band
+    assert not np.all(banded.reshape(5, 7) == banded.reshape(5, 7)[:, :1])
+
+
+def test_mach_figure_records_the_sphere_and_the_staircase(made):
+    """Catches the figure losing its panels' facts: the sphere's subdivision and triangle count, the
+    Chevreul levels, and the highlight figure's triangle counts (its x labels)."""
+    numbers = {f.path.name: f.numbers for f in made[1]}
+    assert numbers["mach_bands.png"]["triangles"] == 320
+    assert len(numbers["mach_bands.png"]["chevreul_levels"]) == figures.CHEVREUL_BANDS
+    assert numbers["gouraud_highlight.png"]["triangles"] == [20 * 4 ** s for s in range(6)]

@@ -3,9 +3,11 @@
 :func:`make_figures` writes four PNGs (and ``figures.json`` with every
 caption and number) into a folder:
 
-* ``mach_bands.png``: the intensity along one scanline of a flat-shaded
-  icosphere: a staircase, one step per face crossed, beside Gouraud's
-  piecewise-linear profile and Phong's smooth one.
+* ``mach_bands.png``: the flat-shaded icosphere with one scanline marked, the
+  intensity along it (a staircase, one step per face crossed, beside Gouraud's
+  piecewise-linear profile and Phong's smooth one), and Chevreul's staircase of
+  uniform grey bands, where the eye sees light and dark edges, above its true,
+  flat-stepped profile.
 * ``gouraud_highlight.png``: the brightest pixel of a sharp highlight
   against the icosphere subdivision, for flat, Gouraud and Phong shading,
   with the analytic peak ``ks I`` as reference.
@@ -132,7 +134,7 @@ def mach_profiles(size: int = MACH_SIZE, subdivisions: int = MACH_SUBDIVISION) -
     """The middle scanline of a diffuse icosphere lit from the side, at each shading frequency.
 
     Returns ``{"flat" | "gouraud" | "phong": (size,) float array, "covered": bool mask,
-    "row": int}``. Diffuse only (kd 0.8, ks 0): the flat profile is kd I (l.n_f)
+    "row": int, "image": the flat render (size, size, 3), "faces": int}``. Diffuse only (kd 0.8, ks 0): the flat profile is kd I (l.n_f)
     per face crossed, a staircase.
     """
     from mitsuba_shade.raster import Material, Renderer
@@ -142,7 +144,10 @@ def mach_profiles(size: int = MACH_SIZE, subdivisions: int = MACH_SUBDIVISION) -
     scene = _scene(icosphere(subdivisions, tilt), Material(kd=0.8, ks=0.0), MACH_LIGHT, size)
     renderer = Renderer(scene)
     row = size // 2
-    profiles = {freq: _luminance(renderer.render(freq, "classic"))[row] for freq in ("flat", "gouraud", "phong")}
+    images = {freq: renderer.render(freq, "classic") for freq in ("flat", "gouraud", "phong")}
+    profiles = {freq: _luminance(image)[row] for freq, image in images.items()}
+    profiles["image"] = images["flat"]
+    profiles["faces"] = len(scene.meshes[0].faces)
     background = np.asarray(scene.background)[0]
     # Covered pixels: those the sphere's silhouette covers (ray test against the mesh, not the intensity,
     # since a face turned away from the light is black like the background).
@@ -197,44 +202,94 @@ def steps(profile: np.ndarray, covered: np.ndarray, tolerance: float = 1e-6):
     return [tuple(r) for r in runs]
 
 
+#: The Chevreul staircase of the Mach-band figure: this many uniform vertical bands, display values evenly
+#: spaced from CHEVREUL_RANGE[0] to CHEVREUL_RANGE[1] (sRGB, as shown on the screen).
+CHEVREUL_BANDS = 8
+CHEVREUL_RANGE = (0.18, 0.82)
+CHEVREUL_BAND_PIXELS = 40
+
+
+def chevreul_staircase(bands: int = CHEVREUL_BANDS, band_pixels: int = CHEVREUL_BAND_PIXELS, height: int = 120):
+    """Chevreul's illusion: ``bands`` uniform vertical bands of increasing grey.
+
+    Returns ``(image, values)``: the display-referred (sRGB) ``(height, bands band_pixels, 3)`` image and
+    the ``(bands band_pixels,)`` value along any row: exact flat steps, with no overshoot at the edges (the
+    light and dark edge bands the eye sees are not in the picture).
+    """
+    levels = np.linspace(*CHEVREUL_RANGE, bands)
+    values = np.repeat(levels, band_pixels)
+    image = np.broadcast_to(values[None, :, None], (height, len(values), 3)).copy()
+    return image, values
+
+
 def mach_band_figure(path: Path, force: bool = False) -> Figure:
     plt = plotting.pyplot("teaching figures")
     data = mach_profiles()
     covered = data["covered"]
     runs = steps(data["flat"], covered)
     x = np.arange(len(covered))
-    lo, hi = int(np.flatnonzero(covered)[0]), int(np.flatnonzero(covered)[-1]) + 1
-    fig, ax = plt.subplots(figsize=(8, 4.2), constrained_layout=True)
-    for name, style in (("phong", dict(color="0.55", lw=1.2, label="Phong (per-pixel normal): smooth")),
-                        ("gouraud", dict(color="tab:blue", lw=1.2, label="Gouraud (vertex colours): piecewise linear")),
-                        ("flat", dict(color="tab:red", lw=1.8, drawstyle="steps-mid",
-                                      label=f"flat (one colour per face): {len(runs)} steps"))):
-        values = np.where(covered, data[name], np.nan)
-        ax.plot(x, values, **style)
-    for start, _, _ in runs[1:]:
-        ax.axvline(start - 0.5, color="tab:red", alpha=0.18, lw=0.8)
-    ax.set_xlim(lo - 4, hi + 4)
-    ax.set_xlabel(f"pixel column along scanline y = {data['row']} (sphere of {MACH_SUBDIVISION}-times subdivided "
-                  "icosahedron)")
+    row = data["row"]
+    chevreul, chevreul_values = chevreul_staircase()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.4), constrained_layout=True,
+                             gridspec_kw=dict(height_ratios=[1.25, 1], width_ratios=[1, 1.15]))
+    # Top left: what is rendered, with the scanline that the plot below reads.
+    ax = axes[0, 0]
+    ax.imshow(plotting.srgb(data["image"]), interpolation="nearest")
+    ax.axhline(row, color="tab:red", lw=1.0, ls=(0, (4, 3)))
+    ax.set_title(f"flat-shaded icosphere, subdivision {MACH_SUBDIVISION} ({data['faces']} triangles),\n"
+                 f"rasterized; dashed: scanline y = {row}", fontsize=10, pad=8)
+    ax.set_xlabel("pixel column")
+    ax.set_ylabel("pixel row")
+    # Bottom left: the measured luminance along it: a staircase, no overshoot.
+    ax = axes[1, 0]
+    for name, style in (("phong", dict(color="0.55", lw=1.1, label="Phong: smooth")),
+                        ("gouraud", dict(color="tab:blue", lw=1.1, label="Gouraud: piecewise linear")),
+                        ("flat", dict(color="tab:red", lw=1.7, drawstyle="steps-mid",
+                                      label=f"flat: {len(runs)} constant steps"))):
+        ax.plot(x, np.where(covered, data[name], np.nan), **style)
+    ax.set_xlim(-0.5, len(covered) - 0.5)  # the columns of the image above
+    ax.set_xlabel(f"pixel column along the scanline y = {row}")
     ax.set_ylabel("linear intensity kd I (l.n)")
-    ax.set_title("Mach bands: the flat-shaded profile is a staircase")
+    ax.set_title("measured along the scanline: flat steps", fontsize=10)
     ax.legend(loc="upper left", fontsize=8, frameon=False)
     ax.grid(alpha=0.25)
+    # Top right: Chevreul's staircase: uniform bands, yet each looks lighter at its darker neighbour's edge.
+    ax = axes[0, 1]
+    ax.imshow(chevreul, interpolation="nearest", vmin=0, vmax=1, aspect="auto")
+    ax.set_title(f"Chevreul staircase: {CHEVREUL_BANDS} uniform bands; the eye sees light and dark\n"
+                 "edges at every step (Mach bands)", fontsize=10, pad=8)
+    ax.set_xlabel("pixel column")
+    ax.set_ylabel("pixel row")
+    # Bottom right: its true profile: flat steps, nothing at the edges.
+    ax = axes[1, 1]
+    columns = np.arange(len(chevreul_values))
+    ax.plot(columns, chevreul_values, color="k", lw=1.6, drawstyle="steps-mid", label="true value: flat steps")
+    ax.set_xlim(-0.5, len(columns) - 0.5)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("pixel column of the staircase above")
+    ax.set_ylabel("displayed grey value (sRGB)")
+    ax.set_title("its luminance has no bands: they are made by the eye", fontsize=10)
+    ax.legend(loc="upper left", fontsize=8, frameon=False)
+    ax.grid(alpha=0.25)
+    fig.suptitle("Mach bands: light and dark edges seen where the luminance only steps", fontsize=12)
     jumps = np.abs(np.diff([r[2] for r in runs]))
     with io.atomic_output(path, force) as tmp:
-        fig.savefig(tmp, dpi=110)
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
-    numbers = {"steps": len(runs), "row": data["row"], "subdivisions": MACH_SUBDIVISION,
+    numbers = {"steps": len(runs), "row": row, "subdivisions": MACH_SUBDIVISION, "triangles": data["faces"],
                "step_values": [round(r[2], 5) for r in runs],
                "step_starts": [r[0] for r in runs],
                "largest_jump": round(float(jumps.max()), 5) if len(jumps) else 0.0,
-               "median_jump": round(float(np.median(jumps)), 5) if len(jumps) else 0.0}
-    caption = (f"One scanline across a flat-shaded icosphere (subdivision {MACH_SUBDIVISION}) lit from the right: "
-               f"{len(runs)} constant steps, one per face crossed (the faces turned away from the light share the "
-               f"step at 0), jumps up to {numbers['largest_jump']:.3f} (median {numbers['median_jump']:.3f}). "
-               "The eye's lateral inhibition exaggerates each step, so a band "
-               "looks lighter at its dark neighbour's edge and darker at its light neighbour's (Mach bands); "
-               "Gouraud removes the steps but keeps kinks in the slope, where bands are still seen.")
+               "median_jump": round(float(np.median(jumps)), 5) if len(jumps) else 0.0,
+               "chevreul_levels": [round(float(v), 4) for v in np.unique(chevreul_values)]}
+    caption = (f"One scanline across a flat-shaded icosphere (subdivision {MACH_SUBDIVISION}, {data['faces']} "
+               f"triangles) lit from the right: {len(runs)} constant steps, one per face crossed (the faces "
+               f"turned away from the light share the step at 0), jumps up to {numbers['largest_jump']:.3f} "
+               f"(median {numbers['median_jump']:.3f}). Beside it Chevreul's staircase of {CHEVREUL_BANDS} "
+               "uniform bands, whose plotted value is exactly flat: the light and dark edges seen at every "
+               "step are the eye's lateral inhibition (Mach bands), not in the image, and the flat-shaded "
+               "sphere shows them at its face edges. Gouraud removes the steps but keeps kinks in the slope, "
+               "where bands are still seen.")
     return Figure(path, "Mach bands on a flat-shaded sphere", caption, numbers)
 
 
@@ -292,14 +347,17 @@ def highlight_figure(path: Path, force: bool = False) -> Figure:
     plt = plotting.pyplot("teaching figures")
     peaks = highlight_peaks()
     levels = peaks["subdivisions"]
-    vertices = [len(icosphere(level).vertices) for level in levels]
-    fig, ax = plt.subplots(figsize=(8, 4.2), constrained_layout=True)
+    meshes = [icosphere(level) for level in levels]
+    vertices = [len(m.vertices) for m in meshes]
+    triangles = [len(m.faces) for m in meshes]
+    fig, ax = plt.subplots(figsize=(8.8, 4.6), constrained_layout=True)
     ax.axhline(peaks["analytic"], color="k", ls="--", lw=1, label="analytic peak ks I = 1")
     for freq, style in (("flat", dict(color="tab:red", marker="s")), ("gouraud", dict(color="tab:blue", marker="o")),
                         ("phong", dict(color="tab:green", marker="^"))):
         ax.plot(levels, peaks[freq], label=freq, lw=1.5, **style)
-    ax.set_xticks(levels, [f"{level}\n({v} vertices)" for level, v in zip(levels, vertices)], fontsize=8)
-    ax.set_xlabel("icosphere subdivision")
+    ax.set_xticks(levels, [f"subdivision {level}\n{t} triangles" for level, t in zip(levels, triangles)],
+                  fontsize=8)
+    ax.set_xlabel("mesh: icosphere subdivision (triangle count)")
     ax.set_ylabel("brightest pixel of the highlight")
     ax.set_ylim(-0.03, 1.1)
     ax.set_title(f"The Gouraud highlight miss (Blinn exponent {HIGHLIGHT_EXPONENT:g}, highlight between vertices)")
@@ -309,10 +367,11 @@ def highlight_figure(path: Path, force: bool = False) -> Figure:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     numbers = {freq: [round(v, 4) for v in peaks[freq]] for freq in ("flat", "gouraud", "phong")}
-    numbers.update(analytic=peaks["analytic"], subdivisions=levels, vertices=vertices, exponent=HIGHLIGHT_EXPONENT)
+    numbers.update(analytic=peaks["analytic"], subdivisions=levels, vertices=vertices, triangles=triangles,
+                   exponent=HIGHLIGHT_EXPONENT)
     fmt = lambda values: ", ".join(f"{v:.2f}" for v in values)  # noqa: E731
     caption = (f"Peak of a sharp highlight ((n.h)^{HIGHLIGHT_EXPONENT:g}, analytic peak 1) placed between vertices, "
-               f"on icospheres of subdivision {levels[0]} to {levels[-1]}. Gouraud: {fmt(numbers['gouraud'])}: it "
+               f"on icospheres of subdivision {levels[0]} to {levels[-1]} ({triangles[0]} to {triangles[-1]} triangles). Gouraud: {fmt(numbers['gouraud'])}: it "
                f"only interpolates the vertices' colours and misses a highlight narrower than the vertex spacing. "
                f"Phong: {fmt(numbers['phong'])}, near 1 from the start since the normal is interpolated per pixel; "
                f"flat: {fmt(numbers['flat'])}, one face normal per facet.")
