@@ -40,8 +40,9 @@ def test_toon_bsdf_bands_are_read():
 
 @pytest.mark.parametrize("model", ["classic", "toon"])
 def test_flat_face_colour_is_the_formula_at_the_centroid(model):
-    # One quad facing the camera, lit by a point light: flat shading gives each
-    # face the classic (or toon) formula at its centroid, no distance falloff.
+    # One quad facing the camera, lit by a point light: flat shading gives the quad (its two coplanar
+    # triangles form one polygon) the classic (or toon) formula at the polygon's area-weighted centroid,
+    # no distance falloff; so both triangles get the same colour (no seam along the diagonal).
     kd, ks, shininess, intensity, ambient = np.array([0.5, 0.3, 0.2]), np.array([0.4, 0.4, 0.4]), 8.0, 2.0, 0.1
     positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
     faces = [[0, 1, 2], [0, 2, 3]]
@@ -51,7 +52,10 @@ def test_flat_face_colour_is_the_formula_at_the_centroid(model):
                         [Light("point", light, intensity)], camera, ambient=np.full(3, ambient))
     image = raster.Renderer(scene).render("flat", model)
     for face, pixel in ((0, (24, 20)), (1, (8, 12))):  # (row, col) well inside each triangle
-        centroid = positions[faces[face]].mean(axis=0)
+        triangles = positions[np.array(faces)]  # the polygon's centroid: its triangles' centroids by area
+        areas = 0.5 * np.linalg.norm(np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]),
+                                     axis=1)
+        centroid = (areas[:, None] * triangles.mean(axis=1)).sum(axis=0) / areas.sum()
         n = np.array([0.0, 0.0, 1.0])
         l = (light - centroid) / np.linalg.norm(light - centroid)
         v = (camera.origin - centroid) / np.linalg.norm(camera.origin - centroid)
@@ -62,8 +66,8 @@ def test_flat_face_colour_is_the_formula_at_the_centroid(model):
             specular = float(specular >= 0.5)
         expected = kd * ambient + intensity * (kd * diffuse + ks * specular)
         np.testing.assert_allclose(image[pixel], expected, rtol=1e-4)
-    if model == "classic":  # the two faces differ: the check sees each face's own centroid
-        assert not np.allclose(image[24, 20], image[8, 12])
+    # one polygon, one colour: a per-triangle centroid would give the two halves different colours
+    np.testing.assert_array_equal(image[24, 20], image[8, 12])
 
 
 def lit_quad(lights, shininess=1.0, ambient=0.1):
