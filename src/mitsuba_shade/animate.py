@@ -228,15 +228,21 @@ def raster_renderer(scene):
 
 
 def render_frame(scene, time: float, shutter: float = 0.0, spp=None, seed: int = 0, raster: str | None = None,
-                 renderer=None, shutter_samples: int = RASTER_SHUTTER_SAMPLES) -> np.ndarray:
+                 renderer=None, shutter_samples: int = RASTER_SHUTTER_SAMPLES, denoised: bool = False) -> np.ndarray:
     """One frame at ``time`` through a shutter open for ``shutter``: ``(h, w, 3) float32``, linear.
 
     ``raster``: a rasterizer frequency (``flat``, ``gouraud``, ``phong``; model ``bsdf``) instead of the
-    path tracer; ``renderer`` a :func:`raster_renderer` of the scene, to reuse across frames.
+    path tracer; ``renderer`` a :func:`raster_renderer` of the scene, to reuse across frames. ``denoised``: the
+    frame will be denoised, so it is path-traced through ``denoise.picture_sensor`` (a box-filtered film).
     """
     if raster is None:
         set_shutter(scene, time, shutter)
-        return np.ascontiguousarray(io.render(scene, spp=spp, seed=seed)[..., :3])
+        sensor = None
+        if denoised:
+            from mitsuba_shade import denoise
+
+            sensor = denoise.picture_sensor(scene)
+        return np.ascontiguousarray(io.render(scene, spp=spp, seed=seed, sensor=sensor)[..., :3])
     if renderer is None:
         renderer = raster_renderer(scene)
     if shutter == 0:
@@ -298,7 +304,7 @@ def render_animation(scene, outdir, settings: Settings, todo, progress=None, rep
     view = ViewTransform(settings.view, settings.exposure)
     for k in todo:
         image = render_frame(scene, times[k], settings.shutter, settings.spp, settings.seed, settings.raster,
-                             renderer)
+                             renderer, denoised=settings.denoise)
         exr, png = frame_paths(outdir, k)
         io.write_image(exr, image, force=replace)
         io.write_image(png, display_image(scene, image, settings), force=replace, view=view)

@@ -506,7 +506,7 @@ def pass_size(scene, spp=None, max_samples_per_pass: int = 1 << 22) -> tuple[int
     return spp, per_pass
 
 
-def render(scene, spp=None, seed: int = 0, max_samples_per_pass: int = 1 << 22, progress=None):
+def render(scene, spp=None, seed: int = 0, max_samples_per_pass: int = 1 << 22, progress=None, sensor=None):
     """Path-trace ``scene`` with its own integrator, in passes for progress and memory.
 
     Parameters
@@ -516,6 +516,7 @@ def render(scene, spp=None, seed: int = 0, max_samples_per_pass: int = 1 << 22, 
     seed : int. Seed of the first pass; pass ``i`` uses ``seed + i * 7919``.
     max_samples_per_pass : int. Pass size bound (pixels x spp), bounding memory.
     progress : callable(done_spp, total_spp), optional
+    sensor : mi.Sensor, optional. Default: the scene's first; ``denoise.picture_sensor`` for a PNG to denoise.
 
     Returns
     -------
@@ -528,7 +529,8 @@ def render(scene, spp=None, seed: int = 0, max_samples_per_pass: int = 1 << 22, 
     total = None
     done = 0
     for i, n in enumerate(render_passes(spp, per_pass)):
-        image = to_numpy_image(mi.render(scene, spp=n, seed=(seed + i * 7919) % (1 << 32)))
+        image = to_numpy_image(mi.render(scene, sensor=scene.sensors()[0] if sensor is None else sensor, spp=n,
+                                         seed=(seed + i * 7919) % (1 << 32)))
         total = image * n if total is None else total + image * n
         done += n
         if progress is not None:

@@ -89,13 +89,18 @@ def run(args) -> int:
     for scene, *_ in loaded:  # every memory estimate before the first render
         io.pass_size(scene, args.spp)
     for scene, scene_path, exr, png, raster_png in loaded:
+        sensor = None
+        if args.denoise:  # OIDN needs uncorrelated pixel noise: a box-filtered film (the EXR is that raw estimate)
+            from mitsuba_shade import denoise
+
+            sensor = denoise.picture_sensor(scene)
         with ProgressBar(scene_path.stem) as progress:
-            image = io.render(scene, spp=args.spp, progress=progress)
+            image = io.render(scene, spp=args.spp, progress=progress, sensor=sensor)
         io.write_image(exr, image, force=args.force)  # the raw estimate: never denoised
         if args.denoise:
             from mitsuba_shade import denoise
 
-            image = denoise.denoise_render(scene, image)
+            image = denoise.denoise_render(scene, image, sensor=sensor)
         io.write_image(png, image, force=args.force, view=view)
         print(f"wrote {exr} and {png}")
         lit = demo_lighting(scene_path)
@@ -155,7 +160,7 @@ def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool, view=Non
     frames = []
     with ProgressBar(f"{scene_path.stem} (animation)", unit="frames") as progress:
         for k, time in enumerate(times):
-            image = animate.render_frame(scene, time, spp=spp)  # one seed: still noise
+            image = animate.render_frame(scene, time, spp=spp, denoised=denoised)  # one seed: still noise
             if denoised:
                 from mitsuba_shade import denoise
 

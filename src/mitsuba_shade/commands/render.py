@@ -26,12 +26,16 @@ def run(args) -> int:
     view = picture_settings(args, pngs=png)  # the optional packages the PNG needs, before any work
     scene, output = prepare_scene(args)
     io.pass_size(scene, args.spp)  # the memory estimate, before any sample is traced
-    with ProgressBar("render") as progress:
-        image = io.render(scene, spp=args.spp, seed=args.seed, progress=progress)
-    if args.denoise and output.suffix.lower() == ".png":  # never an EXR: data stays the unbiased estimate
+    denoising = args.denoise and output.suffix.lower() == ".png"  # never an EXR: data stays the raw estimate
+    sensor = None
+    if denoising:  # OIDN needs uncorrelated pixel noise: rendered through a box-filtered copy of the sensor
         from mitsuba_shade import denoise
 
-        image = denoise.denoise_render(scene, image, seed=args.seed)
+        sensor = denoise.picture_sensor(scene)
+    with ProgressBar("render") as progress:
+        image = io.render(scene, spp=args.spp, seed=args.seed, progress=progress, sensor=sensor)
+    if denoising:
+        image = denoise.denoise_render(scene, image, seed=args.seed, sensor=sensor)
     io.write_image(output, image, force=args.force, view=view)
     print(f"wrote {output}")
     return 0
