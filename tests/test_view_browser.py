@@ -382,6 +382,64 @@ def test_file_outside_data_is_refused(page, server):
     assert "measured" in message(page).lower() or "bsdf" in message(page).lower()
 
 
+#: Per legend: its entries' labels, whether it sits below its plot (outside the frame), and the XML snippet's
+#: <pre>: its content width, its visible width, and the right edges of the snippet and of the controls column.
+LAYOUT_JS = FIND_JS + """
+const labels = (name) => model(name).items.map(i => i.label.value ?? i.label);
+const xml = Bokeh.index.find_one(model('xml'));
+const pre = xml.shadow_el.querySelector('pre');
+const root = Bokeh.index.find_one(model('root'));
+const controls = root.child_views[0].el.getBoundingClientRect();
+return {polar: labels('polar_plot_legend'), albedo: labels('albedo_plot_legend'),
+        albedo_below: model('albedo_plot').below.includes(model('albedo_plot_legend')),
+        pre_scroll: pre.scrollWidth, pre_client: pre.clientWidth,
+        xml_right: Math.max(xml.el.getBoundingClientRect().right, pre.getBoundingClientRect().right),
+        controls_right: controls.right};
+"""
+
+
+def test_legends_list_loaded_slots_and_the_xml_fits(page):
+    """The bugs: legends listed greyed-out entries for empty slots; the albedo legend sat on the reference
+    curve (top left, where every albedo starts near its maximum); the exported XML's long lines ran past the
+    controls column, clipped. Now: one entry per loaded slot, the albedo legend below its plot, and the
+    snippet's <pre> as wide as its content (no hidden overflow) inside the column, also for a long line."""
+    layout = wait_for(lambda: (lambda r: r if r["polar"] else None)(page.execute_script(LAYOUT_JS)), "legends")
+    loaded = [i for i in range(4) if page.execute_script(MODEL_JS, f"sphere_plot_{i}", "visible")]
+    expected = ["reference" if i == 0 else f"BSDF {chr(ord('A') + i - 1)}" for i in loaded]
+    assert layout["polar"] == layout["albedo"] == expected and len(expected) < 4  # an empty slot exists
+    assert layout["albedo_below"]
+    # the longest lines a snippet has: a measured BSDF's file path (set in the page, as the server would)
+    snippet = page.execute_script(MODEL_JS, "xml", "text")
+    long_line = '<bsdf type="measured">\n    <string name="filename" value="/data/merl/' + "x" * 40 + '.binary"/>\n</bsdf>'
+    page.execute_script(FIND_JS + "model('xml').text = arguments[0];", long_line)
+    time.sleep(0.3)
+    layout = page.execute_script(LAYOUT_JS)
+    page.execute_script(FIND_JS + "model('xml').text = arguments[0];", snippet)
+    assert layout["pre_scroll"] <= layout["pre_client"] + 1, layout
+    assert layout["xml_right"] <= layout["controls_right"] + 1, layout
+
+
+def test_environment_choice_relights_the_sphere(page):
+    """The environment menu beside the light: choosing none changes the reference sphere's picture (the
+    studio's light leaves it), choosing studio again brings the same picture back."""
+    from selenium.webdriver.support.ui import Select
+
+    def picture():  # a checksum of the picture BokehJS holds (the array itself is 256x256 pixels)
+        return page.execute_script(FIND_JS + """
+const d = model('sphere_0').data, a = (d instanceof Map ? d.get('image') : d.image)[0];
+const v = a.array ?? a;
+let s = 0;
+for (let k = 0; k < v.length; k += 3) { s = (s * 31 + v[k]) >>> 0; }
+return s;""")
+
+    assert page.execute_script(MODEL_JS, "environment", "value") == "studio"
+    studio = picture()
+    Select(element(page, "environment", "select")).select_by_visible_text("none")
+    wait_for(lambda: picture() != studio, "the sphere without the environment")
+    Select(element(page, "environment", "select")).select_by_visible_text("studio")
+    wait_for(lambda: picture() == studio, "the studio-lit sphere again")
+
+
 def test_screenshot_and_no_errors_after_use(page, server, tmp_path):
     """After all of the above (and with the path-traced sphere refining in the page) the console is still
     free of errors; the screenshot of the page (the README's picture when MITSUBA_SHADE_VIEW_SCREENSHOT

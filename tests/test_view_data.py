@@ -126,6 +126,7 @@ def test_lit_sphere_follows_the_light():
     """Lit from the right the right half is brighter, from the left the left half; the image is the
     rasterizer's bsdf model (a diffuse sphere facing the light shows radiance rho: irradiance pi)."""
     v = viewer("diffuse:reflectance=0.8")
+    v.set_environment("none")  # the light alone: the environment would add its own light everywhere
     v.set_light(0.0, 10.0)
     right = v.sphere(0)
     v.set_light(180.0, 10.0)
@@ -160,6 +161,58 @@ def test_rasterized_sphere_agrees_with_mitsubas_path_tracer(spec):
     peak = float(raster.max())
     assert same < 0.015 * peak, (same, peak)  # measured: 0.7% (diffuse), 0.3% (phong)
     assert mirrored > 5 * same
+
+
+def _sphere_pixels(image, floor):
+    return image[image.mean(axis=2) > floor]
+
+
+def test_copper_sphere_reflects_the_environment():
+    """The bug: with a directional light alone a copper sphere is a black ball with one white blob (a metal
+    reflects nothing else). Under the default studio nearly every pixel of the disc is lit, and coloured like
+    copper (red > blue); the negative control, environment none, leaves most of the disc black."""
+    v = viewer("roughconductor:material=Cu,alpha=0.1")
+    assert v.environment == data.DEFAULT_ENVIRONMENT == "studio"
+    radius = data.sphere_radius_fraction() * data.SPHERE_RES / 2
+    yy, xx = np.mgrid[0:data.SPHERE_RES, 0:data.SPHERE_RES] + 0.5 - data.SPHERE_RES / 2
+    disc = np.hypot(xx, yy) < 0.95 * radius
+    lit = v.sphere(0)[disc]
+    v.set_environment("none")
+    dark = v.sphere(0)[disc]
+    assert (lit.mean(axis=1) > 0.005).mean() > 0.9  # even the reflected dark studio floor is ~0.015
+    assert (dark.mean(axis=1) > 0.005).mean() < 0.3  # the highlight only
+    assert lit[:, 0].mean() > 1.2 * lit[:, 2].mean()  # copper, not grey
+
+
+@pytest.mark.parametrize("environment", ["studio", "sunsky"])
+def test_environment_term_agrees_with_the_path_traced_sphere(environment):
+    """The rasterized sphere plus its environment term and Mitsuba's path-traced sphere under the same light
+    and environment agree (diffuse: one bounce is all there is); the negative control, the path tracer
+    without the environment, does not. Catches an environment scaled or oriented differently in the two."""
+    v = viewer("diffuse:reflectance=0.8")
+    direction = data.light_direction(30.0, 40.0)
+    raster = data.LitSphere(v.slots[0].bsdf, 64).render(direction, environment)
+    inside = raster.mean(axis=2) > lobes.SPHERE_BACKGROUND + 1e-3
+
+    def traced(env):
+        sphere = data.TracedSphere(v.slots[0].bsdf, direction, res=64, spp_per_pass=32, environment=env)
+        return sphere.step()
+
+    def blocks(image):  # 8x8-pixel means of the blocks wholly on the sphere: the estimators' grain averages out
+        tiles = image.reshape(8, 8, 8, 8, 3).mean(axis=(1, 3))
+        return tiles[inside.reshape(8, 8, 8, 8).all(axis=(1, 3))]
+
+    same = np.abs(blocks(traced(environment)) - blocks(raster)).mean()
+    without = np.abs(blocks(traced("none")) - blocks(raster)).mean()
+    assert same < 0.02 * float(raster.max()), same  # measured: 1.0% (studio), 1.2% (sunsky); without: 21%, 3.6%
+    assert without > 2 * same
+
+
+def test_environment_choice_is_validated():
+    v = viewer("diffuse")
+    with pytest.raises(InputError, match="not one of studio, sunsky, none"):
+        v.set_environment("cave")
+    assert v.environment == "studio"
 
 
 def test_page_path_traced_sphere_refines_and_restarts():

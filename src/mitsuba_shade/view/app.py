@@ -67,8 +67,8 @@ class Page:
     def __init__(self, doc, viewer: state.Viewer):
         from bokeh import events
         from bokeh.layouts import column, row
-        from bokeh.models import (Button, ColorBar, ColumnDataSource, CustomJS, Div, LogColorMapper, PreText,
-                                  RadioButtonGroup, Select, Slider, Toggle)
+        from bokeh.models import (Button, ColorBar, ColumnDataSource, CustomJS, Div, InlineStyleSheet, Legend,
+                                  LogColorMapper, PreText, RadioButtonGroup, Select, Slider, Toggle)
         from bokeh.plotting import figure
 
         self.doc, self.viewer = doc, viewer
@@ -104,6 +104,10 @@ class Page:
                                name="light_azimuth", width=320)
         self.light_el = Slider(title="light elevation (degrees)", start=-90, end=90, step=1,
                                value=viewer.light[1], name="light_elevation", width=320)
+        self.environment = Select(title="environment (what the sphere reflects besides the light)",
+                                  value=viewer.environment, options=list(data.ENVIRONMENT_CHOICES),
+                                  name="environment", width=320)
+        self.environment.on_change("value", self._guard(lambda a, o, n: self.on_environment(n)))
         self.light_az.on_change("value", self._guard(lambda a, o, n: self.on_light_sliders()))
         self.light_el.on_change("value", self._guard(lambda a, o, n: self.on_light_sliders()))
         self.view_az = Slider(title="3D view azimuth", start=state.VIEW_AZIMUTH_RANGE[0],
@@ -134,18 +138,25 @@ class Page:
         self.albedo.xaxis.axis_label = "θi (degrees)"
         self.polar_lines, self.diff_lines, self.albedo_lines = [], [], []
         for i in range(state.MAX_BSDFS):
-            legend = _slot_label(i)
             self.polar_lines.append(self.polar.line("x", "y", source=self.polar_sources[i], color=COLOURS[i],
-                                                    line_width=2, legend_label=legend))
+                                                    line_width=2))
             self.diff_lines.append(self.diff.line("theta_o", "diff", source=self.diff_sources[i], color=COLOURS[i],
                                                   line_width=2))
             self.albedo_lines.append(self.albedo.line("theta_i", "albedo", source=self.albedo_sources[i],
-                                                      color=COLOURS[i], line_width=2, legend_label=legend))
-        for fig in (self.polar, self.albedo):
-            fig.legend.location = "top_left"
-            fig.legend.background_fill_alpha = 0.6
-            fig.legend.label_text_font_size = "8pt"
-            fig.legend.click_policy = "hide"
+                                                      color=COLOURS[i], line_width=2))
+        # Legends list the loaded slots only (set_legends): an empty slot's entry would show greyed out. The
+        # albedo legend sits below its plot: inside, it covered the reference curve (albedo near 1 at small θi).
+        self.legends = {}
+        for fig, place in ((self.polar, "top_left"), (self.albedo, "below")):
+            legend = Legend(items=[], name=f"{fig.name}_legend", background_fill_alpha=0.6,
+                            label_text_font_size="8pt", click_policy="hide")
+            if place == "below":
+                legend.orientation = "horizontal"
+                fig.add_layout(legend, "below")
+            else:
+                legend.location = place
+                fig.add_layout(legend)
+            self.legends[fig.name] = legend
 
         self.sphere_sources, self.spheres = [], []
         extent = 1.0
@@ -192,7 +203,9 @@ class Page:
         self.lobe.image_rgba("image", x=0, y=0, dw=1, dh=1, source=self.lobe_source)
 
         self.metric = Div(text="", name="metric", width=440)
-        self.xml = PreText(text="", name="xml", width=330)
+        # the snippet wraps at spaces (then anywhere) inside the controls' width: a long line was clipped
+        self.xml = PreText(text="", name="xml", width=330, stylesheets=[InlineStyleSheet(
+            css="pre { white-space: pre-wrap; overflow-wrap: anywhere; max-width: 330px; }")])
         self.download = ColumnDataSource({"filename": [], "text": [], "mime": []}, name="download")
         self.download.js_on_change("data", CustomJS(args={"source": self.download}, code=DOWNLOAD_JS))
         csv_button = Button(label="export CSV (current views)", name="export_csv", width=160)
@@ -203,7 +216,7 @@ class Page:
         controls = column(Div(text="<b>mitsuba-shade view</b>"), row(*self.type_selects[:2]),
                           row(*self.type_selects[2:]), self.edit_select, self.param_box, self.theta, self.phi,
                           self.scale, Div(text="<i>click or drag on a sphere to move its light</i>"),
-                          self.light_az, self.light_el, self.trace_toggle, self.message, self.status,
+                          self.light_az, self.light_el, self.environment, self.trace_toggle, self.message, self.status,
                           row(csv_button, xml_button), self.xml, width=340)
         views = column(row(column(self.polar, self.diff), column(self.albedo, self.metric)),
                        row(*self.spheres, self.trace_fig), row(self.slice, column(self.lobe, self.view_az, self.view_el)))
@@ -446,6 +459,20 @@ class Page:
         self.clear_error()
         self.update_lobe()
 
+    def set_legends(self, shown) -> None:
+        """The polar and albedo legends: one entry per slot in ``shown`` (the loaded ones), no empty slot."""
+        from bokeh.models import LegendItem
+
+        for name, lines in (("polar_plot", self.polar_lines), ("albedo_plot", self.albedo_lines)):
+            if [item.renderers[0] for item in self.legends[name].items] != [lines[i] for i in shown]:
+                self.legends[name].items = [LegendItem(label=_slot_label(i), renderers=[lines[i]]) for i in shown]
+
+    def on_environment(self, environment) -> None:
+        self.viewer.set_environment(environment)
+        self.clear_error()
+        self.update_spheres()
+        self.restart_trace()
+
     def on_light_sliders(self) -> None:
         if self._syncing:
             return
@@ -503,6 +530,7 @@ class Page:
                 self.polar_sources[i].data = {"x": [], "y": [], "theta_o": [], "fcos": []}
                 self.diff_sources[i].data = {"theta_o": [], "diff": []}
             self.polar_lines[i].visible = self.albedo_lines[i].visible = i in curves
+        self.set_legends(sorted(curves))
         radius = lobes.LOG_DECADES if viewer.log else top
         t = math.radians(viewer.theta_i)
         self.incident_source.data = {"x": [0.0, -radius * math.sin(t)], "y": [0.0, radius * math.cos(t)]}
@@ -528,11 +556,11 @@ class Page:
         if slot.bsdf is None:
             return
         direction = data.light_direction(*self.viewer.light)
-        if self.traced is not None and self.traced.bsdf is slot.bsdf and np.allclose(self.traced.direction,
-                                                                                   direction):
+        if (self.traced is not None and self.traced.bsdf is slot.bsdf and np.allclose(self.traced.direction, direction)
+                and self.traced.environment == self.viewer.environment):
             self.traced.reset()  # the same scene: a parameter changed in place, kernels stay warm
         else:
-            self.traced = data.TracedSphere(slot.bsdf, direction)
+            self.traced = data.TracedSphere(slot.bsdf, direction, environment=self.viewer.environment)
         if self._trace_callback is None:
             self._trace_callback = self.doc.add_periodic_callback(self._guard(self.trace_step), TRACE_PERIOD_MS)
 

@@ -120,8 +120,78 @@ def sphere_radius_fraction() -> float:
     return math.tan(angular_radius) / math.tan(math.radians(SPHERE_FOV / 2))
 
 
+#: The viewer's environment choices (``none``: the directional light alone) and the default.
+ENVIRONMENT_CHOICES, DEFAULT_ENVIRONMENT = ("studio", "sunsky", "none"), "studio"
+#: Radiance scale of each environment (sunsky's sun and sky are far brighter than the studio map), and the
+#: samples per pixel of the environment term, rendered at half the sphere's resolution and upsampled
+#: (4x the samples for the time of 16 at full resolution: less grain; fixed seed: no flicker on a change).
+ENVIRONMENT_SCALE, ENVIRONMENT_SPP, ENVIRONMENT_SUBSAMPLING = {"studio": 0.6, "sunsky": 0.15}, 64, 2
+
+
+def _sphere_scene_dict(bsdf, res: int, emitters: dict, integrator: dict) -> dict:
+    """The viewer's sphere as a Mitsuba scene: unit ``sphere``, the rasterized sphere's camera, a box filter."""
+    import mitsuba as mi
+
+    return {"type": "scene", "integrator": integrator,
+            "sensor": {"type": "perspective", "fov": SPHERE_FOV, "fov_axis": "x",
+                       "to_world": mi.ScalarTransform4f().look_at([0, 0, SPHERE_CAMERA_DISTANCE], [0, 0, 0],
+                                                                  [0, 1, 0]),
+                       "film": {"type": "hdrfilm", "width": res, "height": res, "rfilter": {"type": "box"}},
+                       "sampler": {"type": "independent"}},
+            "shape": {"type": "sphere", "bsdf": bsdf}, **emitters}
+
+
+def environment_emitters(environment: str) -> dict:
+    """The ``load_dict`` emitters of an :data:`ENVIRONMENT_CHOICES` entry (none: ``{}``)."""
+    from mitsuba_shade import environment as env
+
+    if environment not in ENVIRONMENT_CHOICES:
+        raise InputError(f"environment '{environment}' is not one of {', '.join(ENVIRONMENT_CHOICES)}")
+    if environment == "none":
+        return {}
+    return {"environment": env.environment_emitter(environment, ENVIRONMENT_SCALE[environment])}
+
+
+class EnvironmentTerm:
+    """The light an environment adds to the viewer's sphere: Mitsuba's ``direct`` integrator (emitter and
+    BSDF sampling, MIS) on the same unit sphere and camera, emitters hidden (0 off the sphere).
+
+    The rasterizer lights with point, directional and constant emitters only, so the lit sphere is its
+    directional-light picture plus this term. Parameters changed in place on the shared BSDF are seen on
+    the next :meth:`render` (its kernel stays warm)."""
+
+    def __init__(self, bsdf, environment: str, res: int = SPHERE_RES):
+        import mitsuba as mi
+
+        self.environment, self.res = environment, res
+        factor = ENVIRONMENT_SUBSAMPLING if res % ENVIRONMENT_SUBSAMPLING == 0 else 1
+        self.scene = mi.load_dict(_sphere_scene_dict(bsdf, res // factor, environment_emitters(environment),
+                                                     {"type": "direct", "hide_emitters": True}))
+
+    def render(self) -> np.ndarray:
+        """The environment's light on the sphere, ``(res, res, 3) float32`` linear, 0 off the sphere."""
+        import mitsuba as mi
+
+        image = np.asarray(mi.render(self.scene, spp=ENVIRONMENT_SPP, seed=0), dtype=np.float32)[..., :3]
+        return upsample(np.nan_to_num(image, nan=0.0, posinf=0.0), self.res)
+
+
+def upsample(image, res: int) -> np.ndarray:
+    """A ``(n, n, c)`` image resampled bilinearly (pixel centres aligned, edges clamped) to ``(res, res, c)``."""
+    n = image.shape[0]
+    if n == res:
+        return image
+    at = np.clip((np.arange(res) + 0.5) * n / res - 0.5, 0, n - 1)
+    lo = np.floor(at).astype(int)
+    hi = np.minimum(lo + 1, n - 1)
+    w = (at - lo).astype(np.float32)
+    rows = image[lo] * (1 - w)[:, None, None] + image[hi] * w[:, None, None]
+    return (rows[:, lo] * (1 - w)[None, :, None] + rows[:, hi] * w[None, :, None]).astype(np.float32)
+
+
 class LitSphere:
-    """A unit sphere lit by one directional light, rasterized with the ``bsdf`` model at Phong frequency.
+    """A unit sphere lit by one directional light, rasterized with the ``bsdf`` model at Phong frequency,
+    plus (:meth:`render`'s ``environment``) an :class:`EnvironmentTerm`.
 
     One :class:`raster.Renderer` for the BSDF given; :meth:`render` with a new light direction reuses it
     (the rasterizer passes the light as opaque values), and so does a parameter changed through
@@ -142,13 +212,21 @@ class LitSphere:
         scene = raster.RasterScene([LitSphere._mesh], [raster.Material(bsdf=bsdf)], [light], camera,
                                    background=np.full(3, lobes.SPHERE_BACKGROUND))
         self.renderer = raster.Renderer(scene)
+        self.res = res
+        self._environments: dict[str, EnvironmentTerm] = {}
 
-    def render(self, direction=lobes.SPHERE_LIGHT_DIRECTION) -> np.ndarray:
-        """The linear RGB image (res, res, 3) float32 under a light travelling along ``direction``."""
+    def render(self, direction=lobes.SPHERE_LIGHT_DIRECTION, environment: str = "none") -> np.ndarray:
+        """The linear RGB image (res, res, 3) float32 under a light travelling along ``direction``, plus the
+        light of ``environment`` (:data:`ENVIRONMENT_CHOICES`; ``none``: the directional light alone)."""
         from mitsuba_shade import raster
 
         self.renderer.scene.lights[0] = raster.Light("directional", direction, lobes.SPHERE_LIGHT_IRRADIANCE)
-        return self.renderer.render("phong", "bsdf")
+        image = self.renderer.render("phong", "bsdf")
+        if environment == "none":
+            return image
+        if environment not in self._environments:
+            self._environments[environment] = EnvironmentTerm(self.bsdf, environment, self.res)
+        return (image + self._environments[environment].render()).astype(np.float32)
 
 
 #: The path-traced sphere: resolution, samples per pixel of each pass, and where it stops refining.
@@ -166,26 +244,20 @@ class TracedSphere:
     rasterized sphere's picture (up to its one sample per pixel at the rim).
     """
 
-    def __init__(self, bsdf, direction, res: int = TRACE_RES, spp_per_pass: int = TRACE_SPP_PER_PASS):
+    def __init__(self, bsdf, direction, res: int = TRACE_RES, spp_per_pass: int = TRACE_SPP_PER_PASS,
+                 environment: str = "none"):
         import mitsuba as mi
 
         direction = np.asarray(direction, dtype=np.float64)
         if not np.all(np.isfinite(direction)) or np.linalg.norm(direction) == 0:
             raise InputError(f"light direction {direction.tolist()} must be finite and non-zero")
         self.spp_per_pass = spp_per_pass
-        self.scene = mi.load_dict({
-            "type": "scene",
-            "integrator": {"type": "path", "max_depth": 3},
-            "sensor": {"type": "perspective", "fov": SPHERE_FOV, "fov_axis": "x",
-                       "to_world": mi.ScalarTransform4f().look_at([0, 0, SPHERE_CAMERA_DISTANCE], [0, 0, 0],
-                                                                  [0, 1, 0]),
-                       "film": {"type": "hdrfilm", "width": res, "height": res, "rfilter": {"type": "box"}},
-                       "sampler": {"type": "independent"}},
-            "emitter": {"type": "directional", "direction": direction.tolist(),
-                        "irradiance": {"type": "rgb", "value": [lobes.SPHERE_LIGHT_IRRADIANCE] * 3}},
-            "shape": {"type": "sphere", "bsdf": bsdf},
-        })
-        self.bsdf, self.direction = bsdf, direction
+        emitters = {"emitter": {"type": "directional", "direction": direction.tolist(),
+                                "irradiance": {"type": "rgb", "value": [lobes.SPHERE_LIGHT_IRRADIANCE] * 3}},
+                    **environment_emitters(environment)}
+        self.scene = mi.load_dict(_sphere_scene_dict(bsdf, res, emitters,
+                                                     {"type": "path", "max_depth": 3, "hide_emitters": True}))
+        self.bsdf, self.direction, self.environment = bsdf, direction, environment
         self.total = None
         self.passes = 0
 

@@ -112,6 +112,7 @@ class Viewer:
         self.files = files or params.FileRule()
         self.theta_i, self.phi_i = 30.0, 0.0
         self.light = (45.0, 35.0)  # azimuth, elevation of the sphere's light (degrees)
+        self.environment = data.DEFAULT_ENVIRONMENT  # what the sphere reflects besides the light
         self.view = (-60.0, 25.0)  # azimuth, elevation of the 3D lobe's camera (degrees)
         self.log = False
         self.slots: list[Slot] = []
@@ -245,6 +246,12 @@ class Viewer:
         elevation = params.parse_in_range("light elevation", elevation, *LIGHT_ELEVATION_RANGE, "degrees")
         self.light = (azimuth % 360.0, elevation)
 
+    def set_environment(self, environment) -> None:
+        """The sphere's environment: one of :data:`data.ENVIRONMENT_CHOICES` (a browser may send anything)."""
+        if environment not in data.ENVIRONMENT_CHOICES:
+            raise InputError(f"environment '{environment}' is not one of {', '.join(data.ENVIRONMENT_CHOICES)}")
+        self.environment = environment
+
     def set_light_from_point(self, x, y) -> None:
         """The light shining from the point ``(x, y)`` of a sphere's picture (which spans [-1, 1]; the
         sphere's radius is :func:`data.sphere_radius_fraction` of it)."""
@@ -274,7 +281,7 @@ class Viewer:
 
     def sphere(self, index: int) -> np.ndarray:
         slot = self.slot(index)
-        return slot.lit_sphere().render(data.light_direction(*self.light))
+        return slot.lit_sphere().render(data.light_direction(*self.light), self.environment)
 
     def slice(self, index: int):
         return data.slice_data(self.slot(index).bsdf)
