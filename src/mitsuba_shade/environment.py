@@ -17,7 +17,8 @@ environments give a metal something to reflect:
   closed-form (no random numbers); ``scenes/textures/make_studio.py`` writes
   it as ``scenes/textures/studio.exr`` for the scenes' XML.
 * ``sunsky``: Mitsuba's analytic ``sunsky`` emitter (Mitsuba >= 3.9.1), the
-  sun 40 degrees above the horizon, front left.
+  sun 40 degrees above the horizon, front left, the model's Z-up frame
+  turned to the scenes' Y-up (:data:`SUNSKY_ROTATE_X`).
 
 :func:`environment_emitter` returns either as a ``load_dict`` dictionary (the
 studio map passed as a ``mi.Bitmap``, so no file is needed), for a scene built
@@ -33,6 +34,10 @@ import numpy as np
 ENVIRONMENTS = ("studio", "sunsky")
 #: The sun's direction of the ``sunsky`` environment (towards the sun), as in scenes/environments/sunsky.xml.
 SUN_DIRECTION = (-0.55, 0.64, 0.53)
+#: Mitsuba's ``sunsky`` model is Z-up (zenith = local +Z) and the project's scenes are Y-up: a rotation about
+#: x by this angle (degrees) turns local +Z to world +Y. Without it the sky rendered black above the scenes'
+#: horizon (its own horizon stood vertical) and lit below the floor. ``sun_direction`` is in world space.
+SUNSKY_ROTATE_X = -90.0
 WIDTH, HEIGHT = 256, 128
 #: (centre phi, centre theta, half width in phi, half height in theta, edge softness, RGB radiance); angles in degrees.
 SOFTBOXES = (
@@ -79,4 +84,5 @@ def environment_emitter(kind: str = "studio", scale: float = 1.0) -> dict:
     if kind == "studio":
         return {"type": "envmap", "bitmap": mi.Bitmap(studio_map()), "scale": float(scale)}
     return {"type": "sunsky", "sun_direction": mi.ScalarVector3f(*SUN_DIRECTION), "turbidity": 3.0,
+            "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], SUNSKY_ROTATE_X),
             "sun_scale": float(scale), "sky_scale": float(scale)}

@@ -125,7 +125,7 @@ ENVIRONMENT_CHOICES, DEFAULT_ENVIRONMENT = ("studio", "sunsky", "none"), "studio
 #: Radiance scale of each environment (sunsky's sun and sky are far brighter than the studio map), and the
 #: samples per pixel of the environment term, rendered at half the sphere's resolution and upsampled
 #: (4x the samples for the time of 16 at full resolution: less grain; fixed seed: no flicker on a change).
-ENVIRONMENT_SCALE, ENVIRONMENT_SPP, ENVIRONMENT_SUBSAMPLING = {"studio": 0.6, "sunsky": 0.15}, 64, 2
+ENVIRONMENT_SCALE, ENVIRONMENT_SPP, ENVIRONMENT_SUBSAMPLING = {"studio": 0.6, "sunsky": 0.5}, 64, 2
 
 
 def _sphere_scene_dict(bsdf, res: int, emitters: dict, integrator: dict) -> dict:
