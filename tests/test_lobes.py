@@ -148,7 +148,8 @@ def test_albedo_view_agrees_with_sampled_albedo():
 def test_sphere_view_shows_the_lambert_radiance():
     """Irradiance pi: a diffuse sphere's brightest point, the normal facing the light, shows radiance rho.
     Catches a wrong light direction (the peak would fall on the hidden side) or irradiance scale."""
-    image = lobes.sphere_image(mi.load_dict({"type": "diffuse", "reflectance": 0.5}), res=64)
+    image = lobes.sphere_image(mi.load_dict({"type": "diffuse", "reflectance": 0.5}), res=64,
+                               environment="none")  # the light alone (the environment adds its own)
     assert image.shape == (64, 64, 3) and np.isfinite(image).all()
     assert image.max() == pytest.approx(0.5, rel=0.03)
     assert np.isclose(image[0, 0], lobes.SPHERE_BACKGROUND).all()  # the corner: background

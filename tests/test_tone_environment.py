@@ -55,3 +55,28 @@ def test_sunsky_sky_is_above_the_y_up_horizon(scalar):
     del spec["to_world"]
     unturned = mi.load_dict(spec)
     assert _radiance(unturned, [0, 0.1, -1]).max() == 0 and _radiance(unturned, [0, -1, 0]).min() > 0.05
+
+
+@pytest.mark.parametrize("kind", ["studio", "sunsky"])
+def test_lobes_sphere_of_a_metal_reflects_the_environment(kind):
+    """The lobes figure's and fit report's sphere (measure.lobes.sphere_image): under its one directional
+    light a copper sphere is a black ball with one highlight; with the environment (the default, studio)
+    most of the disc is lit and copper-coloured. Negative control: environment none."""
+    import mitsuba as mi
+
+    from mitsuba_shade.measure import lobes
+
+    mitsuba_shade.set_variant("llvm_ad_rgb")
+    res = 64
+    bsdf = mi.load_dict({"type": "roughconductor", "material": "Cu", "alpha": 0.1})
+    yy, xx = np.mgrid[0:res, 0:res] + 0.5 - res / 2
+    disc = np.hypot(xx, yy) < 0.3 * res  # inside the silhouette (radius 0.71 of the half width: 22.7 px)
+    lit = lobes.sphere_image(bsdf, res, environment=kind)[disc]
+    dark = lobes.sphere_image(bsdf, res, environment="none")[disc]
+    # sunsky has no ground (black below its horizon): only the upper part of the disc reflects its sky
+    assert (lit.mean(axis=1) > 0.005).mean() > (0.9 if kind == "studio" else 0.4)
+    assert (dark.mean(axis=1) > 0.005).mean() < 0.3
+    if kind == "studio":
+        assert lit[:, 0].mean() > 1.2 * lit[:, 2].mean()  # copper, not grey
+    with pytest.raises(ValueError, match="not one of"):
+        lobes.sphere_image(bsdf, res, environment="cave")

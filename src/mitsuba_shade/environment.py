@@ -86,3 +86,73 @@ def environment_emitter(kind: str = "studio", scale: float = 1.0) -> dict:
     return {"type": "sunsky", "sun_direction": mi.ScalarVector3f(*SUN_DIRECTION), "turbidity": 3.0,
             "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], SUNSKY_ROTATE_X),
             "sun_scale": float(scale), "sky_scale": float(scale)}
+
+
+#: The choices for a lit sphere (``none``: its directional light alone) and the default, where it helps a
+#: material read (a metal under one light is a black ball with one highlight).
+SPHERE_ENVIRONMENTS, DEFAULT_SPHERE_ENVIRONMENT = ENVIRONMENTS + ("none",), "studio"
+#: Radiance scale of each environment beside the spheres' directional light (irradiance pi).
+SPHERE_SCALE = {"studio": 0.6, "sunsky": 0.5}
+#: Samples per pixel of the environment term, rendered at 1/SPHERE_SUBSAMPLING of the sphere's resolution
+#: and upsampled (4x the samples for the time of 16 at full resolution: less grain); fixed seed, so a
+#: picture does not flicker when a parameter changes and two BSDFs' spheres share their sample pattern.
+SPHERE_SPP, SPHERE_SUBSAMPLING = 64, 2
+
+
+def sphere_emitters(kind: str) -> dict:
+    """The ``load_dict`` emitters of a :data:`SPHERE_ENVIRONMENTS` entry at its :data:`SPHERE_SCALE` (none: ``{}``)."""
+    if kind not in SPHERE_ENVIRONMENTS:
+        raise ValueError(f"environment '{kind}' is not one of {', '.join(SPHERE_ENVIRONMENTS)}")
+    return {} if kind == "none" else {"environment": environment_emitter(kind, SPHERE_SCALE[kind])}
+
+
+def sphere_scene_dict(bsdf, res: int, emitters: dict, integrator: dict, distance: float = 4.0,
+                      fov: float = 40.0) -> dict:
+    """A unit ``sphere`` with ``bsdf`` seen from ``(0, 0, distance)`` (``fov`` degrees, x axis), a box-filtered
+    ``res`` x ``res`` film, for ``mi.load_dict``: the camera of the viewer's and ``lobes``' spheres."""
+    import mitsuba as mi
+
+    return {"type": "scene", "integrator": integrator,
+            "sensor": {"type": "perspective", "fov": float(fov), "fov_axis": "x",
+                       "to_world": mi.ScalarTransform4f().look_at([0, 0, distance], [0, 0, 0], [0, 1, 0]),
+                       "film": {"type": "hdrfilm", "width": res, "height": res, "rfilter": {"type": "box"}},
+                       "sampler": {"type": "independent"}},
+            "shape": {"type": "sphere", "bsdf": bsdf}, **emitters}
+
+
+class SphereEnvironment:
+    """The light an environment adds to a unit sphere: Mitsuba's ``direct`` integrator (emitter and BSDF
+    sampling, MIS), emitters hidden (0 off the sphere).
+
+    The rasterizer lights with point, directional and constant emitters only, so a rasterized lit sphere
+    is its directional-light picture plus this term. Parameters changed in place on the shared BSDF are
+    seen on the next :meth:`render` (its kernel stays warm).
+    """
+
+    def __init__(self, bsdf, kind: str, res: int, distance: float = 4.0, fov: float = 40.0):
+        import mitsuba as mi
+
+        self.kind, self.res = kind, res
+        factor = SPHERE_SUBSAMPLING if res % SPHERE_SUBSAMPLING == 0 else 1
+        self.scene = mi.load_dict(sphere_scene_dict(bsdf, res // factor, sphere_emitters(kind),
+                                                    {"type": "direct", "hide_emitters": True}, distance, fov))
+
+    def render(self) -> np.ndarray:
+        """The environment's light on the sphere, ``(res, res, 3) float32`` linear, 0 off the sphere."""
+        import mitsuba as mi
+
+        image = np.asarray(mi.render(self.scene, spp=SPHERE_SPP, seed=0), dtype=np.float32)[..., :3]
+        return upsample(np.nan_to_num(image, nan=0.0, posinf=0.0), self.res)
+
+
+def upsample(image, res: int) -> np.ndarray:
+    """A ``(n, n, c)`` image resampled bilinearly (pixel centres aligned, edges clamped) to ``(res, res, c)``."""
+    n = image.shape[0]
+    if n == res:
+        return image
+    at = np.clip((np.arange(res) + 0.5) * n / res - 0.5, 0, n - 1)
+    lo = np.floor(at).astype(int)
+    hi = np.minimum(lo + 1, n - 1)
+    w = (at - lo).astype(np.float32)
+    rows = image[lo] * (1 - w)[:, None, None] + image[hi] * w[:, None, None]
+    return (rows[:, lo] * (1 - w)[None, :, None] + rows[:, hi] * w[None, :, None]).astype(np.float32)

@@ -42,6 +42,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--theta", default="0,30,60,80",
                         help=f"incident angles in degrees, each in [0, 90), at most {MAX_ANGLES} (default 0,30,60,80)")
     parser.add_argument("--log", action="store_true", help="logarithmic radius in the polar view")
+    parser.add_argument("--sphere-environment", choices=("studio", "sunsky", "none"), default="studio",
+                        help="what the sphere view reflects besides its directional light (default: studio)")
     parser.add_argument("--csv", metavar="OUT.csv", help="also write the numbers behind every view")
     add_variant_argument(parser)
     add_force_argument(parser, "existing outputs")
@@ -103,7 +105,7 @@ def run(args) -> int:
             label += "'"
         bsdfs[label] = source.load()
     result = lobes.compare(bsdfs, args.output, views, thetas, log=args.log, csv=args.csv, force=args.force,
-                           echo=print)
+                           echo=print, sphere_environment=args.sphere_environment)
     written = [result.figure] + [p for p in (result.metrics_json, result.csv) if p is not None]
     print(f"wrote {', '.join(map(str, written))}")
     undefined = lobes.undefined_metrics(result.metrics)

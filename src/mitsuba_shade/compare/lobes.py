@@ -31,8 +31,11 @@ here too). The views (:data:`VIEWS`):
     error is stated there).
 ``sphere``
     a unit sphere rendered by the rasterizer's ``bsdf`` model (the BSDF
-    evaluated per fragment, Phong frequency) under one directional light;
-    with two or more BSDFs also ``|image - reference|``.
+    evaluated per fragment, Phong frequency) under one directional light
+    plus an environment (default ``studio``; ``sunsky``, ``none``), the
+    environment's term rendered by Mitsuba's ``direct`` integrator because
+    the rasterizer has no image lights; with two or more BSDFs also
+    ``|image - reference|``.
 
 With two or more BSDFs :func:`relative_l2` gives each one's cosine-weighted
 relative L2 difference from the first at every incident angle; it is printed,
@@ -426,8 +429,10 @@ def _plot_sphere(sub, data, labels, log):
                                                 fontsize=8)
     for ax in axes:
         ax.set_axis_off()
-    sub.suptitle("sphere: rasterized, bsdf model per fragment, one directional light from the upper right "
-                 "(sRGB, clipped at 1)", fontsize=9)
+    lit = {"none": "", "studio": " + studio environment", "sunsky": " + sun and sky"}.get(
+        data["sphere"].get("environment", "none"), "")
+    sub.suptitle("sphere: rasterized, bsdf model per fragment, one directional light from the upper right"
+                 f"{lit} (sRGB, clipped at 1)", fontsize=9)
 
 
 def _plot_metric(sub, data, labels, log):
@@ -534,20 +539,21 @@ def _as_bsdf(label, value):
 
 def compare(bsdfs: dict, out: Path, views=VIEWS, theta_i_deg=(0, 30, 60, 80), log=False,
             csv: Path | None = None, title: str = "", force: bool = False, name: str | None = None,
-            echo=None) -> Comparison:
+            echo=None, sphere_environment: str = "studio") -> Comparison:
     """Compute every view of ``bsdfs`` ({label: BSDF}; the first is the reference), write the figure
     ``out``, with two or more BSDFs the metrics beside it (:func:`metrics_path`), and ``csv`` if given.
 
     ``bsdfs`` values: loaded ``mi.BSDF`` objects, ``mi.load_dict`` dictionaries
     or spec strings / file names as on the command line.
     ``echo``: a ``print``-like callable for the metric lines (None: silent).
+    ``sphere_environment``: what the sphere view reflects besides its light (``studio``, ``sunsky``, ``none``).
     """
     out = Path(out)
     csv = Path(csv) if csv is not None else None
     with_metrics = len(bsdfs) >= 2
     check_outputs(out, csv, force, with_metrics)
     bsdfs = {label: _as_bsdf(label, value) for label, value in bsdfs.items()}
-    data = compute_views(bsdfs, views, theta_i_deg)
+    data = compute_views(bsdfs, views, theta_i_deg, sphere_environment)
     with io.atomic_output(out, force) as tmp:
         plot(data, tmp, log=log, title=title)
     json_path = None

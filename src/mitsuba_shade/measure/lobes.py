@@ -198,23 +198,31 @@ SPHERE_LIGHT_IRRADIANCE = math.pi
 SPHERE_BACKGROUND = 0.02
 
 
-def sphere_image(bsdf, res: int = SPHERE_RES) -> np.ndarray:
+def sphere_image(bsdf, res: int = SPHERE_RES, environment: str = "studio") -> np.ndarray:
     """A unit icosphere (trimesh, 4 subdivisions) rendered by the rasterizer's ``bsdf`` model, Phong frequency.
 
     One directional light (:data:`SPHERE_LIGHT_DIRECTION`, irradiance
-    :data:`SPHERE_LIGHT_IRRADIANCE`), no ambient light, camera on +z.
+    :data:`SPHERE_LIGHT_IRRADIANCE`), camera on +z, plus the light of ``environment``
+    (``studio``, ``sunsky`` or ``none``: :class:`mitsuba_shade.environment.SphereEnvironment`, Mitsuba's
+    ``direct`` integrator on the same sphere: a metal reflects something besides the one light).
     Returns the linear RGB image (res, res, 3) float32.
     """
+    from mitsuba_shade import environment as env
+
+    env.sphere_emitters(environment)  # an unknown name is refused before any work
     mesh = raster.mesh_from_trimesh(trimesh.creation.icosphere(subdivisions=4), "sphere", use_normals=True)
     camera = raster.Camera.look_at([0, 0, 4.0], [0, 0, 0], [0, 1, 0], 40.0, res, res)
     light = raster.Light("directional", SPHERE_LIGHT_DIRECTION, SPHERE_LIGHT_IRRADIANCE)
     # A dark grey background: the unlit side of the sphere stays black and its outline visible.
     scene = raster.RasterScene([mesh], [raster.Material(bsdf=bsdf)], [light], camera,
                                background=np.full(3, SPHERE_BACKGROUND))
-    return np.asarray(raster.Renderer(scene).render("phong", "bsdf"), dtype=np.float32)
+    image = np.asarray(raster.Renderer(scene).render("phong", "bsdf"), dtype=np.float32)
+    if environment != "none":
+        image = image + env.SphereEnvironment(bsdf, environment, res, 4.0, 40.0).render()
+    return image
 
 
-def compute_views(bsdfs: dict, views=VIEWS, theta_i_deg=(0, 30, 60, 80)) -> dict:
+def compute_views(bsdfs: dict, views=VIEWS, theta_i_deg=(0, 30, 60, 80), sphere_environment: str = "studio") -> dict:
     """The numbers behind every view (see the module docstring), and the metrics with two or more BSDFs.
 
     Returns a dict with one entry per view and ``"metrics"``:
@@ -252,7 +260,9 @@ def compute_views(bsdfs: dict, views=VIEWS, theta_i_deg=(0, 30, 60, 80)) -> dict
         angles = np.array(ALBEDO_THETAS)
         data["albedo"] = {"theta_i_deg": angles, "curves": {k: albedo_curve(b, angles) for k, b in bsdfs.items()}}
     if "sphere" in views:
-        data["sphere"] = {"images": {label: sphere_image(bsdf) for label, bsdf in bsdfs.items()}}
+        data["sphere"] = {"environment": sphere_environment,
+                          "images": {label: sphere_image(bsdf, environment=sphere_environment)
+                                     for label, bsdf in bsdfs.items()}}
     labels = list(bsdfs)
     data["metrics"] = {f"{label} vs {labels[0]}": relative_l2(bsdfs[label], bsdfs[labels[0]], theta_i_deg)
                        for label in labels[1:]}

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from mitsuba_shade import environment as env
 from mitsuba_shade.compare import lobes
 from mitsuba_shade.io import InputError
 
@@ -121,77 +122,23 @@ def sphere_radius_fraction() -> float:
 
 
 #: The viewer's environment choices (``none``: the directional light alone) and the default.
-ENVIRONMENT_CHOICES, DEFAULT_ENVIRONMENT = ("studio", "sunsky", "none"), "studio"
-#: Radiance scale of each environment (sunsky's sun and sky are far brighter than the studio map), and the
-#: samples per pixel of the environment term, rendered at half the sphere's resolution and upsampled
-#: (4x the samples for the time of 16 at full resolution: less grain; fixed seed: no flicker on a change).
-ENVIRONMENT_SCALE, ENVIRONMENT_SPP, ENVIRONMENT_SUBSAMPLING = {"studio": 0.6, "sunsky": 0.5}, 64, 2
-
-
-def _sphere_scene_dict(bsdf, res: int, emitters: dict, integrator: dict) -> dict:
-    """The viewer's sphere as a Mitsuba scene: unit ``sphere``, the rasterized sphere's camera, a box filter."""
-    import mitsuba as mi
-
-    return {"type": "scene", "integrator": integrator,
-            "sensor": {"type": "perspective", "fov": SPHERE_FOV, "fov_axis": "x",
-                       "to_world": mi.ScalarTransform4f().look_at([0, 0, SPHERE_CAMERA_DISTANCE], [0, 0, 0],
-                                                                  [0, 1, 0]),
-                       "film": {"type": "hdrfilm", "width": res, "height": res, "rfilter": {"type": "box"}},
-                       "sampler": {"type": "independent"}},
-            "shape": {"type": "sphere", "bsdf": bsdf}, **emitters}
+ENVIRONMENT_CHOICES, DEFAULT_ENVIRONMENT = env.SPHERE_ENVIRONMENTS, env.DEFAULT_SPHERE_ENVIRONMENT
 
 
 def environment_emitters(environment: str) -> dict:
     """The ``load_dict`` emitters of an :data:`ENVIRONMENT_CHOICES` entry (none: ``{}``)."""
-    from mitsuba_shade import environment as env
-
     if environment not in ENVIRONMENT_CHOICES:
         raise InputError(f"environment '{environment}' is not one of {', '.join(ENVIRONMENT_CHOICES)}")
-    if environment == "none":
-        return {}
-    return {"environment": env.environment_emitter(environment, ENVIRONMENT_SCALE[environment])}
+    return env.sphere_emitters(environment)
 
 
-class EnvironmentTerm:
-    """The light an environment adds to the viewer's sphere: Mitsuba's ``direct`` integrator (emitter and
-    BSDF sampling, MIS) on the same unit sphere and camera, emitters hidden (0 off the sphere).
-
-    The rasterizer lights with point, directional and constant emitters only, so the lit sphere is its
-    directional-light picture plus this term. Parameters changed in place on the shared BSDF are seen on
-    the next :meth:`render` (its kernel stays warm)."""
-
-    def __init__(self, bsdf, environment: str, res: int = SPHERE_RES):
-        import mitsuba as mi
-
-        self.environment, self.res = environment, res
-        factor = ENVIRONMENT_SUBSAMPLING if res % ENVIRONMENT_SUBSAMPLING == 0 else 1
-        self.scene = mi.load_dict(_sphere_scene_dict(bsdf, res // factor, environment_emitters(environment),
-                                                     {"type": "direct", "hide_emitters": True}))
-
-    def render(self) -> np.ndarray:
-        """The environment's light on the sphere, ``(res, res, 3) float32`` linear, 0 off the sphere."""
-        import mitsuba as mi
-
-        image = np.asarray(mi.render(self.scene, spp=ENVIRONMENT_SPP, seed=0), dtype=np.float32)[..., :3]
-        return upsample(np.nan_to_num(image, nan=0.0, posinf=0.0), self.res)
-
-
-def upsample(image, res: int) -> np.ndarray:
-    """A ``(n, n, c)`` image resampled bilinearly (pixel centres aligned, edges clamped) to ``(res, res, c)``."""
-    n = image.shape[0]
-    if n == res:
-        return image
-    at = np.clip((np.arange(res) + 0.5) * n / res - 0.5, 0, n - 1)
-    lo = np.floor(at).astype(int)
-    hi = np.minimum(lo + 1, n - 1)
-    w = (at - lo).astype(np.float32)
-    rows = image[lo] * (1 - w)[:, None, None] + image[hi] * w[:, None, None]
-    return (rows[:, lo] * (1 - w)[None, :, None] + rows[:, hi] * w[None, :, None]).astype(np.float32)
+def _sphere_scene_dict(bsdf, res: int, emitters: dict, integrator: dict) -> dict:
+    return env.sphere_scene_dict(bsdf, res, emitters, integrator, SPHERE_CAMERA_DISTANCE, SPHERE_FOV)
 
 
 class LitSphere:
     """A unit sphere lit by one directional light, rasterized with the ``bsdf`` model at Phong frequency,
-    plus (:meth:`render`'s ``environment``) an :class:`EnvironmentTerm`.
+    plus (:meth:`render`'s ``environment``) an :class:`mitsuba_shade.environment.SphereEnvironment`.
 
     One :class:`raster.Renderer` for the BSDF given; :meth:`render` with a new light direction reuses it
     (the rasterizer passes the light as opaque values), and so does a parameter changed through
@@ -213,7 +160,7 @@ class LitSphere:
                                    background=np.full(3, lobes.SPHERE_BACKGROUND))
         self.renderer = raster.Renderer(scene)
         self.res = res
-        self._environments: dict[str, EnvironmentTerm] = {}
+        self._environments: dict[str, env.SphereEnvironment] = {}
 
     def render(self, direction=lobes.SPHERE_LIGHT_DIRECTION, environment: str = "none") -> np.ndarray:
         """The linear RGB image (res, res, 3) float32 under a light travelling along ``direction``, plus the
@@ -225,7 +172,9 @@ class LitSphere:
         if environment == "none":
             return image
         if environment not in self._environments:
-            self._environments[environment] = EnvironmentTerm(self.bsdf, environment, self.res)
+            environment_emitters(environment)  # an unknown name: the one-line InputError
+            self._environments[environment] = env.SphereEnvironment(self.bsdf, environment, self.res,
+                                                                    SPHERE_CAMERA_DISTANCE, SPHERE_FOV)
         return (image + self._environments[environment].render()).astype(np.float32)
 
 
