@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from mitsuba_shade import environment as env
 from mitsuba_shade.compare import lobes
 from mitsuba_shade.io import InputError
 
@@ -120,8 +121,24 @@ def sphere_radius_fraction() -> float:
     return math.tan(angular_radius) / math.tan(math.radians(SPHERE_FOV / 2))
 
 
+#: The viewer's environment choices (``none``: the directional light alone) and the default.
+ENVIRONMENT_CHOICES, DEFAULT_ENVIRONMENT = env.SPHERE_ENVIRONMENTS, env.DEFAULT_SPHERE_ENVIRONMENT
+
+
+def environment_emitters(environment: str) -> dict:
+    """The ``load_dict`` emitters of an :data:`ENVIRONMENT_CHOICES` entry (none: ``{}``)."""
+    if environment not in ENVIRONMENT_CHOICES:
+        raise InputError(f"environment '{environment}' is not one of {', '.join(ENVIRONMENT_CHOICES)}")
+    return env.sphere_emitters(environment)
+
+
+def _sphere_scene_dict(bsdf, res: int, emitters: dict, integrator: dict) -> dict:
+    return env.sphere_scene_dict(bsdf, res, emitters, integrator, SPHERE_CAMERA_DISTANCE, SPHERE_FOV)
+
+
 class LitSphere:
-    """A unit sphere lit by one directional light, rasterized with the ``bsdf`` model at Phong frequency.
+    """A unit sphere lit by one directional light, rasterized with the ``bsdf`` model at Phong frequency,
+    plus (:meth:`render`'s ``environment``) an :class:`mitsuba_shade.environment.SphereEnvironment`.
 
     One :class:`raster.Renderer` for the BSDF given; :meth:`render` with a new light direction reuses it
     (the rasterizer passes the light as opaque values), and so does a parameter changed through
@@ -142,13 +159,23 @@ class LitSphere:
         scene = raster.RasterScene([LitSphere._mesh], [raster.Material(bsdf=bsdf)], [light], camera,
                                    background=np.full(3, lobes.SPHERE_BACKGROUND))
         self.renderer = raster.Renderer(scene)
+        self.res = res
+        self._environments: dict[str, env.SphereEnvironment] = {}
 
-    def render(self, direction=lobes.SPHERE_LIGHT_DIRECTION) -> np.ndarray:
-        """The linear RGB image (res, res, 3) float32 under a light travelling along ``direction``."""
+    def render(self, direction=lobes.SPHERE_LIGHT_DIRECTION, environment: str = "none") -> np.ndarray:
+        """The linear RGB image (res, res, 3) float32 under a light travelling along ``direction``, plus the
+        light of ``environment`` (:data:`ENVIRONMENT_CHOICES`; ``none``: the directional light alone)."""
         from mitsuba_shade import raster
 
         self.renderer.scene.lights[0] = raster.Light("directional", direction, lobes.SPHERE_LIGHT_IRRADIANCE)
-        return self.renderer.render("phong", "bsdf")
+        image = self.renderer.render("phong", "bsdf")
+        if environment == "none":
+            return image
+        if environment not in self._environments:
+            environment_emitters(environment)  # an unknown name: the one-line InputError
+            self._environments[environment] = env.SphereEnvironment(self.bsdf, environment, self.res,
+                                                                    SPHERE_CAMERA_DISTANCE, SPHERE_FOV)
+        return (image + self._environments[environment].render()).astype(np.float32)
 
 
 #: The path-traced sphere: resolution, samples per pixel of each pass, and where it stops refining.
@@ -166,26 +193,20 @@ class TracedSphere:
     rasterized sphere's picture (up to its one sample per pixel at the rim).
     """
 
-    def __init__(self, bsdf, direction, res: int = TRACE_RES, spp_per_pass: int = TRACE_SPP_PER_PASS):
+    def __init__(self, bsdf, direction, res: int = TRACE_RES, spp_per_pass: int = TRACE_SPP_PER_PASS,
+                 environment: str = "none"):
         import mitsuba as mi
 
         direction = np.asarray(direction, dtype=np.float64)
         if not np.all(np.isfinite(direction)) or np.linalg.norm(direction) == 0:
             raise InputError(f"light direction {direction.tolist()} must be finite and non-zero")
         self.spp_per_pass = spp_per_pass
-        self.scene = mi.load_dict({
-            "type": "scene",
-            "integrator": {"type": "path", "max_depth": 3},
-            "sensor": {"type": "perspective", "fov": SPHERE_FOV, "fov_axis": "x",
-                       "to_world": mi.ScalarTransform4f().look_at([0, 0, SPHERE_CAMERA_DISTANCE], [0, 0, 0],
-                                                                  [0, 1, 0]),
-                       "film": {"type": "hdrfilm", "width": res, "height": res, "rfilter": {"type": "box"}},
-                       "sampler": {"type": "independent"}},
-            "emitter": {"type": "directional", "direction": direction.tolist(),
-                        "irradiance": {"type": "rgb", "value": [lobes.SPHERE_LIGHT_IRRADIANCE] * 3}},
-            "shape": {"type": "sphere", "bsdf": bsdf},
-        })
-        self.bsdf, self.direction = bsdf, direction
+        emitters = {"emitter": {"type": "directional", "direction": direction.tolist(),
+                                "irradiance": {"type": "rgb", "value": [lobes.SPHERE_LIGHT_IRRADIANCE] * 3}},
+                    **environment_emitters(environment)}
+        self.scene = mi.load_dict(_sphere_scene_dict(bsdf, res, emitters,
+                                                     {"type": "path", "max_depth": 3, "hide_emitters": True}))
+        self.bsdf, self.direction, self.environment = bsdf, direction, environment
         self.total = None
         self.passes = 0
 
