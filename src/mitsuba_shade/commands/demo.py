@@ -33,10 +33,13 @@ DEMO_ANIMATION_FRAMES = 12
 DEMO_ANIMATION_RESOLUTION = (160, 90)
 DEMO_ANIMATION_FPS = 6.0
 #: How the demo lights its path-traced stills and animations where a scene offers it (declares these
-#: ``$`` parameters): the studio environment (softboxes over a gradient) as the only light, so metals
-#: reflect shapes and the point light's caustics through polished copper (the animation's fireflies) are
-#: gone. The rasterizer panels use the scene's own lights (point + constant: all it reads).
-DEMO_LIGHTING = {"environment": "studio", "key": "0"}
+#: ``$`` parameters): the studio environment (softboxes over a gradient) beside the scene's point light,
+#: so metals reflect shapes while the toon and Phong rows keep the light their bands and highlights come
+#: from. The rasterizer panels use the scene's own lights (point + constant: all it reads).
+DEMO_LIGHTING = {"environment": "studio"}
+#: What the animated scenes add: the studio alone (key light off), since the point light's caustics
+#: through polished copper onto the diffuse floor are the copper animation's fireflies.
+DEMO_ANIMATED_LIGHTING = {"key": "0"}
 
 
 def _lobe_outputs(scenes_dir: Path, out: Path) -> list:
@@ -140,14 +143,16 @@ def _animated_scenes(scenes) -> list:
 
 
 def demo_lighting(scene_path: Path) -> dict:
-    """:data:`DEMO_LIGHTING` if the scene declares all its parameters (``<default name=...>``), else ``{}``."""
+    """:data:`DEMO_LIGHTING` (and for a time-varying scene :data:`DEMO_ANIMATED_LIGHTING`) if the scene
+    declares all those parameters (``<default name=...>``), else ``{}``."""
     import xml.etree.ElementTree as ET
 
+    lighting = {**DEMO_LIGHTING, **(DEMO_ANIMATED_LIGHTING if _animated_scenes([scene_path]) else {})}
     try:
         names = {d.get("name") for d in ET.parse(scene_path).getroot().iter("default")}
     except (ET.ParseError, OSError):
         return {}
-    return dict(DEMO_LIGHTING) if set(DEMO_LIGHTING) <= names else {}
+    return lighting if set(lighting) <= names else {}
 
 
 def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool, view=None, denoised: bool = False) -> None:
