@@ -20,6 +20,7 @@ import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade.argtypes import bounded_int
+from mitsuba_shade.errors import OptionError
 
 ROOT = Path(__file__).resolve().parents[1]
 MATERIALS = [
@@ -67,6 +68,8 @@ def main(argv=None) -> int:
         if args.tables:
             for name, _ in MATERIALS:
                 io.check_output(Path(args.tables) / f"{name}.binary", args.force, extensions=(merl.SUFFIX,))
+    except OptionError as exc:  # the library names its parameter (force); this script's flag is --force
+        parser.error(exc.text({"force": "--force"}))
     except io.InputError as exc:
         parser.error(str(exc))
     folder = Path(args.tables) if args.tables else Path(tempfile.mkdtemp(prefix="merl_spheres_"))

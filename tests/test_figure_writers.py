@@ -87,13 +87,13 @@ def test_teaching_figures_pass_the_checks(tmp_path):
 @pytest.mark.parametrize("interrupted", [False, True])
 def test_convergence_plot_passes_the_checks(interrupted, tmp_path):
     """fit-image's convergence plot with the longest title it allows and the interrupted note."""
-    from mitsuba_shade.commands import fit_image
+    from mitsuba_shade import fit_image
 
     losses = list(np.geomspace(1.0, 1e-3, 40))
     result = types.SimpleNamespace(losses=losses, best_iteration=38, best_loss=losses[37], interrupted=interrupted)
     label = "fit of scenes/cornell_box.xml: red.reflectance.value, green.reflectance.value, light"
     with figure_checks.checking_saved_figures() as found:
-        fit_image._convergence_plot(tmp_path / "convergence.png", result, label, force=False)
+        fit_image.convergence_plot(tmp_path / "convergence.png", result, label, force=False)
     _assert_clean(found)
 
 

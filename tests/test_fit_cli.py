@@ -126,8 +126,9 @@ def empty_folder(tmp_path):
     # A bad file after a good one (sorted: a_good, b_bad): refused before the first fit starts.
     (["fit", "{merl_folder}", "--json", "{tmp}/out.json"], "b_bad.binary': truncated: 112 bytes"),
     (["fit", "nosuchtype:alpha=1"], "could not load BSDF 'nosuchtype:alpha=1'"),
-    # Before the fix: fitted, and reported as NO FIT with a relative error of 1 (exit status 1).
-    (["fit", "diffuse:reflectance=-1", "--model", "phong"], "evaluates to negative values at 5,102 of the 5,102"),
+    # Before the fix: fitted, and reported as NO FIT with a relative error of 1 (exit status 1). Now the
+    # declared range of diffuse's reflectance refuses it before the target is evaluated.
+    (["fit", "diffuse:reflectance=-1", "--model", "phong"], "parameter 'reflectance' is -1; allowed: finite values"),
     (["fit", CU, CU], "two targets share the report name"),
     (["fit", CU, "--variant", "scalar_rgb"], "needs a JIT variant"),
     (["fit", CU, "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "not allowed with argument"),

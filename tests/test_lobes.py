@@ -366,7 +366,7 @@ def test_demo_names_a_missing_material(tmp_path):
     path.write_text(path.read_text().replace('<string name="shadowing" value="vcavity"/>', ""))
     with pytest.raises(io.InputError, match="no shape with a cooktorrance, shadowing=vcavity BSDF"):
         demo.demo_comparison_materials(folder)
-    with pytest.raises(io.InputError, match="exists; pass --force"):
+    with pytest.raises(io.InputError, match="exists; pass force=True"):  # the library's words; the CLI says --force
         out = tmp_path / "out"
         out.mkdir()
         (out / "lobes_toon_vs_diffuse.csv").write_text("keep")

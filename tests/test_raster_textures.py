@@ -62,23 +62,24 @@ def test_textured_kd_is_looked_up_per_fragment(model):
 
 
 def test_flat_shading_takes_the_texture_at_the_face_centroid():
-    # Flat shading evaluates once per face: each triangle is uniformly one colour,
-    # the texture's value at its centroid uv.
-    # (A stretched checker: the two centroids, mirror images across the diagonal,
-    # would otherwise fall in cells of the same colour.)
+    # Flat shading evaluates once per polygon (the quad's two coplanar triangles form one): the whole quad
+    # is one colour, the texture's value at the polygon's area-weighted centroid uv (0.5, 0.5).
+    # (A stretched checker: the two triangles' own centroids, mirror images across the diagonal, fall in
+    # cells of different colours, so a per-triangle lookup would show here.)
     stretched = checker(to_uv=mi.ScalarTransform4f().scale([3, 1, 1]))
     image = render_with_kd(stretched, shading="flat")
-    centroids_uv = [np.array([2 / 3, 1 / 3]), np.array([1 / 3, 2 / 3])]  # faces (0, 1, 2) and (0, 2, 3)
     texture = mi.load_dict(stretched)
-    kds = []
-    for uv, pixel in zip(centroids_uv, [(34, 30), (14, 18)]):  # (row, col) inside each triangle
+
+    def kd_at(uv):
         si = dr.zeros(mi.SurfaceInteraction3f)
         si.uv = mi.Point2f(float(uv[0]), float(uv[1]))
-        expected_kd = float(np.array(texture.eval(si)).ravel()[0])
-        kds.append(expected_kd)
-        uniform = render_with_kd(expected_kd, shading="flat")
-        np.testing.assert_allclose(image[pixel], uniform[pixel], rtol=1e-5)
-    assert kds[0] != kds[1]  # the two centroids lie in cells of different colours: the check has teeth
+        return float(np.array(texture.eval(si)).ravel()[0])
+
+    expected = render_with_kd(kd_at([0.5, 0.5]), shading="flat")
+    for pixel in [(34, 30), (14, 18)]:  # (row, col) inside each triangle
+        np.testing.assert_allclose(image[pixel], expected[pixel], rtol=1e-5)
+    per_triangle = [kd_at([2 / 3, 1 / 3]), kd_at([1 / 3, 2 / 3])]  # faces (0, 1, 2) and (0, 2, 3)
+    assert per_triangle[0] != per_triangle[1]  # the check has teeth: a per-triangle lookup differs
 
 
 def test_negative_texels_read_as_zero():
