@@ -503,7 +503,10 @@ def test_per_scene_settings_are_used_and_kept_by_update(small_set, tmp_path):
     (refs / regress.INDEX).write_text(json.dumps(index))
     rows = regress.run_regression(scenes[:1], refs, defines={"alpha": "0.22"})
     raster = [r for r in rows if r.renderer == "raster"]
-    assert all(r.passed and r.threshold == 0.5 for r in raster)
+    assert all(r.threshold == 0.5 for r in raster)  # the scene's own tolerance, on every raster row
+    # The bsdf rows evaluate the plugin itself and pass at that tolerance; the classic and toon rows shade
+    # with the phong fitted to the BSDF, which moves far more than alpha does (a separate fit).
+    assert all(r.passed for r in raster if r.mode.endswith("bsdf"))
     assert "64 spp" in next(r.note for r in rows if r.renderer == "path")
     regress.run_regression(scenes[:1], refs, update=True, width=8, reference_spp=64, defines={"alpha": "0.25"})
     entry = json.loads((refs / regress.INDEX).read_text())["scenes"]["cooktorrance"]
@@ -539,9 +542,10 @@ def test_flip_column_and_difference_picture(small_set, tmp_path):
     assert regress.flip(image, image)[0] == 0
     assert regress.flip(image, image * 0.5)[0] > 0.05
     scenes, refs = small_set
+    unchanged = {r.mode: r for r in regress.run_regression(scenes[:1], refs) if r.renderer == "raster"}
     rows = regress.run_regression(scenes[:1], refs, defines={"alpha": "0.3"}, out=tmp_path)
     raster = {r.mode: r for r in rows if r.renderer == "raster"}
-    assert raster["phong x bsdf"].flip > raster["phong x classic"].flip  # classic does not use alpha: unchanged
+    assert raster["phong x bsdf"].flip > 2 * unchanged["phong x bsdf"].flip  # alpha 0.2 -> 0.3 shows in FLIP
     assert all(r.flip is not None for r in rows)
     assert "FLIP" in regress.format_table(rows).splitlines()[0]
     picture = regress._read(Path(raster["phong x bsdf"].difference))
