@@ -25,16 +25,21 @@ two CPU cores (JIT kernel compilation dominates).
 from __future__ import annotations
 
 import importlib
+import json
 import math
+import re
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
+from xml.etree import ElementTree
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+import mitsuba_shade
 from mitsuba_shade import _registry, merl
 from mitsuba_shade import spec as spec_module
 from mitsuba_shade.compare import bsdf_checks as bc
@@ -95,14 +100,10 @@ class Check:
 
 
 def _load(kind, params):
-    import mitsuba as mi
-
     return mi.load_dict({"type": kind, **params})
 
 
 def _context(component=None):
-    import mitsuba as mi
-
     ctx = mi.BSDFContext()
     if component is not None:
         ctx.component = component
@@ -120,8 +121,6 @@ def _describe(params) -> str:
 
 def _grey_or_rgb(value, default):
     """A reflectance parameter (float or ``RGB(...)`` dict) as three floats."""
-    import numpy as np
-
     if value is None:
         value = default
     if isinstance(value, dict):
@@ -130,8 +129,6 @@ def _grey_or_rgb(value, default):
 
 
 def _fill_reference(row, bsdf, reference, ctx=None, ctx_reference=None, pairs=None, tol=MATCH_TOL):
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     r = bc.compare_to_reference(bsdf, reference, n=N_PAIRS, seed=7, ctx=ctx, floor=NOISE_FLOOR,
                                 ctx_reference=ctx_reference, pairs=pairs)
     row.eval_error = max(r["eval"], r["eval_pdf"])
@@ -150,10 +147,6 @@ def _fill_chi2(row, bsdf, ctx=None, res=ref.CHI2_RES, reference=None):
     is for the reference itself (a float32 limit of the formula both share:
     e.g. GGX at alpha 0.02 sampled from D cos, 9e-4 in roughconductor too).
     """
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     battery = bc.sampling_battery(bsdf, CONSISTENCY_ANGLES_DEG, ctx=ctx, n_pairs=N_PAIRS, chi2_res=res,
                                   chi2_angles_deg=[CHI2_ANGLE_DEG])
     row.chi2_p = battery.min_chi2_p
@@ -174,10 +167,6 @@ def _fill_chi2(row, bsdf, ctx=None, res=ref.CHI2_RES, reference=None):
 
 def _fill_furnace(row, bsdf, limit=1.0):
     """Directional albedo at FURNACE_ANGLES_DEG; ``limit`` a float or one value per channel."""
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     worst, ok = 0.0, True
     for theta in FURNACE_ANGLES_DEG:
         albedo, se = bc.directional_albedo(bsdf, math.radians(theta), n=N_FURNACE, seed=5)
@@ -475,12 +464,8 @@ def format_table(rows) -> str:
 
 def default_variant() -> str:
     """``cuda_ad_rgb`` where a CUDA device is usable, else ``llvm_ad_rgb``."""
-    import mitsuba as mi
-
     if "cuda_ad_rgb" in mi.variants():
         try:
-            import drjit as dr
-
             if dr.has_backend(dr.JitBackend.CUDA):
                 return "cuda_ad_rgb"
         except Exception:
@@ -589,8 +574,6 @@ class BSDFReport:
         return format_bsdf_table([self])
 
     def to_dict(self) -> dict:
-        from dataclasses import asdict
-
         return {"bsdf": self.label, "passed": self.passed, "results": [asdict(r) for r in self.results]}
 
 
@@ -651,16 +634,10 @@ def claims_of(bsdf, claims=None) -> set:
 
 
 def _slug(text: str) -> str:
-    import re
-
     return re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_")[:60] or "bsdf"
 
 
 def _check_chi2(bsdf, sizes, ctx, keep_dir, label, variant):
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     per_angle, files = [], []
     for theta in ANGLES_DEG:
         keep = None
@@ -683,10 +660,6 @@ def _check_chi2(bsdf, sizes, ctx, keep_dir, label, variant):
 
 
 def _check_weight(bsdf, sizes, ctx):
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     worst_w, worst_p, valid, where = 0.0, 0.0, 0, []
     for theta in ANGLES_DEG:
         wi = bc.spherical_to_vector(math.radians(theta)).astype(np.float32)
@@ -704,10 +677,6 @@ def _check_weight(bsdf, sizes, ctx):
 
 
 def _check_eval_pdf(bsdf, sizes, ctx, scalar):
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     n = sizes.scalar if scalar else sizes.pairs
     wi, wo = bc.random_direction_pairs(n, seed=1)
     e = bc.evaluate(bsdf, wi, wo, ctx)
@@ -725,10 +694,6 @@ def _check_eval_pdf(bsdf, sizes, ctx, scalar):
 
 
 def _check_energy(bsdf, sizes, ctx, claimed=True):
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     rows = []
     for theta in ANGLES_DEG:
         albedo, se = bc.directional_albedo(bsdf, math.radians(theta), n=sizes.furnace, seed=5, ctx=ctx,
@@ -747,8 +712,6 @@ def _check_energy(bsdf, sizes, ctx, claimed=True):
 
 
 def _check_reciprocity(bsdf, sizes, ctx, claimed):
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     err, (ti, to, dphi), n = bc.reciprocity_error(bsdf, n=sizes.pairs, seed=3, ctx=ctx)
     figure = f"max asymmetry {err:.1e}" + (" (claimed)" if claimed else " (not claimed)")
     detail = f"worst at (theta_i, theta_o, dphi) = ({ti:.1f}, {to:.1f}, {dphi:.1f}) deg over {n} pairs; " + \
@@ -758,8 +721,6 @@ def _check_reciprocity(bsdf, sizes, ctx, claimed):
 
 
 def _check_sweep(bsdf, sizes, ctx, scalar):
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     result = bc.sweep(bsdf, n=sizes.scalar if scalar else sizes.sweep, seed=4, ctx=ctx)
     if result["error"]:
         return "FAIL", f"{result['n']} pairs: raised", result["error"], None, []
@@ -770,10 +731,6 @@ def _check_sweep(bsdf, sizes, ctx, scalar):
 
 
 def _check_reference(bsdf, reference, sizes, ctx, rtol):
-    import numpy as np
-
-    from mitsuba_shade.compare import bsdf_checks as bc
-
     wi, wo = bc.random_direction_pairs(sizes.pairs, seed=7)
     e, r = bc.evaluate(bsdf, wi, wo, ctx), bc.evaluate(reference, wi, wo, ctx)
     parts = {"eval": bc.relative_errors(e["eval"], r["eval"], NOISE_FLOOR),
@@ -811,10 +768,6 @@ def check_bsdf(bsdf, checks=None, reference=None, claims=None, sizes: Sizes = Si
     A check that raises is a failed row naming the exception. Returns a
     :class:`BSDFReport`.
     """
-    import mitsuba as mi
-
-    import drjit as dr
-
     variant = mi.variant()
     scalar = not dr.is_jit_v(mi.Float)
     if checks is None:
@@ -873,12 +826,6 @@ def read_bsdf_text(text: str):
 
     Returns a :class:`~mitsuba_shade.compare.lobes.BSDFSource` (not loaded).
     """
-    import json
-    from xml.etree import ElementTree
-
-    from mitsuba_shade.compare import lobes
-    from mitsuba_shade.errors import InputError
-
     stripped = text.strip()
     if stripped.startswith("{"):
         try:
@@ -906,16 +853,12 @@ def source_label(source) -> str:
         return source.text
     content = source.content
     if source.kind == "xml":
-        from xml.etree import ElementTree
-
         content = {"type": ElementTree.fromstring(content).get("type")}
     return source.text if len(source.text) <= 40 else f"{content['type']} ({source.kind})"
 
 
 def default_variants() -> list:
     """The first variant (:func:`default_variant`) and those of :data:`EXTRA_VARIANTS` this Mitsuba has."""
-    import mitsuba as mi
-
     return [default_variant()] + [v for v in EXTRA_VARIANTS if v in mi.variants()]
 
 
@@ -930,8 +873,6 @@ def verify_sources(sources, variants, load_files=(), reference=None, claims=None
     (:data:`SCALAR_CHECKS` in scalar variants) in the others. Returns one
     :class:`BSDFReport` per source, its rows in all variants.
     """
-    import mitsuba_shade
-
     for variant in variants:
         mitsuba_shade.set_variant(variant)
         run_load_files(load_files)
