@@ -77,19 +77,27 @@ column: information beside the test, which alone decides.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import json
 import math
 import os
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path, PurePosixPath
 
+import mitsuba as mi
 import numpy as np
 
+import mitsuba_shade
+from mitsuba_shade import io
 from mitsuba_shade.compare import parallel
+from mitsuba_shade.compare.plotting import pyplot, srgb
 from mitsuba_shade.errors import InputError, OptionError
+from mitsuba_shade.io import atomic_output, write_image
 # The rasterizer's frequencies and models, declared once there: the modes of a raster regression.
-from mitsuba_shade.raster.api import FREQUENCIES
+from mitsuba_shade.raster.api import FREQUENCIES, Renderer
+from mitsuba_shade.raster.scene import from_mitsuba
 from mitsuba_shade.raster.shade import MODELS
 
 #: The documented folder of the stored references (EXR files and index.json).
@@ -161,17 +169,10 @@ def render_scene(job: dict) -> dict:
     """Render one scene: the path tracer's mean and batch variance and the 9 raster images, as numpy arrays.
 
     A module-level function of plain data so that it runs in a local worker
-    process or on a Dask worker alike: it imports ``mitsuba_shade`` first (it
-    picks the LLVM library before Dr.Jit loads) and sets ``job["variant"]``.
+    process or on a Dask worker alike: importing this module imports ``mitsuba_shade``
+    first (it picks the LLVM library before Dr.Jit loads); it sets ``job["variant"]``.
     """
-    import mitsuba_shade
-
     mitsuba_shade.set_variant(job["variant"])
-    import mitsuba as mi
-
-    from mitsuba_shade import io
-    from mitsuba_shade.raster.api import Renderer
-    from mitsuba_shade.raster.scene import from_mitsuba
 
     scene = io.load_scene(job["path"], job.get("defines"))
     io.set_film_size(scene, job["size"])
@@ -325,10 +326,9 @@ def flip(image: np.ndarray, ref: np.ndarray):
     decides pass or fail.
     """
     try:
-        import flip_evaluator
+        import flip_evaluator  # optional: the `flip` extra
     except ImportError:
         return None, None
-    from mitsuba_shade.compare.plotting import srgb
 
     as_shown = [np.ascontiguousarray(srgb(np.nan_to_num(np.asarray(x)[..., :3])), np.float32) for x in (ref, image)]
     error_map, mean, _ = flip_evaluator.evaluate(as_shown[0], as_shown[1], "LDR", applyMagma=False)
@@ -370,8 +370,6 @@ def index_lock(references: Path):
     only their own entries: neither reverts the other. The lock is released by
     the kernel when the process ends, Ctrl-C or crash included.
     """
-    import fcntl
-
     path = Path(references) / LOCK
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
@@ -532,8 +530,6 @@ def stale_reason(entry: dict, scene) -> str | None:
 
 
 def _read(path: Path, hint: str = "replace it with update=True") -> np.ndarray:
-    import mitsuba as mi
-
     try:
         return np.array(mi.Bitmap(str(path)), np.float32)
     except Exception as exc:  # noqa: BLE001  (Mitsuba's EXR reader raises RuntimeError subclasses)
@@ -541,10 +537,6 @@ def _read(path: Path, hint: str = "replace it with update=True") -> np.ndarray:
 
 
 def _write_exr(path: Path, array: np.ndarray, channels=None) -> None:
-    import mitsuba as mi
-
-    from mitsuba_shade.io import atomic_output
-
     if channels is None:
         # float16 (small) unless a pixel is beyond its range (65504), which would be stored as Inf
         small = np.all(np.abs(array) < 6e4)
@@ -582,8 +574,6 @@ def write_reference(references: Path, index: dict, stem: str, scene_file: str, r
 
 
 def save_index(references: Path, index: dict) -> None:
-    from mitsuba_shade.io import atomic_output
-
     index["version"] = INDEX_VERSION
     index["scenes"] = dict(sorted(index["scenes"].items()))
     with atomic_output(Path(references) / INDEX, force=True) as tmp:
@@ -597,8 +587,6 @@ def check_reference_folder(references: Path, stems, update: bool) -> None:
     nearest existing parent) takes a probe file, ``index.json`` is not a
     folder, and each scene's subfolder is a folder and writable.
     """
-    from mitsuba_shade import io
-
     references = Path(references)
     if references.exists() and not references.is_dir():
         raise OptionError("references", f"'{references}' is a file, not a folder of references; give a folder")
@@ -648,7 +636,7 @@ def false_colour(difference: np.ndarray, threshold: float) -> np.ndarray:
 
 
 def _colormap():
-    from matplotlib.colors import LinearSegmentedColormap
+    from matplotlib.colors import LinearSegmentedColormap  # optional: the `plot` extra
 
     return LinearSegmentedColormap.from_list(
         "regress", [(x / SCALE_MAX, c) for x, c in zip(SCALE_STOPS, SCALE_COLOURS)])
@@ -657,9 +645,6 @@ def _colormap():
 def _difference_figure(path: Path, row: "RegressionRow", difference: np.ndarray, threshold: float, label: str,
                        flip_map: np.ndarray | None) -> None:
     """The difference PNG: the row's error on its fixed scale with a colour bar; beside it the FLIP heat map."""
-    from mitsuba_shade.compare.plotting import pyplot
-    from mitsuba_shade.io import atomic_output
-
     plt = pyplot("difference images")
     h, w = difference.shape
     panels = 2 if flip_map is not None else 1
@@ -696,8 +681,6 @@ def _difference_figure(path: Path, row: "RegressionRow", difference: np.ndarray,
 def _write_pictures(out: Path, row: RegressionRow, image: np.ndarray, ref: np.ndarray, diff: np.ndarray,
                     threshold: float, label: str, flip_map: np.ndarray | None) -> None:
     """The row's image, reference and difference PNGs; ``diff`` (h, w) is drawn on the scale of ``threshold``."""
-    from mitsuba_shade.io import write_image
-
     base = f"{row.scene}.{row.renderer}" + ("" if row.renderer == "path" else "." + row.mode.replace(" x ", "_"))
     names = {k: Path(out) / f"{base}.{k}.png" for k in ("image", "reference", "difference")}
     write_image(names["image"], np.clip(np.nan_to_num(image), 0, None), force=True)
@@ -722,8 +705,6 @@ def picture_names(out: Path, scenes) -> list[Path]:
 # --------------------------------------------------------------------------- the run
 
 def _warn_stderr(line: str) -> None:
-    import sys
-
     print(f"mitsuba-shade: warning: {line}", file=sys.stderr)
 
 
@@ -785,10 +766,6 @@ def run_regression(scenes: list[Path], references: Path = REFERENCES, out: Path 
     Returns one :class:`RegressionRow` per image (10 per scene), failures
     first; with ``update``, one row per scene saying what was written.
     """
-    import mitsuba_shade
-
-    from mitsuba_shade import io
-
     if workers is not None and scheduler is not None:
         raise OptionError(None, "{workers} and {scheduler} exclude each other: local processes or a Dask cluster",
                           ("workers", "scheduler"))
