@@ -50,8 +50,11 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import drjit as dr
+import mitsuba as mi
 import numpy as np
 
+import mitsuba_shade
 from mitsuba_shade.errors import InputError, RGLFileError  # noqa: F401 (importable from here)
 
 SUFFIX = ".bsdf"
@@ -138,7 +141,7 @@ def write(path, fields: dict, *, force: bool = False, align: int = 8) -> Path:
     Every array must be of a dtype in :data:`DTYPES`; a ``str`` is stored as
     uint8 UTF-8 bytes. Data start at multiples of ``align`` bytes.
     """
-    from mitsuba_shade import io
+    from mitsuba_shade import io  # cycle: io imports meshcheck, which imports this module
 
     path = io.check_output(path, force, extensions=(SUFFIX,))
     arrays = {}
@@ -392,9 +395,6 @@ def _grid_directions(ny: int, nx: int):
 
 def _eval(bsdf, wi, wo, wavelengths=None) -> np.ndarray:
     """``bsdf.eval`` (f cos) at (n, 3) float64 pairs: (n, 3) in RGB, (n, L) at ``wavelengths`` in spectral variants."""
-    import drjit as dr
-    import mitsuba as mi
-
     n = len(wi)
     si = dr.zeros(mi.SurfaceInteraction3f, n)
     si.wi = mi.Vector3f(*(np.ascontiguousarray(wi[:, k], np.float32) for k in range(3)))
@@ -416,8 +416,6 @@ def _eval(bsdf, wi, wo, wavelengths=None) -> np.ndarray:
 
 def is_isotropic(bsdf, n: int = 4096, seed: int = 0) -> bool:
     """Whether ``bsdf.eval`` is unchanged (to :data:`ISOTROPY_TOLERANCE`) when both directions rotate about the normal."""
-    import mitsuba as mi
-
     rng = np.random.default_rng(seed)
     theta = np.arccos(rng.uniform(0.05, 1, (2, n)))
     phi = rng.uniform(-math.pi, math.pi, (2, n))
@@ -492,9 +490,6 @@ def tabulate_fields(bsdf, *, isotropic: bool | None = None, resolution: Resoluti
     between them interpolates a smooth factor (Fresnel times shadowing for a
     microfacet BSDF) instead of the lobe.
     """
-    import drjit as dr
-    import mitsuba as mi
-
     res = resolution or Resolution()
     spectral = bool(mi.is_spectral)
     wl = list(wavelengths) if spectral else None
@@ -586,10 +581,7 @@ def tabulate(bsdf, path, *, force: bool = False, isotropic: bool | None = None,
     written atomically. ``wavelengths`` (nm, increasing) are those of a
     spectral file. Returns the path written.
     """
-    import drjit as dr
-    import mitsuba as mi
-
-    from mitsuba_shade import io
+    from mitsuba_shade import io  # cycle: io imports meshcheck, which imports this module
 
     path = io.check_output(path, force, extensions=(SUFFIX,))
     variant = mi.variant()
@@ -620,8 +612,6 @@ def directional_albedo(bsdf, theta_deg=ALBEDO_THETA_DEG, quadrature=ALBEDO_QUADR
     near the normal), on any loaded BSDF of the active JIT variant; in a
     spectral variant the channels are ``wavelengths`` (nm).
     """
-    import mitsuba as mi
-
     wo, _, _, weight = _quadrature_points(quadrature)
     rows = []
     for theta in theta_deg:
@@ -651,10 +641,6 @@ def info(rgl: RGLFile, albedo: bool = True) -> dict:
         w = rgl.fields["wavelengths"]
         summary["wavelengths_nm"] = [float(w[0]), float(w[-1]), int(len(w))]
     if albedo:
-        import mitsuba as mi
-
-        import mitsuba_shade
-
         mitsuba_shade.set_variant("llvm_ad_spectral" if rgl.spectral else "llvm_ad_rgb")
         bsdf = mi.load_dict({"type": "measured", "filename": str(rgl.path)})
         values = directional_albedo(bsdf)
@@ -679,6 +665,7 @@ def tabulation_error(source, tabulated, n: int = ERROR_PAIRS, seed: int = 0) -> 
     source's eval is above :data:`ERROR_FLOOR` times its mean. Both BSDFs
     are of the active RGB JIT variant.
     """
+    # cycle and start-up: bsdf_checks -> measure -> raster -> io -> meshcheck -> rgl; measure pulls trimesh
     from mitsuba_shade.compare import bsdf_checks
 
     wi, wo = bsdf_checks.upper_hemisphere_pairs(n, seed=seed)
