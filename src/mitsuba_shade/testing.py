@@ -28,9 +28,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade import io
+from mitsuba_shade.compare import regress, verify
 from mitsuba_shade.errors import BSDFCheckError, RenderMismatchError  # noqa: F401 (public here)
+from mitsuba_shade.io import atomic_output, write_image
 
 from mitsuba_shade.compare.verify import CHECKS, SMALL, BSDFReport, CheckResult, Sizes  # noqa: F401 (public)
 
@@ -39,11 +43,7 @@ __all__ = ["CHECKS", "SMALL", "BSDFCheckError", "BSDFReport", "CheckResult", "Re
 
 
 def _as_bsdf(bsdf):
-    import mitsuba as mi
-
     if isinstance(bsdf, str):
-        from mitsuba_shade.compare import verify
-
         return verify.read_bsdf_text(bsdf).load()
     if isinstance(bsdf, dict):
         return mi.load_dict(bsdf)
@@ -54,8 +54,6 @@ def check_bsdf(bsdf, checks=None, *, reference=None, claims=None, sizes: Sizes |
                rtol: float = 1e-4, keep_dir=None) -> BSDFReport:
     """The checks of :data:`CHECKS` on ``bsdf`` in the active variant (see
     :func:`mitsuba_shade.compare.verify.check_bsdf`); ``sizes=SMALL`` for fast unit tests."""
-    from mitsuba_shade.compare import verify
-
     return verify.check_bsdf(_as_bsdf(bsdf), checks=checks, reference=None if reference is None else _as_bsdf(reference),
                              claims=claims, sizes=sizes or Sizes(), rtol=rtol,
                              keep_dir=None if keep_dir is None else Path(keep_dir))
@@ -90,11 +88,6 @@ def render_batches(scene, spp: int = 16, batches: int = 8, seed: int = 0) -> np.
         The mean image, then the variance of one batch's mean, channels side
         by side (the layout :func:`assert_render_matches` reads).
     """
-    import mitsuba as mi
-
-    from mitsuba_shade import io
-    from mitsuba_shade.compare import regress
-
     if batches < 2 or spp < batches or spp % batches:
         raise ValueError(f"spp ({spp}) must be a multiple of batches ({batches}), and batches >= 2")
     if isinstance(scene, (str, Path)):
@@ -107,8 +100,6 @@ def render_batches(scene, spp: int = 16, batches: int = 8, seed: int = 0) -> np.
 
 
 def _read_batches(value, name):
-    import mitsuba as mi
-
     if isinstance(value, (str, Path)):
         try:
             value = np.array(mi.Bitmap(str(value)), np.float64)
@@ -123,10 +114,6 @@ def _read_batches(value, name):
 
 def write_batches(path, array) -> Path:
     """Write a :func:`render_batches` array as a multi-channel EXR (atomically; overwrites)."""
-    import mitsuba as mi
-
-    from mitsuba_shade.io import atomic_output
-
     c = array.shape[-1] // 2
     names = (["R", "G", "B"] if c == 3 else [f"C{i}" for i in range(c)])
     channels = names + [f"batchvar.{n}" for n in names]
@@ -150,8 +137,6 @@ def assert_render_matches(image, reference, batches: int = 8, reference_batches:
     a failure writes ``NAME.obtained``, ``.reference``, ``.difference`` and
     ``.p_value`` (``-log10 p``) as EXR and PNG there and names them.
     """
-    from mitsuba_shade.compare import regress
-
     test, ref = _read_batches(image, "image"), _read_batches(reference, "reference")
     if test.shape != ref.shape:
         raise ValueError(f"image is {test.shape[1]}x{test.shape[0]}, reference {ref.shape[1]}x{ref.shape[0]} "
@@ -184,9 +169,6 @@ def write_failure_pictures(out: Path, name: str, image, reference, p_values, lev
     The PNGs of the two maps are on ``regress``'s fixed false-colour scale, tied to what the test judges:
     the p-value map's blue is the per-test ``level`` (-log10), the difference's is the median standard
     error of the difference of the means (``standard_error``, per pixel-channel) times 3."""
-    from mitsuba_shade.compare import regress
-    from mitsuba_shade.io import write_image
-
     out.mkdir(parents=True, exist_ok=True)
     difference = np.abs(image - reference)
     significance = -np.log10(np.maximum(p_values.min(axis=-1), 1e-300))
