@@ -22,7 +22,13 @@ import importlib.util
 import re
 from pathlib import Path
 
+import drjit as dr
+import mitsuba as mi
 import pytest
+
+# This module is mitsuba_shade.pytest_plugin: its package (which picks libLLVM before Dr.Jit loads) and so
+# Mitsuba are imported before it, whenever pytest loads the plugin.
+import mitsuba_shade
 
 #: Variants tried by ``mitsuba_variant``, where Mitsuba has them and their backend starts.
 CANDIDATE_VARIANTS = ("scalar_rgb", "llvm_ad_rgb", "llvm_ad_spectral", "cuda_ad_rgb")
@@ -44,9 +50,6 @@ def pytest_addoption(parser):
 
 def runnable_variants(names=CANDIDATE_VARIANTS) -> list:
     """The variants of ``names`` this Mitsuba has and can start (no CUDA device: no ``cuda_*``)."""
-    import mitsuba_shade  # noqa: F401  (picks libLLVM before Dr.Jit loads)
-    import drjit as dr
-    import mitsuba as mi
 
     found = []
     for name in names:
@@ -70,9 +73,6 @@ def pytest_generate_tests(metafunc):
 @pytest.fixture
 def mitsuba_variant(request):
     """The name of the Mitsuba variant this test runs in (active; restored after the test)."""
-    import mitsuba_shade
-    import mitsuba as mi
-
     name = getattr(request, "param", None) or "llvm_ad_rgb"
     before = mi.variant()
     mitsuba_shade.set_variant(name)
@@ -99,6 +99,7 @@ class RenderRegression:
 
     def check(self, scene, basename: str | None = None, spp: int = 16, batches: int = 8, seed: int = 0) -> None:
         """Render ``scene`` (a loaded scene, file or dict) and compare it with its stored reference."""
+        # start-up: testing imports compare.verify (2-5 s here: trimesh, scipy); pytest loads this plugin always
         from mitsuba_shade import testing
 
         path = self.reference_path(basename)
