@@ -33,12 +33,14 @@ import math
 import os
 import re
 import tempfile
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade import tone
 from mitsuba_shade.errors import InputError, OptionError
 from mitsuba_shade.meshcheck import (SCENE_PARAMETER, check_scene_meshes, scene_input_files, scene_parameters,
                                      substitute)
@@ -169,8 +171,6 @@ def check_film_xml(path, defines=None) -> None:
     own ``<film>`` elements are read (with ``$name`` filled from ``<default>``
     and ``defines``); anything else is left to Mitsuba and :func:`check_film`.
     """
-    import xml.etree.ElementTree as ET
-
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError):
@@ -407,8 +407,6 @@ def write_image(path, image, force: bool = False, view=None) -> Path:
     if bad.any():
         raise InputError(f"refusing to write '{path}': {int(bad.any(axis=-1).sum())} pixels are NaN or Inf")
     if path.suffix.lower() == ".png":
-        from mitsuba_shade import tone
-
         bitmap = tone.png_bitmap(array, view)
     else:
         bitmap = mi.Bitmap(array)

@@ -24,9 +24,11 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+import drjit as dr
+import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade import measure
+from mitsuba_shade import io, measure
 from mitsuba_shade.brdf import merl as merl_math
 from mitsuba_shade.errors import InputError, MERLFileError  # noqa: F401 (importable from here)
 
@@ -139,8 +141,6 @@ def write(path, values, *, force: bool = False) -> Path:
         (no cosine), negative where there is no data; divided by the channel
         scales on the way out, negative values stored as -1.
     """
-    from mitsuba_shade import io
-
     values = np.asarray(values, dtype=np.float64).reshape(merl_math.SAMPLE_COUNT, 3)
     if not np.isfinite(values).all():
         raise ValueError("MERL values must be finite (negative for no data)")
@@ -171,11 +171,6 @@ def tabulate(bsdf, path, *, force: bool = False) -> Path:
 
     Returns the path written.
     """
-    import drjit as dr
-    import mitsuba as mi
-
-    from mitsuba_shade import io
-
     path = io.check_output(path, force, extensions=(SUFFIX,))
     variant = mi.variant()
     if not (dr.is_jit_v(mi.Float) and mi.is_rgb and not mi.is_polarized):

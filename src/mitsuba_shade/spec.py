@@ -39,9 +39,12 @@ import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
-from mitsuba_shade import _registry
+import mitsuba as mi
+
+from mitsuba_shade import _registry, rgl
 from mitsuba_shade.declaration import SpecError
 from mitsuba_shade.errors import InputError
+from mitsuba_shade.io import mitsuba_error_message
 
 #: File suffixes read as a BSDF spec file.
 SPEC_FILE_SUFFIXES = (".xml", ".json")
@@ -162,13 +165,8 @@ class BSDFSource:
 
     def load(self):
         """The loaded ``mi.BSDF`` (in the active variant); :class:`InputError` naming the argument if Mitsuba refuses."""
-        import mitsuba as mi
-
-        from mitsuba_shade.io import mitsuba_error_message
-
         measured = self.measured_file()
         if measured is not None:  # checked again here: the file may have changed since the argument was read
-            from mitsuba_shade import rgl
 
             rgl.check_variant(rgl.read(measured), mi.variant())
         try:
@@ -217,7 +215,6 @@ def read_bsdf_argument(text: str) -> BSDFSource:
     source = _read_source(str(text))
     measured = source.measured_file()
     if measured is not None:  # an RGL file is checked where the spec is read, before Mitsuba sees it
-        from mitsuba_shade import rgl
 
         rgl.read(measured)
     return source
