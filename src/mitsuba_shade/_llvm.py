@@ -99,12 +99,12 @@ def import_drjit() -> None:
         sys.stderr.flush()
         saved = os.dup(2)
     except (OSError, ValueError):  # no usable fd 2 (embedded interpreters): import as is
-        import drjit  # noqa: F401
+        import drjit  # noqa: F401  order: only after configure_llvm_path() (Dr.Jit loads libLLVM at import)
         return
     with tempfile.TemporaryFile(mode="w+b") as capture:
         os.dup2(capture.fileno(), 2)
         try:
-            import drjit  # noqa: F401
+            import drjit  # noqa: F401  order: only after configure_llvm_path(), with fd 2 captured
         finally:
             os.dup2(saved, 2)
             os.close(saved)
@@ -118,7 +118,7 @@ def import_drjit() -> None:
 
 def llvm_problem() -> str | None:
     """Why the LLVM backend is unusable, or ``None`` when it is fine."""
-    import drjit as dr
+    import drjit as dr  # order: this module runs before drjit may be imported (it picks libLLVM)
 
     if not dr.has_backend(dr.JitBackend.LLVM):
         detail = f" ({_llvm_load_messages[0].rstrip('!.')})" if _llvm_load_messages else ""
