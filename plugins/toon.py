@@ -88,6 +88,7 @@ from typing import NamedTuple
 
 import drjit as dr
 import mitsuba as mi
+import numpy as np
 
 from mitsuba_shade import _params, _plugin
 from mitsuba_shade import declaration as d
@@ -207,8 +208,6 @@ class ToonBSDF(_plugin.plugin_base()):
         where the texture provides one (as a grey), else ``None``; ks is zero
         without a highlight. Toon has no exponent (the third entry).
         """
-        import numpy as np
-
         ks = _plugin.representative_color(self.m_specular_reflectance) if self.m_has_highlight else np.zeros(3)
         return _plugin.representative_color(self.m_reflectance), ks, None
 

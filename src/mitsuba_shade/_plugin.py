@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import drjit as dr
 import mitsuba as mi
+import numpy as np
 
 from mitsuba_shade import _params
 from mitsuba_shade.brdf import finite_or_zero, is_finite_vector
@@ -171,8 +172,6 @@ def representative_color(texture):
     the plugins' ``classic_coefficients()``: the rasterizer's classic and toon
     models have one colour per mesh.
     """
-    import numpy as np
-
     values = _params.uniform_values(texture)
     if values is not None:
         return np.broadcast_to(values, (3,)).astype(np.float64).copy() if values.size in (1, 3) else None

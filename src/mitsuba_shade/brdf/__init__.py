@@ -33,6 +33,7 @@ weight and pdf), never with garbage.
 """
 
 import drjit as dr
+import mitsuba as mi
 
 
 def safe_divide(numerator, denominator):
@@ -82,6 +83,4 @@ def cell_index(u, size: int):
     integer: converting a NaN or a float beyond the int32 range is undefined
     (see the module docstring), so clamping the integer afterwards is too late.
     """
-    import mitsuba as mi
-
     return mi.Int32(clamp(dr.floor(u), 0.0, float(size - 1)))

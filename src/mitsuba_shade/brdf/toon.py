@@ -13,7 +13,10 @@ is unchanged while the ramps stay inside [0, 1]: ``(N - 1) / N`` times rho, 0.75
 rho for the default four bands.
 """
 
+import math
+
 import drjit as dr
+import mitsuba as mi
 
 from mitsuba_shade import declaration
 from mitsuba_shade.brdf import clamp
@@ -89,8 +92,6 @@ def sample_bands(u_band, sample2, bands: int, smooth: float = 0.0):
     above the edge, linear on its ramp; from ``sample2.x``) and the azimuth
     uniformly (``sample2.y``). Returns a ``Vector3f``.
     """
-    import mitsuba as mi
-
     total = (bands - 1) / 2.0  # S(N-1), with S(m) = sum_{j<=m} (1 - j/N) = m - m(m+1)/(2N)
     if bands <= UNROLLED_BANDS:
         # Few steps: a chain of selects over the step cdf is the cheapest kernel.
@@ -127,8 +128,6 @@ def sample_bands(u_band, sample2, bands: int, smooth: float = 0.0):
 
 def highlight_cos_threshold(size: float) -> float:
     """``cos(size * 90 deg)``: the n.h above which the highlight band is lit (size in (0, 1])."""
-    import math
-
     return math.cos(size * 0.5 * math.pi)
 
 
