@@ -13,6 +13,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from mitsuba_shade import io
 from mitsuba_shade.errors import InputError, OptionError
 from mitsuba_shade.io import MEMORY_BUDGET_ENV, format_bytes, memory_budget
 from mitsuba_shade.raster import differentiable, pipeline
@@ -442,6 +443,4 @@ def render_tensor(scene, params=None, shading: str = "phong", model: str = "bsdf
 
 def render_file(path, defines=None, **options) -> np.ndarray:
     """Load a scene file with :func:`mitsuba_shade.io.load_scene` and :func:`render` it."""
-    from mitsuba_shade import io
-
     return render(io.load_scene(path, defines), **options)

@@ -23,6 +23,8 @@ import sys
 
 import numpy as np
 
+from mitsuba_shade.errors import InputError
+
 #: BSDF description -> (kd, ks, shininess) or None (the fit failed), the fits done in this process.
 _CACHE: dict = {}
 
@@ -55,8 +57,7 @@ def fitted_coefficients(bsdf):
     key = _key(bsdf)
     if key in _CACHE:
         return _CACHE[key]
-    from mitsuba_shade import fit
-    from mitsuba_shade.errors import InputError
+    from mitsuba_shade import fit  # cycle: fit -> measure.lobes -> raster (shade imports this module)
 
     name = _describe(bsdf)
     try:

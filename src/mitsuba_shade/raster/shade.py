@@ -31,6 +31,7 @@ from mitsuba_shade import measure
 from mitsuba_shade.brdf import clamp, classic, finite_or_zero
 from mitsuba_shade.brdf.phong import half_vector
 from mitsuba_shade.errors import InputError
+from mitsuba_shade.raster import fallback
 
 #: The least cosine between the ``bsdf`` model's shading normal and the view direction (see
 #: :func:`visible_normal`).
@@ -222,8 +223,6 @@ class ClassicModel(ShadingModel):
         return classic.direct(cos_ln, cos_nh, kd, ks, _scalar(material.shininess), intensity)
 
     def shade(self, points, material, lights, ambient, eye, time=0.0, fresh_albedo=False):
-        from mitsuba_shade.raster import fallback
-
         material = fallback.classic_material(material)  # a BSDF without classic coefficients: its fitted phong
         n = dr.normalize(points.normal)
         view = dr.normalize(_opaque_point(eye) - points.position)
