@@ -39,11 +39,13 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+import mitsuba_shade
 from mitsuba_shade import _registry, io
 from mitsuba_shade import declaration as _declaration
 from mitsuba_shade.fit.jobs import is_interrupt
 from mitsuba_shade.fit.parameters import fit_bounds
 from mitsuba_shade.errors import FitInterrupted, InputError, OptionError
+from mitsuba_shade.raster import Renderer, from_mitsuba
 
 RENDERERS = ("raster", "prb")
 #: Files :func:`run_fit` writes into its folder (checked before any work).
@@ -248,8 +250,6 @@ def fit(scene, target, keys, iterations: int = 100, lr: float = 0.05, shading: s
 
     Raises :class:`FitInterrupted` on Ctrl-C during the loop, after giving the scene the best values so far.
     """
-    from mitsuba_shade.raster import Renderer, from_mitsuba
-
     if renderer not in RENDERERS:
         raise InputError(f"unknown renderer '{renderer}'; allowed: {', '.join(RENDERERS)}")
     for name, value in (("iterations", iterations), ("spp", spp)):
@@ -480,7 +480,6 @@ def run_fit(scene_path, target_path, keys, out_dir, *, variant: str = "llvm_ad_r
     and returns with ``interrupted`` set (no ``confirm.exr`` if the confirmation did not finish), so the caller
     decides how to stop. With ``force`` a stale output of an earlier run (a plot, a confirmation) is removed.
     """
-    import mitsuba_shade
     from mitsuba_shade.raster import Renderer, from_mitsuba  # the rasterizer imports this module's peers
 
     if isinstance(keys, str):
