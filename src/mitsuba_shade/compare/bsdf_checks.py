@@ -12,13 +12,16 @@ also work in scalar variants, where they loop in Python (keep ``n`` small).
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+from mitsuba import chi2
 
 from mitsuba_shade import measure
 from mitsuba_shade.compare import references as ref
@@ -292,8 +295,6 @@ def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = ref.CHI2_SAMPLES, res:
 
     Returns ``(passed: bool, p_value: float, messages: str)``.
     """
-    from mitsuba import chi2
-
     ctx = ctx or mi.BSDFContext()
     wi = [float(c) for c in np.asarray(wi, np.float64) / np.linalg.norm(wi)]
 
@@ -341,9 +342,6 @@ def chi2_sampling(bsdf, wi, ctx=None, sample_count: int = ref.CHI2_SAMPLES, res:
             os.chdir(cwd)
         written = os.path.join(scratch, "chi2_data.py")
         if keep_data is not None and os.path.exists(written):
-            import shutil
-            from pathlib import Path
-
             target = Path(keep_data)
             target.parent.mkdir(parents=True, exist_ok=True)
             stem, k = target.stem, 1

@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import contextlib
 
+import numpy as np
+
 #: Two text boxes overlap when they share more than this many pixels along both axes.
 OVERLAP_PX = 1.0
 #: A text box leaves the figure when it passes an edge by more than this many pixels.
@@ -44,7 +46,7 @@ MAX_PLAIN_COLOURS = 16
 
 
 def _text_class():
-    import matplotlib.text
+    import matplotlib.text  # optional: the `plot` extra
 
     return matplotlib.text.Text
 
@@ -178,7 +180,7 @@ def _mapped(artist) -> bool:
     array = artist.get_array()
     if array is None:
         return False
-    import matplotlib.image
+    import matplotlib.image  # optional: the `plot` extra
 
     if isinstance(artist, matplotlib.image.AxesImage):
         return getattr(array, "ndim", 0) == 2
@@ -196,9 +198,7 @@ def _same_scale(a, b) -> bool:
 
 def missing_colour_bars(fig) -> list[str]:
     """Colour-mapped artists with no colour bar on their scale; collections coloured by hand (module docstring)."""
-    import numpy as np
-
-    import matplotlib.collections
+    import matplotlib.collections  # optional: the `plot` extra
 
     fig.canvas.draw()
     bars, mapped = [], []
@@ -237,7 +237,7 @@ def checking_saved_figures():
 
     The figure is still saved as before; the caller asserts on the list.
     """
-    import matplotlib.figure
+    import matplotlib.figure  # optional: the `plot` extra
 
     original = matplotlib.figure.Figure.savefig
     found = []

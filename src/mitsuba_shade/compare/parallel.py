@@ -10,6 +10,9 @@ finish in.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import multiprocessing
+
 from mitsuba_shade.errors import InputError, OptionError
 
 #: Seconds to wait for a scheduler before calling it unreachable.
@@ -19,7 +22,7 @@ CONNECT_TIMEOUT = 5
 def connect(address: str, timeout: float = CONNECT_TIMEOUT):
     """A ``dask.distributed`` Client for ``address``, or :class:`InputError` if none answers within ``timeout`` s."""
     try:
-        from distributed import Client
+        from distributed import Client  # optional: the `cluster` extra
     except ImportError:
         raise OptionError("scheduler", "needs dask.distributed: pip install 'mitsuba-shade[cluster]'") from None
     try:
@@ -58,7 +61,7 @@ def run_jobs(function, jobs: list, workers: int | None = None, scheduler: str | 
         try:
             futures = client.map(function, jobs, pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
-            from distributed import as_completed
+            from distributed import as_completed  # optional: the `cluster` extra
 
             for k, future in enumerate(as_completed(futures)):
                 done(k, index[future.key], future.result())
@@ -66,9 +69,6 @@ def run_jobs(function, jobs: list, workers: int | None = None, scheduler: str | 
             if own:
                 client.close()
     elif workers is not None and workers > 1 and len(jobs) > 1:
-        import concurrent.futures as cf
-        import multiprocessing
-
         pool = cf.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"))
         try:
             futures = {pool.submit(function, job): i for i, job in enumerate(jobs)}
