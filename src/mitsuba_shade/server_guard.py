@@ -113,6 +113,7 @@ class HostGuard:
 def install(app, guard: HostGuard) -> None:
     """Put ``guard`` in front of every route of the ``tornado.web.Application`` ``app``: a refused request
     gets ``403`` and its reason, and no handler of ``app`` (page, static file, websocket) sees it."""
+    # optional: tornado comes with bokeh, the `view` extra
     from tornado.routing import Matcher, Rule
     from tornado.web import RequestHandler
 
@@ -142,6 +143,7 @@ def bokeh_server(applications, host: str = "127.0.0.1", port: int = 0, extra_hos
     with nothing left listening. Returns a ``bokeh.server.server.BaseServer``
     (``.port``, ``.start()``, ``.stop()``) whose ``guard`` attribute is the guard.
     """
+    # optional: bokeh (and its tornado), the `view` extra
     from bokeh.resources import server_url
     from bokeh.server.server import BaseServer
     from bokeh.server.tornado import BokehTornado
