@@ -18,13 +18,17 @@ from __future__ import annotations
 import os
 import sys
 
+from mitsuba_shade.commands import build_parser as build
+from mitsuba_shade.commands import chosen_command
+from mitsuba_shade.commands._common import one_line, usage_hint
+from mitsuba_shade.errors import InputError, LLVMUnavailableError, OptionError, ParameterError, UsageError
+from mitsuba_shade.io import interrupt_of
+
 #: Set to 1 to get the traceback of an unexpected error instead of its one-line summary.
 DEBUG_ENV = "MITSUBA_SHADE_DEBUG"
 
 
 def build_parser(argv=None):
-    from mitsuba_shade.commands import build_parser as build
-
     return build(argv)
 
 
@@ -44,10 +48,6 @@ def _interrupted() -> int:
 
 def main(argv=None) -> int:
     """Run ``mitsuba-shade ARGV`` (default ``sys.argv[1:]``); returns the exit status."""
-    from mitsuba_shade.commands import chosen_command
-    from mitsuba_shade.commands._common import usage_hint
-    from mitsuba_shade.errors import UsageError
-
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = build_parser(argv).parse_args(argv)
@@ -70,10 +70,6 @@ def _failed(exc: Exception, flags: dict | None = None) -> int:
 
     An ``OptionError`` names a library parameter: ``flags`` (the command's, name -> flag) writes it as its flag.
     """
-    from mitsuba_shade.commands._common import one_line
-    from mitsuba_shade.errors import InputError, LLVMUnavailableError, OptionError, ParameterError
-    from mitsuba_shade.io import interrupt_of
-
     if interrupt_of(exc) is not None:  # Ctrl-C that Dr.Jit re-raised as a RuntimeError
         return _interrupted()
     if isinstance(exc, OptionError):

@@ -15,9 +15,13 @@ Each module ``mitsuba_shade.commands.NAME`` defines
   with this command's flags (:func:`~mitsuba_shade.commands._common.option_flags`),
   so flag names appear only in this package.
 
-Command modules import only the light ``_common`` at module level and their
-heavy modules (Mitsuba, the rasterizer, matplotlib) inside ``run``. Only the
-chosen command's options are built (the raster options import the
+Every command module is imported to build the parser, so what one imports at
+module level every command pays: a command module imports ``_common``,
+:mod:`mitsuba_shade.io` and light modules at the top (Mitsuba comes with the
+package, io with every command) and its heavy library modules (the
+rasterizer, ``compare.verify``, ``fit``, the viewer) inside ``run``, each with
+a ``# start-up:`` comment giving the time measured with ``python -X importtime``.
+Only the chosen command's options are built (the raster options import the
 rasterizer for their choices), so a command pays for nothing it does not use.
 Adding a command: a module here and its name in :data:`COMMANDS`.
 """
@@ -27,6 +31,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
+from mitsuba_shade import __version__
 from mitsuba_shade.commands._common import PROG, OneLineParser, option_flags
 
 #: Subcommand modules, in the order of the help text.
@@ -46,8 +51,6 @@ def chosen_command(argv) -> str | None:
 
 def build_parser(argv=None) -> argparse.ArgumentParser:
     """The argument parser; with ``argv``, only the named command's options are built."""
-    from mitsuba_shade import __version__
-
     only = chosen_command(argv) if argv is not None else None
     parser = OneLineParser(
         prog=PROG,
