@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from mitsuba_shade import io
 from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_picture_arguments, add_scene_arguments,
                                             bounded_int, default_output_path, finite_float, picture_settings,
                                             prepare_scene)
@@ -53,7 +54,7 @@ def sibling(output: Path, tag: str) -> Path:
 
 
 def run(args) -> int:
-    from mitsuba_shade import io
+    # start-up: raster.api 170-270 ms here and raster.scene 130-180 ms: every command would pay it at the top
     from mitsuba_shade.raster.api import Renderer, check_frame_memory
     from mitsuba_shade.raster.scene import from_mitsuba
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from mitsuba_shade import denoise, io
 from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_picture_arguments, add_scene_arguments,
                                             bounded_int, picture_settings, prepare_scene)
 
@@ -20,8 +21,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from mitsuba_shade import io
-
     png = str(args.output or "").lower().endswith(".png")
     view = picture_settings(args, pngs=png)  # the optional packages the PNG needs, before any work
     scene, output = prepare_scene(args)
@@ -29,7 +28,6 @@ def run(args) -> int:
     with ProgressBar("render") as progress:
         image = io.render(scene, spp=args.spp, seed=args.seed, progress=progress)
     if args.denoise and output.suffix.lower() == ".png":  # never an EXR: data stays the unbiased estimate
-        from mitsuba_shade import denoise
 
         image = denoise.denoise_render(scene, image, seed=args.seed)
     io.write_image(output, image, force=args.force, view=view)
