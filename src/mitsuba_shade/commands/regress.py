@@ -7,6 +7,8 @@ import json
 import shlex
 from pathlib import Path
 
+from mitsuba_shade import io
+from mitsuba_shade.errors import InputError
 from mitsuba_shade.commands._common import (MAX_UINT32, PROG, ProgressBar, add_force_argument, add_variant_argument,
                                             bounded_int, use_variant)
 
@@ -51,8 +53,6 @@ def add_arguments(parser) -> None:
 
 def expand_scenes(patterns) -> list[Path]:
     """Scene files and glob patterns -> paths (a pattern matching nothing is an error)."""
-    from mitsuba_shade.errors import InputError
-
     if not patterns:
         found = sorted(SCENES.glob("*.xml"))
         if not found:
@@ -76,6 +76,7 @@ def update_command(scene_paths, references, defines: dict | None = None, variant
 
     A hint without the user's folder, pasted, would rewrite the repository's own ``scenes/references``.
     """
+    # start-up: ~300 ms here: every command would pay it at the top
     from mitsuba_shade.compare.regress import REFERENCES
 
     words = [PROG, "regress", *(str(s) for s in scene_paths), "--update"]
@@ -89,7 +90,7 @@ def update_command(scene_paths, references, defines: dict | None = None, variant
 
 
 def run(args) -> int:
-    from mitsuba_shade import io
+    # start-up: ~300 ms here (the rasterizer): every command would pay it at the top
     from mitsuba_shade.compare import regress
 
     defines = io.parse_defines(args.defines)

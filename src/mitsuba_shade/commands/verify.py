@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 from mitsuba_shade import _registry  # loaded with the package anyway: the plugins it found
-from mitsuba_shade.commands._common import add_force_argument, finite_float
+from mitsuba_shade import io
+from mitsuba_shade.commands._common import add_force_argument, check_variant, finite_float, use_variant
 
 #: What a BSDF may claim (``compare.verify.CLAIMS``; written here so --help needs no Mitsuba variant).
 CLAIMS = ("reciprocal", "energy_conserving")
@@ -52,8 +54,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from mitsuba_shade import io
-
     out = io.check_output(args.json, args.force, extensions=(".json",)) if args.json else None
     if args.spec or args.load or args.reference:
         return _run_specs(args, out)
@@ -64,16 +64,13 @@ def run(args) -> int:
 
 
 def _write_json(out, force, payload) -> None:
-    from mitsuba_shade import io
-
     with io.atomic_output(out, force) as tmp:
         Path(tmp).write_text(io.json_text(payload, indent=2))
     print(f"wrote {out}")
 
 
 def _run_specs(args, out) -> int:
-    from mitsuba_shade import io
-    from mitsuba_shade.commands._common import check_variant
+    # start-up: 2-3.5 s here (trimesh, scipy): every command would pay it at the top
     from mitsuba_shade.compare import verify
 
     if args.plugin:
@@ -117,10 +114,6 @@ def _run_specs(args, out) -> int:
 
 
 def _run_battery(args, out) -> int:
-    from dataclasses import asdict
-
-    from mitsuba_shade import io
-    from mitsuba_shade.commands._common import use_variant
     from mitsuba_shade.compare import verify  # looked up at run time: tests replace verify.all_checks
 
     if args.variant and len(args.variant) > 1:
