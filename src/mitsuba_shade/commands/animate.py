@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from mitsuba_shade import io
 from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_picture_arguments,
                                             add_variant_argument, bounded_int, finite_float, picture_settings,
                                             use_variant)
@@ -18,7 +19,7 @@ DESCRIPTION = ("Render SCENE.xml at N times t0 + k (t1 - t0) / (N - 1), each fra
 
 
 def add_arguments(parser) -> None:
-    from mitsuba_shade.animate import MAX_FRAMES
+    from mitsuba_shade.animate import MAX_FRAMES  # start-up: only the chosen command's options are built
 
     parser.add_argument("scene", help="Mitsuba XML scene file")
     parser.add_argument("--frames", type=bounded_int(1, MAX_FRAMES), required=True, metavar="N",
@@ -51,7 +52,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from mitsuba_shade import animate, io
+    from mitsuba_shade import animate  # start-up: 5-30 ms here: every command would pay it at the top
 
     animate.check_times(args.frames, args.t0, args.t1, args.shutter)
     if not args.output.strip():  # Path("") is the working folder: an unset shell variable would fill it
@@ -85,6 +86,7 @@ def run(args) -> int:
         io.pass_size(scene, args.spp)  # the memory estimate, before any frame
         animate.set_shutter(scene, args.t0, args.shutter)  # a sensor without a shutter is refused here
     else:
+        # start-up: raster.api 170-270 ms here: every command would pay it at the top
         from mitsuba_shade.raster.api import check_frame_memory
 
         width, height = (int(v) for v in scene.sensors()[0].film().crop_size())

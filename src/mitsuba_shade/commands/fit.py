@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from mitsuba_shade import io
+from mitsuba_shade.compare import plotting
 from mitsuba_shade.commands._common import (PROG, ProgressBar, add_force_argument, add_variant_argument, bounded_int,
                                             finite_float, use_variant)
 
@@ -71,8 +73,6 @@ def add_arguments(parser) -> None:
 
 def _write_json(args, results) -> None:
     """--json: every result given (on Ctrl-C, the finished ones) as one JSON list."""
-    from mitsuba_shade import io
-
     if args.json:
         with io.atomic_output(args.json, args.force) as tmp:
             Path(tmp).write_text(io.json_text([r.to_json() for r in results]))
@@ -80,15 +80,13 @@ def _write_json(args, results) -> None:
 
 
 def run(args) -> int:
-    from mitsuba_shade import fit
+    from mitsuba_shade import fit  # start-up: 1-5 s here (trimesh, scipy): every command would pay it at the top
 
     with fit.flag_names(FLAGS):
         return _run(args, fit)
 
 
 def _run(args, fit) -> int:
-    from mitsuba_shade import io
-
     if not args.threshold > 0:
         raise io.InputError(f"--threshold must be positive, got {args.threshold:g}")
     fit.check_optimizer(args.optimizer, args.learning_rate)
@@ -105,7 +103,6 @@ def _run(args, fit) -> int:
             if Path(args.json).resolve() in reports:
                 raise io.InputError(f"--json '{args.json}' is one of the report files that -o writes; "
                                     "give it another name or folder")
-        from mitsuba_shade.compare import plotting
 
         plotting.pyplot("the fit's lobe comparison")  # a missing `plot` extra is refused before any work
     use_variant(args.variant, jit_only="rgb")

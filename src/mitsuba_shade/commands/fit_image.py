@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from mitsuba_shade import io
 from mitsuba_shade.commands._common import (MAX_UINT32, PROG, ProgressBar, add_force_argument, add_variant_argument,
                                             bounded_int, check_variant, default_output_path, finite_float)
 
@@ -28,6 +29,7 @@ MAX_LR = 10.0
 
 
 def add_arguments(parser) -> None:
+    # start-up: only the chosen command's options are built; fit_image is 1-3 s here
     from mitsuba_shade.fit_image import RENDERERS
     from mitsuba_shade.raster.api import FREQUENCIES
 
@@ -58,7 +60,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from mitsuba_shade import fit_image, io
+    from mitsuba_shade import fit_image  # start-up: 1-3 s here (trimesh, scipy): every command would pay it at the top
 
     check_variant(args.variant, jit_only="rgb")
     out_dir = Path(args.output) if args.output else default_output_path(Path(args.scene).stem + ".fit")

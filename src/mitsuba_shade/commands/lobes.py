@@ -6,6 +6,9 @@ import argparse
 import math
 import sys
 
+from mitsuba_shade import io
+from mitsuba_shade.compare import plotting
+from mitsuba_shade.errors import InputError
 from mitsuba_shade.commands._common import (add_force_argument, add_variant_argument, check_variant,
                                             default_output_path, use_variant)
 
@@ -49,8 +52,6 @@ def add_arguments(parser) -> None:
 
 def parse_angles(text: str) -> list[float]:
     """``"0,30,60"`` -> ``[0.0, 30.0, 60.0]``, each finite and in [0, 90), at most :data:`MAX_ANGLES`."""
-    from mitsuba_shade.errors import InputError
-
     try:
         thetas = [float(t) for t in text.split(",")]
     except ValueError:
@@ -65,8 +66,6 @@ def parse_angles(text: str) -> list[float]:
 
 def parse_views(values) -> list[str]:
     """``["polar,slice", "3d"]`` -> ``["polar", "slice", "3d"]``; all views when none given."""
-    from mitsuba_shade.errors import InputError
-
     if not values:
         return list(VIEW_NAMES)
     views = []
@@ -81,8 +80,8 @@ def parse_views(values) -> list[str]:
 
 
 def run(args) -> int:
-    from mitsuba_shade import io
-    from mitsuba_shade.compare import lobes, plotting
+    # start-up: 2-3.5 s here (trimesh, scipy): every command would pay it at the top
+    from mitsuba_shade.compare import lobes
 
     views = parse_views(args.view)
     thetas = parse_angles(args.theta)

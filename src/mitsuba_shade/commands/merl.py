@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import time
 
+from mitsuba_shade import io
 from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, use_variant
 
 HELP = "MERL measured-BRDF files: tabulate any BSDF into one, or check and summarise one"
@@ -40,9 +42,8 @@ def run(args) -> int:
 
 
 def _tabulate(args) -> int:
-    import time
-
-    from mitsuba_shade import io, merl
+    # start-up: merl 12-33 ms, compare.lobes 2-3.5 s here: every command would pay it at the top
+    from mitsuba_shade import merl
     from mitsuba_shade.compare import lobes
 
     source = lobes.read_bsdf_argument(args.bsdf)
@@ -56,7 +57,7 @@ def _tabulate(args) -> int:
 
 
 def _info(args) -> int:
-    from mitsuba_shade import merl
+    from mitsuba_shade import merl  # start-up: 12-33 ms here: every command would pay it at the top
 
     table = merl.read(args.file)
     summary = merl.info(table)
