@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import time
 
+import mitsuba as mi
+
+# rgl is loaded with io (io -> meshcheck -> rgl); spec and userplugins are a few ms
+from mitsuba_shade import io, rgl, spec, userplugins
 from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, bounded_int, use_variant
 
 HELP = "RGL measured-BRDF files (.bsdf, Mitsuba's 'measured'): tabulate any BSDF, convert MERL, check one"
@@ -23,8 +28,6 @@ FORMATTER = argparse.RawDescriptionHelpFormatter
 
 
 def _resolution_arguments(parser) -> None:
-    from mitsuba_shade import rgl
-
     parser.add_argument("--theta-i", type=bounded_int(2, 90), default=rgl.THETA_I_NODES, metavar="N",
                         help=f"incident-elevation slices (default {rgl.THETA_I_NODES})")
     parser.add_argument("--sample-res", type=bounded_int(4, 256), default=rgl.SAMPLE_RES, metavar="N",
@@ -68,16 +71,10 @@ def run(args) -> int:
 
 
 def _resolution(args):
-    from mitsuba_shade import rgl
-
     return rgl.Resolution(theta_i=args.theta_i, sample=args.sample_res)
 
 
 def _tabulate(args) -> int:
-    import time
-
-    from mitsuba_shade import io, rgl, spec, userplugins
-
     source = spec.read_bsdf_argument(args.bsdf)
     output = io.check_output(args.output, args.force, extensions=(rgl.SUFFIX,))
     plugins = userplugins.check_files(args.load)
@@ -93,11 +90,7 @@ def _tabulate(args) -> int:
 
 
 def _convert(args) -> int:
-    import time
-
-    import mitsuba as mi
-
-    from mitsuba_shade import io, merl, rgl
+    from mitsuba_shade import merl  # start-up: 12-33 ms here: every command would pay it at the top
 
     merl.read(args.input)  # the whole check before any work
     output = io.check_output(args.output, args.force, extensions=(rgl.SUFFIX,))
@@ -116,8 +109,6 @@ def _convert(args) -> int:
 
 
 def _info(args) -> int:
-    from mitsuba_shade import io, rgl
-
     table = rgl.read(args.file)
     summary = rgl.info(table, albedo=not args.no_albedo)
     if args.json:
