@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import signal
+import socket
 import sys
+from pathlib import Path
 
+from mitsuba_shade import io
 from mitsuba_shade.commands._common import PROG, add_variant_argument, bounded_int, check_variant, use_variant
 from mitsuba_shade.commands.view import DEFAULT_PORT, LOOPBACK, allowed_host, host_address
 
@@ -30,7 +34,7 @@ FORMATTER = argparse.RawDescriptionHelpFormatter
 
 
 def add_arguments(parser) -> None:
-    from mitsuba_shade.lab.state import DEFAULT_SIZE, SIZE_RANGE
+    from mitsuba_shade.lab.state import DEFAULT_SIZE, SIZE_RANGE  # start-up: 60-150 ms here; only lab's options
 
     parser.add_argument("object", nargs="?", metavar="SCENE.xml | MESH.ply | MESH.obj",
                         help="the object (default: an icosphere with the phong plugin)")
@@ -49,10 +53,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from mitsuba_shade import io
-
     if args.object is not None:
         path = Path(args.object)
         if not path.is_file():
@@ -60,12 +60,12 @@ def run(args) -> int:
         if path.suffix.lower() not in (".xml", ".ply", ".obj"):
             raise io.InputError(f"'{path}': give a scene (.xml) or a mesh (.ply, .obj)")
     try:
-        import bokeh  # noqa: F401
+        import bokeh  # noqa: F401  optional: the `view` extra, checked before any work
     except ImportError:
         raise io.InputError("the lab needs Bokeh: .venv/bin/python -m pip install -e '.[view]'") from None
     check_variant(args.variant, jit_only="rgb")
     use_variant(args.variant, jit_only="rgb")  # the panels are rasterized with Dr.Jit
-    from mitsuba_shade.lab import state
+    from mitsuba_shade.lab import state  # start-up: 60-150 ms here: every command would pay it at the top
 
     source = state.read_object(args.object) if args.object is not None else None
     state.Lab(source, args.size)  # the object loads and renders (one-line error otherwise) before the server starts
@@ -74,12 +74,9 @@ def run(args) -> int:
 
 def serve(source, size: int, host: str, port: int, open_browser: bool, echo=print, extra_hosts=()) -> int:
     """Run the server until SIGINT or SIGTERM, then stop it cleanly (exit status 0)."""
-    import signal
-    import socket
-
+    # optional: tornado and the Bokeh app come with bokeh, the `view` extra
     from tornado.ioloop import IOLoop
 
-    from mitsuba_shade import io
     from mitsuba_shade.lab import app
 
     loop = IOLoop.current()
@@ -104,7 +101,7 @@ def serve(source, size: int, host: str, port: int, open_browser: bool, echo=prin
 
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     if open_browser:
-        import webbrowser
+        import webbrowser  # start-up: ~10 ms here, only when a browser is opened
 
         loop.add_callback(lambda: webbrowser.open(url))
     try:

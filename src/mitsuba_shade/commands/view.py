@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import signal
+import socket
 import sys
+from pathlib import Path
 
+from mitsuba_shade import io, server_guard
 from mitsuba_shade.commands._common import PROG, add_variant_argument, bounded_int, check_variant, use_variant
 
 HELP = "interactive BRDF viewer in the browser: live polar plot, lit sphere, slice, albedo, 3D lobe"
@@ -40,7 +44,6 @@ def host_address(text: str) -> str:
     if ":" in host:
         raise argparse.ArgumentTypeError(f"'{host}' is an IPv6 address, which the Bokeh server's origin check "
                                          "does not take; give an IPv4 address (127.0.0.1) or a host name")
-    from mitsuba_shade import server_guard
 
     try:
         server_guard.parse_host_port(host, 0)
@@ -51,8 +54,6 @@ def host_address(text: str) -> str:
 
 def allowed_host(text: str) -> str:
     """An argparse ``type`` for ``--allow-websocket-origin``: ``HOST`` or ``HOST:PORT`` (no IPv6, no ``*``)."""
-    from mitsuba_shade import server_guard
-
     try:
         server_guard.parse_host_port(text, 0)
     except ValueError as exc:
@@ -79,9 +80,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from mitsuba_shade import io
+    # start-up: compare.lobes 2-3.5 s, view.state 1-3.8 s here (bokeh, trimesh, scipy): every command would pay it at the top
     from mitsuba_shade.compare import lobes
     from mitsuba_shade.view.state import MAX_BSDFS
 
@@ -91,13 +90,13 @@ def run(args) -> int:
         if not Path(folder).is_dir():
             raise io.InputError(f"--data '{folder}' is not a folder")
     try:
-        import bokeh  # noqa: F401
+        import bokeh  # noqa: F401  optional: the `view` extra, checked before any work
     except ImportError:
         raise io.InputError("the viewer needs Bokeh: .venv/bin/python -m pip install -e '.[view]'") from None
     sources = [lobes.read_bsdf_argument(text) for text in args.bsdfs]
     check_variant(args.variant)
     use_variant(args.variant, jit_only="rgb")  # the lit sphere and the 3D lobe are rasterized with Dr.Jit
-    from mitsuba_shade.view import params, state
+    from mitsuba_shade.view import params, state  # start-up: as lobes and view.state above
 
     named = [Path(s.text) for s in sources if s.kind != "spec"]
     named += [f for s in sources if s.kind in ("spec", "json") for f in params.named_files(s.content)]
@@ -112,14 +111,10 @@ def run(args) -> int:
 def serve(sources, files, host: str, port: int, open_browser: bool, echo=print, extra_hosts=()) -> int:
     """Run the server until SIGINT or SIGTERM, then stop it cleanly (exit status 0). It answers only the
     hosts of :class:`mitsuba_shade.server_guard.HostGuard` (``host``, the loopback names, ``extra_hosts``)."""
-    import signal
-
+    # optional: tornado and the Bokeh app come with bokeh, the `view` extra
     from tornado.ioloop import IOLoop
 
-    from mitsuba_shade import io
     from mitsuba_shade.view import app
-
-    import socket
 
     loop = IOLoop.current()
     try:
@@ -145,7 +140,7 @@ def serve(sources, files, host: str, port: int, open_browser: bool, echo=print, 
 
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     if open_browser:
-        import webbrowser
+        import webbrowser  # start-up: ~10 ms here, only when a browser is opened
 
         loop.add_callback(lambda: webbrowser.open(url))
     try:
