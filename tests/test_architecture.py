@@ -271,7 +271,8 @@ def test_the_graph_reads_real_imports(graph):
     ``from P import module``, a plugin), so an empty or broken graph cannot pass the checks below."""
     assert ("mitsuba_shade.errors", "InputError") in {(t, n) for t, n, _, local in graph["mitsuba_shade.io"]
                                                        if not local}
-    assert any(t == "mitsuba_shade.commands" and local for t, _, _, local in graph["mitsuba_shade.cli"])
+    # rgl's function-level import of io (which imports meshcheck, which imports rgl: kept local)
+    assert any(t == "mitsuba_shade.io" and local for t, _, _, local in graph["mitsuba_shade.rgl"])
     assert "mitsuba_shade.plugins.ward" in graph
     assert len(graph) > 80
 
@@ -341,14 +342,7 @@ PENDING = {
 #: unexplained import fails; so does a count that went down (lower it here). Hoist each one to the top of
 #: its module, or give it its ``# why``, and lower the count until this is empty.
 UNEXPLAINED = {
-    "compare/verify.py": 33, "compare/regress.py": 20, "commands/view.py": 14, "rgl.py": 13, "testing.py": 12,
-    "commands/_common.py": 9, "commands/rgl.py": 8, "commands/verify.py": 8, "server_guard.py": 8, "cli.py": 7,
-    "pytest_plugin.py": 5, "commands/fit.py": 4, "commands/lobes.py": 4, "commands/merl.py": 4,
-    "commands/regress.py": 4, "compare/parallel.py": 4, "merl.py": 4, "spec.py": 4, "_llvm.py": 3,
-    "commands/animate.py": 3, "commands/fit_image.py": 3, "commands/raster.py": 3, "compare/bsdf_checks.py": 3,
-    "brdf/toon.py": 2, "commands/render.py": 2, "commands/report.py": 2, "fit_image.py": 2, "io.py": 2,
-    "raster/fallback.py": 2, "_plugin.py": 1, "brdf/__init__.py": 1, "commands/__init__.py": 1,
-    "plugins/toon.py": 1, "raster/api.py": 1, "raster/shade.py": 1,
+    "commands/report.py": 2,  # busy in another change: hoist its two with it
 }
 
 
