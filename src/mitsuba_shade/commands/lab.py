@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import signal
-import socket
 import sys
 from pathlib import Path
 
@@ -78,6 +77,8 @@ def serve(source, size: int, host: str, port: int, open_browser: bool, echo=prin
     from tornado.ioloop import IOLoop
 
     from mitsuba_shade.lab import app
+
+    import socket  # start-up: ~10 ms here with its selectors, only when a server starts
 
     loop = IOLoop.current()
     try:

@@ -7,8 +7,8 @@ import time
 
 import mitsuba as mi
 
-# rgl is loaded with io (io -> meshcheck -> rgl); spec and userplugins are a few ms
-from mitsuba_shade import io, rgl, spec, userplugins
+# rgl is loaded with io (io -> meshcheck -> rgl); userplugins takes ~2 ms
+from mitsuba_shade import io, rgl, userplugins
 from mitsuba_shade.commands._common import add_force_argument, add_variant_argument, bounded_int, use_variant
 
 HELP = "RGL measured-BRDF files (.bsdf, Mitsuba's 'measured'): tabulate any BSDF, convert MERL, check one"
@@ -75,6 +75,8 @@ def _resolution(args):
 
 
 def _tabulate(args) -> int:
+    from mitsuba_shade import spec  # start-up: ~9 ms here: every command would pay it at the top
+
     source = spec.read_bsdf_argument(args.bsdf)
     output = io.check_output(args.output, args.force, extensions=(rgl.SUFFIX,))
     plugins = userplugins.check_files(args.load)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import signal
-import socket
 import sys
 from pathlib import Path
 
@@ -115,6 +114,8 @@ def serve(sources, files, host: str, port: int, open_browser: bool, echo=print, 
     from tornado.ioloop import IOLoop
 
     from mitsuba_shade.view import app
+
+    import socket  # start-up: ~10 ms here with its selectors, only when a server starts
 
     loop = IOLoop.current()
     try:
