@@ -50,7 +50,8 @@ def chosen_command(argv) -> str | None:
 
 
 def build_parser(argv=None) -> argparse.ArgumentParser:
-    """The argument parser; with ``argv``, only the named command's options are built."""
+    """The argument parser; with ``argv``, only the named command's options are built (none for
+    ``--help``, ``--version`` or an unknown command: the top-level help lists commands, not their options)."""
     only = chosen_command(argv) if argv is not None else None
     parser = OneLineParser(
         prog=PROG,
@@ -62,7 +63,7 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
         module = command_module(name)
         sub = subparsers.add_parser(name, help=module.HELP, description=module.DESCRIPTION,
                                     formatter_class=getattr(module, "FORMATTER", argparse.HelpFormatter))
-        if only is None or only == name:
+        if argv is None or only == name:
             module.add_arguments(sub)
         sub.set_defaults(run=module.run, _flags=option_flags(sub, getattr(module, "FLAGS", None)))
     return parser
