@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import ast
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -410,3 +412,33 @@ def test_the_local_import_check_sees_a_missing_reason(tmp_path):
                     "    import mitsuba\n    from x import (a,\n        b)\n\n"
                     "def k():\n    import csv  # noqa: F401\n")
     assert unexplained_local_imports(path) == [4, 17]
+
+
+# --- what the command line imports before a command runs ---------------------------
+
+#: Library modules a command module must not import at its top: each costs from ~170 ms (the rasterizer)
+#: to several seconds (fit, verify: trimesh and SciPy), which every command would pay to build its parser.
+HEAVY = ("mitsuba_shade.raster", "mitsuba_shade.fit", "mitsuba_shade.compare.verify", "mitsuba_shade.compare.lobes",
+         "mitsuba_shade.compare.regress", "mitsuba_shade.view.state", "matplotlib", "trimesh", "scipy")
+
+
+def heavy_modules_after(argv) -> list[str]:
+    """The :data:`HEAVY` modules loaded by ``mitsuba-shade ARGV`` (a fresh interpreter; ARGV ends in ``--help``)."""
+    code = ("import sys\nfrom mitsuba_shade.cli import main\nmain(sys.argv[1:])\n"
+            f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules), file=sys.stderr)")
+    result = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    return result.stderr.strip().splitlines()[-1].split() if result.stderr.strip() else []
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["render", "--help"]])
+def test_the_parser_imports_no_heavy_module(argv):
+    """Bug caught: a command module that imports the rasterizer, fit or verify at its top (or a ``--help`` that
+    builds every command's options), so that ``render`` or ``--help`` waits for modules it never uses."""
+    assert heavy_modules_after(argv) == []
+
+
+def test_the_heavy_module_check_sees_an_import():
+    """Negative control: ``raster --help`` builds the raster options, which import the rasterizer for their
+    choices, and the check sees it."""
+    assert "mitsuba_shade.raster" in heavy_modules_after(["raster", "--help"])
