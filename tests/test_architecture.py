@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import ast
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -271,7 +273,8 @@ def test_the_graph_reads_real_imports(graph):
     ``from P import module``, a plugin), so an empty or broken graph cannot pass the checks below."""
     assert ("mitsuba_shade.errors", "InputError") in {(t, n) for t, n, _, local in graph["mitsuba_shade.io"]
                                                        if not local}
-    assert any(t == "mitsuba_shade.commands" and local for t, _, _, local in graph["mitsuba_shade.cli"])
+    # rgl's function-level import of io (which imports meshcheck, which imports rgl: kept local)
+    assert any(t == "mitsuba_shade.io" and local for t, _, _, local in graph["mitsuba_shade.rgl"])
     assert "mitsuba_shade.plugins.ward" in graph
     assert len(graph) > 80
 
@@ -341,14 +344,7 @@ PENDING = {
 #: unexplained import fails; so does a count that went down (lower it here). Hoist each one to the top of
 #: its module, or give it its ``# why``, and lower the count until this is empty.
 UNEXPLAINED = {
-    "compare/verify.py": 33, "compare/regress.py": 20, "commands/view.py": 14, "rgl.py": 13, "testing.py": 12,
-    "commands/_common.py": 9, "commands/rgl.py": 8, "commands/verify.py": 8, "server_guard.py": 8, "cli.py": 7,
-    "pytest_plugin.py": 5, "commands/fit.py": 4, "commands/lobes.py": 4, "commands/merl.py": 4,
-    "commands/regress.py": 4, "compare/parallel.py": 4, "merl.py": 4, "spec.py": 4, "_llvm.py": 3,
-    "commands/animate.py": 3, "commands/fit_image.py": 3, "commands/raster.py": 3, "compare/bsdf_checks.py": 3,
-    "brdf/toon.py": 2, "commands/render.py": 2, "commands/report.py": 2, "fit_image.py": 2, "io.py": 2,
-    "raster/fallback.py": 2, "_plugin.py": 1, "brdf/__init__.py": 1, "commands/__init__.py": 1,
-    "plugins/toon.py": 1, "raster/api.py": 1, "raster/shade.py": 1,
+    "commands/report.py": 2,  # busy in another change: hoist its two with it
 }
 
 
@@ -416,3 +412,33 @@ def test_the_local_import_check_sees_a_missing_reason(tmp_path):
                     "    import mitsuba\n    from x import (a,\n        b)\n\n"
                     "def k():\n    import csv  # noqa: F401\n")
     assert unexplained_local_imports(path) == [4, 17]
+
+
+# --- what the command line imports before a command runs ---------------------------
+
+#: Library modules a command module must not import at its top: each costs from ~170 ms (the rasterizer)
+#: to several seconds (fit, verify: trimesh and SciPy), which every command would pay to build its parser.
+HEAVY = ("mitsuba_shade.raster", "mitsuba_shade.fit", "mitsuba_shade.compare.verify", "mitsuba_shade.compare.lobes",
+         "mitsuba_shade.compare.regress", "mitsuba_shade.view.state", "matplotlib", "trimesh", "scipy")
+
+
+def heavy_modules_after(argv) -> list[str]:
+    """The :data:`HEAVY` modules loaded by ``mitsuba-shade ARGV`` (a fresh interpreter; ARGV ends in ``--help``)."""
+    code = ("import sys\nfrom mitsuba_shade.cli import main\nmain(sys.argv[1:])\n"
+            f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules), file=sys.stderr)")
+    result = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    return result.stderr.strip().splitlines()[-1].split() if result.stderr.strip() else []
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["render", "--help"]])
+def test_the_parser_imports_no_heavy_module(argv):
+    """Bug caught: a command module that imports the rasterizer, fit or verify at its top (or a ``--help`` that
+    builds every command's options), so that ``render`` or ``--help`` waits for modules it never uses."""
+    assert heavy_modules_after(argv) == []
+
+
+def test_the_heavy_module_check_sees_an_import():
+    """Negative control: ``raster --help`` builds the raster options, which import the rasterizer for their
+    choices, and the check sees it."""
+    assert "mitsuba_shade.raster" in heavy_modules_after(["raster", "--help"])
