@@ -17,6 +17,7 @@ import numpy as np
 import trimesh
 
 from mitsuba_shade import raster
+from mitsuba_shade import environment as env
 from mitsuba_shade.brdf.rusinkiewicz import directions_numpy
 from mitsuba_shade.errors import InputError
 from mitsuba_shade.measure.albedo import albedo
@@ -214,8 +215,6 @@ def sphere_image(bsdf, res: int = SPHERE_RES, environment: str = "studio") -> np
     ``direct`` integrator on the same sphere: a metal reflects something besides the one light).
     Returns the linear RGB image (res, res, 3) float32.
     """
-    from mitsuba_shade import environment as env
-
     env.sphere_emitters(environment)  # an unknown name is refused before any work
     mesh = raster.mesh_from_trimesh(trimesh.creation.icosphere(subdivisions=4), "sphere", use_normals=True)
     camera = raster.Camera.look_at([0, 0, 4.0], [0, 0, 0], [0, 1, 0], 40.0, res, res)
