@@ -34,7 +34,7 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "fit_image", "plugins/_generated", "auto_examples/*.ipynb", "**/*.py.md5"]
+exclude_patterns = ["_build", "fit_image", "images", "plugins/_generated", "auto_examples/*.ipynb", "**/*.py.md5"]
 html_static_path = ["_static"]
 
 html_theme = "alabaster"
