@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade.errors import ToneError  # noqa: F401 (raised here; importable from here)
@@ -67,7 +68,7 @@ def _processor(view: str):
     """The cached CPU processor of ``SCENE_LINEAR -> DISPLAY / VIEWS[view]``."""
     if view not in _PROCESSORS:
         require()
-        import PyOpenColorIO as ocio
+        import PyOpenColorIO as ocio  # optional: the `tone` extra
 
         config = ocio.Config.CreateFromBuiltinConfig(CONFIG)
         processor = config.getProcessor(SCENE_LINEAR, DISPLAY, VIEWS[view], ocio.TRANSFORM_DIR_FORWARD)
@@ -97,7 +98,7 @@ class ViewTransform:
 
     def describe(self) -> str:
         """The text a PNG records: library, config, source, display, view and exposure."""
-        import PyOpenColorIO as ocio
+        import PyOpenColorIO as ocio  # optional: the `tone` extra
 
         return (f"OpenColorIO {ocio.__version__} {CONFIG}: {SCENE_LINEAR} -> {DISPLAY} / {VIEWS[self.view]}, "
                 f"exposure {self.exposure:+g} stops")
@@ -121,8 +122,6 @@ class ViewTransform:
 
 def png_bitmap(image, view: ViewTransform | None):
     """An 8-bit ``mi.Bitmap`` of the linear ``image`` for a PNG, its transform recorded in its metadata."""
-    import mitsuba as mi
-
     array = np.asarray(image, dtype=np.float32)
     channels = mi.Bitmap.PixelFormat.RGB if array.shape[-1] >= 3 else mi.Bitmap.PixelFormat.Y
     if view is None:
@@ -138,8 +137,6 @@ def png_bitmap(image, view: ViewTransform | None):
 
 def png_transform(path) -> str | None:
     """The view transform a PNG written here records (its ``view_transform`` text chunk), or ``None``."""
-    import mitsuba as mi
-
     metadata = mi.Bitmap(str(path)).metadata()
     if METADATA_KEY not in metadata:
         return None
