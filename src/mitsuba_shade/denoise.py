@@ -37,6 +37,7 @@ denoise without it.
 
 from __future__ import annotations
 
+import mitsuba as mi
 import numpy as np
 
 from mitsuba_shade.errors import DenoiseError  # noqa: F401 (raised here; importable from here)
@@ -69,8 +70,6 @@ def picture_sensor(scene):
     The copy has the same camera transform, field of view, clip planes, principal point, shutter (read now: call
     it after setting the shutter of an animation frame), sampler, film size, crop and pixel format.
     """
-    import mitsuba as mi
-
     sensor = scene.sensors()[0]
     film = sensor.film()
     kind = COPYABLE_SENSORS.get(sensor.class_name())
@@ -107,8 +106,6 @@ def render_aux(scene, spp: int = AUX_SPP, seed: int = 0, sensor=None) -> tuple[n
     The albedo is prepared for OIDN (clipped to [0, 1], near-zero on a surface -> 1); the normal is in [-1, 1]
     and 0 where the pixel sees no surface.
     """
-    import mitsuba as mi
-
     integrator = mi.load_dict({"type": "aov", "aovs": AOVS})
     sensor = picture_sensor(scene) if sensor is None else sensor
     data = np.asarray(mi.render(scene, sensor=sensor, integrator=integrator, spp=spp, seed=seed),
@@ -127,7 +124,7 @@ def denoise(image, albedo=None, normal=None) -> np.ndarray:
     inputs are refused by :func:`mitsuba_shade.io.render`'s callers before this; the output is clipped to >= 0.
     """
     require()
-    import pyoidn
+    import pyoidn  # optional: the `denoise` extra
 
     color = np.ascontiguousarray(np.clip(np.asarray(image, dtype=np.float32)[..., :3], 0, None))
     out = pyoidn.denoise(color, albedo, normal, hdr=True, quality="high")
