@@ -28,6 +28,7 @@ The XML scenes include ``scenes/environments/NAME.xml`` (the scene parameter ``e
 
 from __future__ import annotations
 
+import mitsuba as mi
 import numpy as np
 
 #: The environments :func:`environment_emitter` knows.
@@ -75,8 +76,6 @@ def studio_map(width: int = WIDTH, height: int = HEIGHT) -> np.ndarray:
 def environment_emitter(kind: str = "studio", scale: float = 1.0) -> dict:
     """An environment emitter for ``mi.load_dict`` (a Mitsuba variant must be set): ``kind`` in
     :data:`ENVIRONMENTS`, its radiance times ``scale``."""
-    import mitsuba as mi
-
     if kind not in ENVIRONMENTS:
         raise ValueError(f"environment '{kind}' is not one of {', '.join(ENVIRONMENTS)}")
     if not np.isfinite(scale) or scale < 0:
@@ -110,8 +109,6 @@ def sphere_scene_dict(bsdf, res: int, emitters: dict, integrator: dict, distance
                       fov: float = 40.0) -> dict:
     """A unit ``sphere`` with ``bsdf`` seen from ``(0, 0, distance)`` (``fov`` degrees, x axis), a box-filtered
     ``res`` x ``res`` film, for ``mi.load_dict``: the camera of the viewer's and ``lobes``' spheres."""
-    import mitsuba as mi
-
     return {"type": "scene", "integrator": integrator,
             "sensor": {"type": "perspective", "fov": float(fov), "fov_axis": "x",
                        "to_world": mi.ScalarTransform4f().look_at([0, 0, distance], [0, 0, 0], [0, 1, 0]),
@@ -130,8 +127,6 @@ class SphereEnvironment:
     """
 
     def __init__(self, bsdf, kind: str, res: int, distance: float = 4.0, fov: float = 40.0):
-        import mitsuba as mi
-
         self.kind, self.res = kind, res
         factor = SPHERE_SUBSAMPLING if res % SPHERE_SUBSAMPLING == 0 else 1
         self.scene = mi.load_dict(sphere_scene_dict(bsdf, res // factor, sphere_emitters(kind),
@@ -139,8 +134,6 @@ class SphereEnvironment:
 
     def render(self) -> np.ndarray:
         """The environment's light on the sphere, ``(res, res, 3) float32`` linear, 0 off the sphere."""
-        import mitsuba as mi
-
         image = np.asarray(mi.render(self.scene, spp=SPHERE_SPP, seed=0), dtype=np.float32)[..., :3]
         return upsample(np.nan_to_num(image, nan=0.0, posinf=0.0), self.res)
 
