@@ -15,12 +15,12 @@ from mitsuba_shade.io import InputError
 def pyplot(purpose: str = "figures"):
     """``matplotlib.pyplot`` on the non-interactive Agg backend, or an InputError naming the extra to install."""
     try:
-        import matplotlib
+        import matplotlib  # optional: the `plot` extra
     except ImportError:
         raise InputError(f"the {purpose} need matplotlib, which is not installed; "
                          "install it with pip install 'mitsuba-shade[plot]'") from None
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # optional: the `plot` extra, after the Agg backend is chosen
 
     return plt
 
