@@ -183,7 +183,7 @@ def object_labels(raster_scene) -> list:
     (pixel column ``x``) under the piece's projected outline (row ``top``), in the raster scene's camera.
     Pieces behind the camera's near plane are left out.
     """
-    import trimesh
+    import trimesh  # optional extra; start-up: ~0.5 s that the rasterizer alone does not need
 
     camera = raster_scene.camera
     pieces = []
