@@ -335,9 +335,8 @@ def test_the_checks_fail_on_a_broken_graph(tmp_path):
 
 #: Modules another change is editing now; the lead empties this after merging them.
 PENDING = {
-    "lab/", "view/", "tone.py", "denoise.py", "environment.py", "compare/lobes.py", "compare/plotting.py",
-    "compare/figures.py", "compare/report.py", "raster/strip.py", "raster/scene.py",
-    "raster/differentiable.py", "commands/figures.py", "commands/demo.py", "animate.py",
+    "lab/", "view/", "compare/lobes.py",
+    "compare/figures.py", "compare/report.py", "commands/figures.py", "commands/demo.py", "animate.py",
 }
 
 #: Function-local imports still without a reason, per module: a ratchet, not a permission. A new
