@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from mitsuba_shade.commands._common import ProgressBar, add_force_argument, default_output_path
+from mitsuba_shade.compare import figures
 
 HELP = "write the teaching figures (Mach bands, Gouraud highlight miss, toon bands, shading grid)"
 DESCRIPTION = ("Render the phenomena a shading course teaches with the rasterizer and plot them with their numbers: "
@@ -19,10 +22,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from mitsuba_shade.compare import figures
-
     with ProgressBar("figures", unit="figure") as progress:
         made = figures.make_figures(Path(args.output), force=args.force, progress=progress)
     for figure in made:
