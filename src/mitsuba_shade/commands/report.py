@@ -5,8 +5,11 @@ The page builder and the gatherers are :mod:`mitsuba_shade.compare.report`.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from mitsuba_shade.commands._common import (ProgressBar, add_force_argument, add_variant_argument, default_output_path,
                                             use_variant)
+from mitsuba_shade.compare import report
 
 HELP = "run verify, regress, the lobe comparisons and the figures; write one HTML page"
 DESCRIPTION = ("Run the verification battery, the regression set at its default size, the demo's lobe "
@@ -23,9 +26,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from mitsuba_shade.compare import report, verify
+    from mitsuba_shade.compare import verify  # start-up: ~0.65 s (trimesh, SciPy) that `report --help` need not pay
 
     out_dir = Path(args.output)
     report.check_report_output(out_dir, args.force)  # before the variant switch and any work
