@@ -336,15 +336,13 @@ def test_the_checks_fail_on_a_broken_graph(tmp_path):
 #: Modules another change is editing now; the lead empties this after merging them.
 PENDING = {
     "lab/", "view/", "compare/lobes.py",
-    "compare/figures.py", "compare/report.py", "commands/figures.py", "commands/demo.py", "animate.py",
+    "compare/figures.py", "compare/report.py", "commands/demo.py", "animate.py",
 }
 
 #: Function-local imports still without a reason, per module: a ratchet, not a permission. A new
 #: unexplained import fails; so does a count that went down (lower it here). Hoist each one to the top of
 #: its module, or give it its ``# why``, and lower the count until this is empty.
-UNEXPLAINED = {
-    "commands/report.py": 2,  # busy in another change: hoist its two with it
-}
+UNEXPLAINED: dict = {}
 
 
 def unexplained_local_imports(path: Path) -> list[int]:
