@@ -177,7 +177,7 @@ FIGURE_DPI = 110
 def figure(data: dict, log: bool = False, title: str = ""):
     """The matplotlib figure of :func:`compute_views`'s ``data``: a legend, then one row per view (and the metric)."""
     plt = plotting.pyplot("lobe plots")
-    import matplotlib.lines
+    import matplotlib.lines  # optional: the `plot` extra
 
     views = [v for v in VIEWS if v in data]
     labels = _labels(data)
@@ -261,7 +261,7 @@ def _half_disc_box(ax, cell, sub):
 
 
 def _plot_polar(sub, data, labels, log):
-    from matplotlib.ticker import MaxNLocator
+    from matplotlib.ticker import MaxNLocator  # optional: the `plot` extra
 
     d = data["polar"]
     thetas, theta_o = d["theta_i_deg"], np.radians(d["theta_o_deg"])
@@ -327,7 +327,7 @@ def _plot_polar(sub, data, labels, log):
 
 
 def matplotlib_formatter():
-    from matplotlib.ticker import FuncFormatter
+    from matplotlib.ticker import FuncFormatter  # optional: the `plot` extra
 
     return FuncFormatter(lambda v, _: f"{v:.2g}")
 
@@ -338,7 +338,7 @@ def _face_means(values):
 
 
 def _plot_3d(sub, data, labels, log):
-    from matplotlib.colors import Normalize
+    from matplotlib.colors import Normalize  # optional: the `plot` extra
 
     d = data["3d"]
     t, p = np.meshgrid(np.radians(d["theta_o_deg"]), np.radians(d["phi_o_deg"]), indexing="ij")
@@ -393,7 +393,7 @@ def _plot_3d(sub, data, labels, log):
 
 
 def matplotlib_locator(n):
-    from matplotlib.ticker import MaxNLocator
+    from matplotlib.ticker import MaxNLocator  # optional: the `plot` extra
 
     return MaxNLocator(n)
 
@@ -405,7 +405,7 @@ def _panel_name(j, labels):
 
 
 def _plot_slice(sub, data, labels, log):
-    from matplotlib.colors import LogNorm, TwoSlopeNorm
+    from matplotlib.colors import LogNorm, TwoSlopeNorm  # optional: the `plot` extra
 
     d = data["slice"]
     compare = len(labels) >= 2
