@@ -335,7 +335,7 @@ def test_the_checks_fail_on_a_broken_graph(tmp_path):
 
 #: Modules another change is editing now; the lead empties this after merging them.
 PENDING = {
-    "lab/", "view/", "compare/lobes.py",
+    "lab/", "view/",
     "compare/figures.py", "compare/report.py", "commands/demo.py", "animate.py",
 }
 
