@@ -9,6 +9,7 @@ commands that do not need them stay fast.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -243,3 +244,50 @@ def picture_settings(args, pngs: bool = True):
         return tone.ViewTransform(args.view, args.exposure)
     except (tone.ToneError, denoise.DenoiseError) as exc:
         raise InputError(str(exc)) from None
+
+
+def serve_until_stopped(command: str, make_server, host: str, port: int, open_browser: bool, echo=print) -> int:
+    """Start ``make_server(io_loop)`` (a Bokeh server behind :mod:`mitsuba_shade.server_guard`), say where it
+    listens and which host names it answers, and run it until SIGINT or SIGTERM; then stop it cleanly
+    (exit status 0). A name that does not resolve or a port in use is one line naming --host or --port.
+    Shared by ``view`` and ``lab``."""
+    import socket  # start-up: ~10 ms here with its selectors, only when a server starts
+
+    from tornado.ioloop import IOLoop  # optional: tornado comes with bokeh, the `view` extra
+
+    loop = IOLoop.current()
+    try:
+        server = make_server(loop)
+    except socket.gaierror as exc:  # the name does not resolve: the host is wrong, not the port
+        raise io.InputError(f"cannot listen on --host '{host}' ({exc.strerror or exc}); "
+                            "give an address of this machine, e.g. 127.0.0.1") from None
+    except OSError as exc:
+        raise io.InputError(f"cannot listen on {host}:{port} ({exc.strerror or exc}); "
+                            "choose another --port (0: any free port) or --host") from None
+    server.start()
+    url = f"http://{host}:{server.port}/"
+    from mitsuba_shade.server_guard import LOOPBACK_HOSTS  # the loopback names the guard itself allows
+
+    where = (f"bound to {host} only: other machines cannot connect (--host to change)" if host in LOOPBACK_HOSTS
+             else f"bound to {host}: other machines on the network CAN connect")
+    echo(f"{PROG} {command}: serving {url} ({where}); Ctrl-C stops it", flush=True)
+    echo(f"{PROG} {command}: answering only requests for {', '.join(server.guard.allowed)} "
+         "(others get 403: --allow-websocket-origin adds a name)", flush=True)
+
+    def stop(signum, frame):
+        loop.add_callback_from_signal(loop.stop)
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    if open_browser:
+        import webbrowser  # start-up: ~10 ms here, only when a browser is opened
+
+        loop.add_callback(lambda: webbrowser.open(url))
+    try:
+        loop.start()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        server.stop()
+    echo(f"{PROG} {command}: stopped", flush=True)
+    sys.stdout.flush()
+    return 0

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import sys
 from pathlib import Path
 
 from mitsuba_shade import io
-from mitsuba_shade.commands._common import PROG, add_variant_argument, bounded_int, check_variant, use_variant
-from mitsuba_shade.commands.view import DEFAULT_PORT, LOOPBACK, allowed_host, host_address
+from mitsuba_shade.commands._common import (add_variant_argument, bounded_int, check_variant, serve_until_stopped,
+                                            use_variant)
+from mitsuba_shade.commands.view import DEFAULT_PORT, allowed_host, host_address
 
 HELP = "shading lab in the browser: one object at flat/Gouraud/Phong x classic/toon/bsdf, live"
 DESCRIPTION = (
@@ -73,44 +72,10 @@ def run(args) -> int:
 
 def serve(source, size: int, host: str, port: int, open_browser: bool, echo=print, extra_hosts=()) -> int:
     """Run the server until SIGINT or SIGTERM, then stop it cleanly (exit status 0)."""
-    # optional: tornado and the Bokeh app come with bokeh, the `view` extra
-    from tornado.ioloop import IOLoop
-
+    # optional: the Bokeh app comes with bokeh, the `view` extra
     from mitsuba_shade.lab import app
 
-    import socket  # start-up: ~10 ms here with its selectors, only when a server starts
+    def make_server(loop):
+        return app.make_server(source, size, host, port, io_loop=loop, extra_hosts=extra_hosts)
 
-    loop = IOLoop.current()
-    try:
-        server = app.make_server(source, size, host, port, io_loop=loop, extra_hosts=extra_hosts)
-    except socket.gaierror as exc:
-        raise io.InputError(f"cannot listen on --host '{host}' ({exc.strerror or exc}); "
-                            "give an address of this machine, e.g. 127.0.0.1") from None
-    except OSError as exc:
-        raise io.InputError(f"cannot listen on {host}:{port} ({exc.strerror or exc}); "
-                            "choose another --port (0: any free port) or --host") from None
-    server.start()
-    url = f"http://{host}:{server.port}/"
-    where = (f"bound to {host} only: other machines cannot connect (--host to change)" if host in LOOPBACK
-             else f"bound to {host}: other machines on the network CAN connect")
-    echo(f"{PROG} lab: serving {url} ({where}); Ctrl-C stops it", flush=True)
-    echo(f"{PROG} lab: answering only requests for {', '.join(server.guard.allowed)} "
-         "(others get 403: --allow-websocket-origin adds a name)", flush=True)
-
-    def stop(signum, frame):
-        loop.add_callback_from_signal(loop.stop)
-
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    if open_browser:
-        import webbrowser  # start-up: ~10 ms here, only when a browser is opened
-
-        loop.add_callback(lambda: webbrowser.open(url))
-    try:
-        loop.start()
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-        server.stop()
-    echo(f"{PROG} lab: stopped", flush=True)
-    sys.stdout.flush()
-    return 0
+    return serve_until_stopped("lab", make_server, host, port, open_browser, echo)
