@@ -25,9 +25,10 @@ import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import mitsuba as mi
 import numpy as np
 
-from mitsuba_shade import io
+from mitsuba_shade import denoise, io
 from mitsuba_shade.tone import ViewTransform
 from mitsuba_shade.errors import InputError, OptionError
 
@@ -193,8 +194,6 @@ def changed_inputs(stored, current: dict, limit: int = 3) -> str:
 
 def _readable_image(path: Path) -> bool:
     """Whether ``path`` is a file that reads as an image (a truncated or foreign file does not)."""
-    import mitsuba as mi
-
     if not path.is_file():
         return False
     try:
@@ -214,8 +213,6 @@ def write_manifest(outdir, settings: Settings, force: bool = True) -> None:
 
 def set_shutter(scene, open_at: float, duration: float) -> None:
     """Open the first sensor's shutter at ``open_at`` for ``duration`` (0: every ray at ``open_at``)."""
-    import mitsuba as mi
-
     params = mi.traverse(scene.sensors()[0])
     if "shutter_open" not in params.keys() or "shutter_open_time" not in params.keys():
         raise InputError(f"the scene's sensor ({scene.sensors()[0].class_name()}) has no shutter to open; "
@@ -227,6 +224,7 @@ def set_shutter(scene, open_at: float, duration: float) -> None:
 
 def raster_renderer(scene):
     """A :class:`mitsuba_shade.raster.Renderer` of ``scene``, to rasterize its frames with (reused across them)."""
+    # start-up: the rasterizer (~170 ms) loads only for raster frames; `animate --help` imports this module
     from mitsuba_shade import raster
     from mitsuba_shade.raster.scene import from_mitsuba
 
@@ -245,8 +243,6 @@ def render_frame(scene, time: float, shutter: float = 0.0, spp=None, seed: int =
         set_shutter(scene, time, shutter)
         sensor = None
         if denoised:
-            from mitsuba_shade import denoise
-
             sensor = denoise.picture_sensor(scene)
         return np.ascontiguousarray(io.render(scene, spp=spp, seed=seed, sensor=sensor)[..., :3])
     if renderer is None:
@@ -266,9 +262,9 @@ def require_imageio(video) -> None:
     if suffix not in VIDEO_EXTENSIONS:
         raise InputError(f"video output '{video}' must end in one of {', '.join(VIDEO_EXTENSIONS)}")
     try:
-        import imageio  # noqa: F401
+        import imageio  # noqa: F401  (optional: the `anim` extra, checked before any frame)
         if suffix == ".mp4":
-            import imageio_ffmpeg  # noqa: F401
+            import imageio_ffmpeg  # noqa: F401  (optional: the ffmpeg plugin of the `anim` extra)
     except ImportError as exc:
         raise InputError(f"writing '{video}' needs {exc.name}: pip install 'mitsuba-shade[anim]'") from None
 
@@ -278,7 +274,7 @@ def write_video(path, frames, fps: float = 12.0, force: bool = False) -> Path:
 
     MP4 frames are padded to even sizes by repeating the last row/column (yuv420p needs them).
     """
-    import imageio.v3 as iio
+    import imageio.v3 as iio  # optional: the `anim` extra
 
     path = Path(path)
     frames = np.stack([np.asarray(f, dtype=np.uint8)[..., :3] for f in frames])
@@ -325,8 +321,6 @@ def display_image(scene, image, settings: Settings) -> np.ndarray:
     with the scene's albedo and normal AOVs at the frame's time (the scene's shutter is already set there)."""
     if not settings.denoise or settings.raster is not None:
         return image
-    from mitsuba_shade import denoise
-
     return denoise.denoise_render(scene, image, seed=settings.seed)
 
 
@@ -348,7 +342,7 @@ def frame_strip(images, times=None, gap: int = 2) -> np.ndarray:
     ``times``: one time per image; each frame then stands under a dark band reading ``t = 0.27``
     (:func:`mitsuba_shade.raster.strip.labelled_strip`'s bitmap font, as large as fits the frame's width).
     """
-    from mitsuba_shade.raster import strip
+    from mitsuba_shade.raster import strip  # start-up: loads the whole rasterizer package (~170 ms), see above
 
     images = [np.asarray(img, np.float32)[..., :3] for img in images]
     if times is not None:
@@ -368,8 +362,6 @@ def frame_strip(images, times=None, gap: int = 2) -> np.ndarray:
 
 def srgb8(image) -> np.ndarray:
     """A linear ``(h, w, 3)`` image as sRGB ``uint8`` (Mitsuba's own conversion, as for PNG output)."""
-    import mitsuba as mi
-
     bitmap = mi.Bitmap(np.ascontiguousarray(np.asarray(image, np.float32)[..., :3]))
     return np.array(bitmap.convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.UInt8, srgb_gamma=True), copy=True)
 
@@ -383,8 +375,6 @@ def display8(image, view=None) -> np.ndarray:
 
 
 def read_png_frames(paths) -> list[np.ndarray]:
-    import mitsuba as mi
-
     frames = []
     for path in paths:
         bitmap = mi.Bitmap(str(path)).convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.UInt8, srgb_gamma=True)
