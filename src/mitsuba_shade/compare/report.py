@@ -34,10 +34,15 @@ import os
 import platform
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
+import drjit as dr
+import mitsuba as mi
+
+import mitsuba_shade
 from mitsuba_shade import _registry, io
 from mitsuba_shade.errors import OptionError
 
@@ -344,7 +349,7 @@ def plugins_table(rows, plugins=None) -> Table:
 def regression_scale() -> ColourScale:
     """The difference thumbnails' colour bar: :func:`mitsuba_shade.compare.regress.false_colour`'s stops, in
     multiples of each row's own threshold (one bar serves every row)."""
-    from mitsuba_shade.compare import regress
+    from mitsuba_shade.compare import regress  # start-up: a heavy module; commands/report imports this one at its top
 
     top = regress.SCALE_MAX
     return ColourScale(regress.SCALE_STOPS, regress.SCALE_COLOURS,
@@ -461,9 +466,7 @@ def _import_optional(module: str):
 
 def gather_verify(out_dir: Path, force: bool = False, variant: str | None = None, plugins=None) -> Section:
     """Run the verification battery (``plugins``: only these plugins' rows) in the active variant."""
-    import time
-
-    from mitsuba_shade.compare import verify
+    from mitsuba_shade.compare import verify  # start-up: ~0.65 s (trimesh, SciPy), paid only when verify rows run
 
     checks = [c for c in verify.all_checks() if not plugins or c.plugin in plugins]
     start = time.perf_counter()
@@ -513,11 +516,6 @@ GATHERERS = {"verify": gather_verify, "regress": gather_regress, "lobes": gather
 
 def metadata(variant: str | None = None) -> dict:
     """When, where and with what the page was made."""
-    import drjit as dr
-    import mitsuba as mi
-
-    import mitsuba_shade
-
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     return {
         "generated": now,
