@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import re
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import mitsuba as mi
+
+from mitsuba_shade import denoise, io
 from mitsuba_shade.commands._common import (MAX_UINT32, ProgressBar, add_force_argument, add_picture_arguments,
                                             add_variant_argument, bounded_int, default_output_path,
                                             picture_settings, use_variant)
@@ -44,6 +49,7 @@ DEMO_ANIMATED_LIGHTING = {"key": "0"}
 
 def _lobe_outputs(scenes_dir: Path, out: Path) -> list:
     """The lobe comparisons' outputs, or none when the folder lacks a scene they read their materials from."""
+    # start-up: compare.lobes (matplotlib) is heavy; demo imports it at its top
     from mitsuba_shade import demo
     from mitsuba_shade.compare import lobes
 
@@ -67,8 +73,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from mitsuba_shade import io
-
     view = picture_settings(args)  # OpenColorIO and (with --denoise, the default) pyoidn, before any work
     folder = Path(args.scenes)
     if not folder.is_dir():
@@ -92,7 +96,7 @@ def run(args) -> int:
         io.check_output(path, args.force, extensions=(path.suffix,))
     use_variant(args.variant)
     if lobe_outputs:  # a scene without a material the lobe comparisons need: refused before rendering
-        from mitsuba_shade import demo
+        from mitsuba_shade import demo  # start-up: imports compare.lobes (matplotlib), a heavy module
 
         demo.demo_comparison_materials(folder)
     loaded = [(io.load_scene(scene_path, demo_lighting(scene_path)), scene_path, *outputs)
@@ -102,15 +106,11 @@ def run(args) -> int:
     for scene, scene_path, exr, png, raster_png in loaded:
         sensor = None
         if args.denoise:  # OIDN needs uncorrelated pixel noise: a box-filtered film (the EXR is that raw estimate)
-            from mitsuba_shade import denoise
-
             sensor = denoise.picture_sensor(scene)
         with ProgressBar(scene_path.stem) as progress:
             image = io.render(scene, spp=args.spp, progress=progress, sensor=sensor)
         io.write_image(exr, image, force=args.force)  # the raw estimate: never denoised
         if args.denoise:
-            from mitsuba_shade import denoise
-
             image = denoise.denoise_render(scene, image, sensor=sensor)
         io.write_image(png, image, force=args.force, view=view)
         print(f"wrote {exr} and {png}")
@@ -130,7 +130,6 @@ def run(args) -> int:
 def _animated_scenes(scenes) -> list:
     """The scene files among ``scenes`` whose appearance changes with time: a ``<texture type="timevarying">``
     anywhere in them. A file that is not well-formed XML counts as not animated (loading it reports the error)."""
-    import xml.etree.ElementTree as ET
 
     def animated(path) -> bool:
         try:
@@ -145,8 +144,6 @@ def _animated_scenes(scenes) -> list:
 def demo_lighting(scene_path: Path) -> dict:
     """:data:`DEMO_LIGHTING` (and for a time-varying scene :data:`DEMO_ANIMATED_LIGHTING`) if the scene
     declares all those parameters (``<default name=...>``), else ``{}``."""
-    import xml.etree.ElementTree as ET
-
     lighting = {**DEMO_LIGHTING, **(DEMO_ANIMATED_LIGHTING if _animated_scenes([scene_path]) else {})}
     try:
         names = {d.get("name") for d in ET.parse(scene_path).getroot().iter("default")}
@@ -166,7 +163,7 @@ def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool, view=Non
     except ImportError:
         print(f"skipped {gif}: imageio is not installed (pip install 'mitsuba-shade[anim]')", file=sys.stderr)
         return
-    from mitsuba_shade import animate, io
+    from mitsuba_shade import animate  # start-up: 5-30 ms, paid only when a scene is animated
 
     width, height = DEMO_ANIMATION_RESOLUTION
     scene = io.load_scene(scene_path, {"res_x": width, "res_y": height, **demo_lighting(scene_path)})
@@ -176,9 +173,7 @@ def _demo_animation(scene_path: Path, gif: Path, spp: int, force: bool, view=Non
         for k, time in enumerate(times):
             image = animate.render_frame(scene, time, spp=spp, denoised=denoised)  # one seed: still noise
             if denoised:
-                from mitsuba_shade import denoise
-
-                image = denoise.denoise_render(scene, image)
+                    image = denoise.denoise_render(scene, image)
             frames.append(animate.display8(image, view))
             progress(k + 1, len(times))
     animate.write_video(gif, frames, fps=DEMO_ANIMATION_FPS, force=force)
@@ -190,11 +185,6 @@ def _raster_scene(scene_path: Path, scene):
     :data:`DEMO_SPHERE_MESH`, the same file read with each such ``<shape type="ply">`` as the
     ``<shape type="sphere">`` it stands for (same transform and BSDF), which the strip tessellates at
     :data:`DEMO_RASTER_SUBDIVISIONS`. The scene file is not changed."""
-    import re
-    import xml.etree.ElementTree as ET
-
-    import mitsuba as mi
-
     text = scene_path.read_text()
     meshes = set(re.findall(r"meshes/icosphere\d+\.ply", text))
     if meshes != {DEMO_SPHERE_MESH}:
@@ -219,6 +209,7 @@ def _raster_scene(scene_path: Path, scene):
 def _demo_raster_row(scene):
     """The scene rasterized once per :data:`DEMO_RASTER_PANELS` entry (spheres at
     :data:`DEMO_RASTER_SUBDIVISIONS`), each panel labelled ``frequency × model`` (:mod:`mitsuba_shade.raster.strip`)."""
+    # start-up: the rasterizer (~170 ms) must not load with the parser (tests/test_architecture.py)
     from mitsuba_shade import raster
     from mitsuba_shade.raster import strip
     from mitsuba_shade.raster.scene import from_mitsuba
@@ -242,7 +233,7 @@ def _demo_lobe_figures(scenes_dir: Path, out: Path, force: bool) -> None:
         print("skipped the lobe figures: matplotlib is not installed (pip install 'mitsuba-shade[plot]')",
               file=sys.stderr)
         return
-    from mitsuba_shade import demo
+    from mitsuba_shade import demo  # start-up: imports compare.lobes (matplotlib), a heavy module
 
     for comparison in demo.demo_comparisons(scenes_dir, out, force, echo=print):
         print(f"wrote {comparison.figure}, {comparison.metrics_json} and {comparison.csv}")
