@@ -336,7 +336,7 @@ def test_the_checks_fail_on_a_broken_graph(tmp_path):
 #: Modules another change is editing now; the lead empties this after merging them.
 PENDING = {
     "lab/", "view/",
-    "compare/figures.py", "compare/report.py", "commands/demo.py", "animate.py",
+    "compare/figures.py",
 }
 
 #: Function-local imports still without a reason, per module: a ratchet, not a permission. A new
