@@ -428,3 +428,15 @@ def test_command_views_match_the_library():
     from mitsuba_shade.commands import lobes as command
 
     assert command.VIEW_NAMES == lobes.VIEWS
+
+
+def test_describe_labels_a_textured_bsdf():
+    """Bug caught: ``describe`` turned every traversed parameter into floats, and a texture's ``to_uv``
+    transform raised TypeError; so ``fit`` (which labels its target) failed on any textured BSDF, and the
+    rasterizer's fitted-phong fallback gave up on the demo's textured scenes."""
+    import mitsuba as mi
+
+    from mitsuba_shade.measure.lobes import describe
+
+    bsdf = mi.load_dict({"type": "roughconductor", "alpha": {"type": "checkerboard", "color0": 0.1, "color1": 0.3}})
+    assert describe(bsdf).startswith("roughconductor(")

@@ -63,7 +63,10 @@ def describe(bsdf) -> str:
     for key in params.keys():
         if key.split(".")[0] in ("eta", "k"):
             continue
-        value = np.asarray(params[key], dtype=np.float64).ravel()
+        try:  # numbers and colours; a texture's transform (to_uv) or a bitmap's data are no label
+            value = np.asarray(params[key], dtype=np.float64).ravel()
+        except (TypeError, ValueError):
+            continue
         short = key.removesuffix(".value")
         if value.size == 1:
             parts.append(f"{short}={value[0]:.3g}")
