@@ -1,6 +1,6 @@
-"""The copy-paste examples of the README sections "Verify your own BSDF" and
-"Regression tests in your own suite" run as written: a README example that
-drifts from the API fails here."""
+"""The copy-paste examples of the guide pages "Verify your own BSDF" and
+"Regression tests in your own suite" (former README sections, now under
+``docs/guide/``) run as written: an example that drifts from the API fails here."""
 
 import re
 import shutil
@@ -11,18 +11,20 @@ import mitsuba_shade.testing  # noqa: F401
 
 pytest_plugins = ["pytester"]
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guide"
+#: The page of each section (docs/readme_map.md says where every former README section went).
+PAGES = {"Verify your own BSDF": "verify_your_bsdf.md", "Regression tests in your own suite": "pytest_plugin.md"}
 
 
 def python_block(section: str) -> str:
-    """The first ```python block of the README section titled ``section``."""
-    text = README.read_text()
-    body = text.split(f"## {section}\n", 1)[1].split("\n## ", 1)[0]
-    return re.search(r"```python\n(.*?)```", body, re.S).group(1)
+    """The first ```python block of the guide page titled ``section``."""
+    text = (GUIDE / PAGES[section]).read_text()
+    assert f"# {section}\n" in text, f"{PAGES[section]} is no longer the page of '{section}'"
+    return re.search(r"```python\n(.*?)```", text, re.S).group(1)
 
 
 def test_verify_your_own_bsdf_example_runs(capsys):
-    exec(compile(python_block("Verify your own BSDF"), "README: Verify your own BSDF", "exec"), {})
+    exec(compile(python_block("Verify your own BSDF"), "docs/guide/verify_your_bsdf.md", "exec"), {})
     printed = capsys.readouterr().out
     for check in ("chi2", "weight", "eval_pdf", "energy", "reciprocity", "sweep"):
         assert f" {check} " in printed
