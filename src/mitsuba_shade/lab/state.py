@@ -46,7 +46,7 @@ FREQUENCIES = ("flat", "gouraud", "phong")
 MODELS = ("classic", "toon", "bsdf")
 #: The nine panels, row by row: (frequency, model).
 PANELS = tuple((f, m) for f in FREQUENCIES for m in MODELS)
-#: Pixels of a panel's side (the issue's 384^2); ``--size`` changes it.
+#: Pixels of a panel's side (384^2: six such panels update within the lab's latency budget); ``--size`` changes it.
 DEFAULT_SIZE = 384
 SIZE_RANGE = (32, 1024)
 #: Icosphere subdivisions offered (6: 81,920 triangles).
