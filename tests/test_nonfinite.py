@@ -32,7 +32,7 @@ VARIANTS = ["scalar_rgb", "llvm_ad_rgb"]
 
 #: The incident direction of the valid lanes (unit, above the surface).
 WI = np.array([0.3, -0.2, 0.9]) / np.linalg.norm([0.3, -0.2, 0.9])
-#: (wi, wo) pairs: the non-finite, grazing and opposite ones, then a valid pair (the control lane of each batch).
+#: (wi, wo) pairs: non-finite directions and wo = -wi, then a valid pair (the control lane of each batch).
 PAIRS = [
     (WI, [NAN, NAN, NAN]),          # NaN wo
     (WI, [INF, 0.0, 1.0]),          # Inf wo: no half vector (the merl out-of-bounds gather)
