@@ -52,3 +52,31 @@ def start_browser(width: int = 1200, height: int = 900):
     options.add_argument(f"--user-data-dir={profile}")
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options), profile
+
+
+def save_checked_screenshot(page, target) -> None:
+    """Save the page's screenshot to ``target`` after checking the browser logged no SEVERE error, and
+    check that a PNG was written (a failed capture writes nothing or an error page)."""
+    problems = [e["message"] for e in page.get_log("browser") if e["level"] == "SEVERE"]
+    assert not problems, problems
+    page.save_screenshot(str(target))
+    with open(target, "rb") as handle:
+        assert handle.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def assert_server_stops_cleanly(server: dict, timeout: float) -> None:
+    """Ctrl-C (SIGINT) stops a server started by the tests' ``server`` fixture: exit status 0, 'stopped'
+    on stdout, no traceback on stderr, and its port closed afterwards."""
+    import signal
+    import socket
+    import time
+
+    process = server["process"]
+    port = int(server["url"].rstrip("/").rsplit(":", 1)[1])
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout) == 0
+    time.sleep(0.2)
+    assert any("stopped" in line for line in server["stdout"])
+    assert "Traceback" not in "".join(server["stderr"]), "".join(server["stderr"])
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()

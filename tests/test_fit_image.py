@@ -359,7 +359,7 @@ def test_ctrl_c_during_the_fit_writes_the_best_values_so_far_and_exits_130(files
         record["best_loss"], rel=1e-3)
 
 
-# Catches: the confirmation path trace rendered with the seed of the target's own render (seed 0, as
+# Catches: the confirmation path trace rendered with the same random seed as the target's own render (seed 0, as
 # `mitsuba-shade render` uses): both would share their noise, and a fit at the true values would
 # look perfect (the documented trap that made fits look 5x better). Here the scene starts at the true
 # values and the fit barely moves (lr 1e-4), so the confirmation's error must be the noise of two
@@ -382,7 +382,7 @@ def test_the_confirmation_does_not_share_the_targets_noise(tmp_path, capsys):
     assert confirm["start_relative_rmse"] > 0.5 * independent
 
 
-#: Samples per pixel of the target and the confirmation in the seed test: few, so the noise is large.
+#: Samples per pixel of the target and the confirmation in the shared-noise test: few, so the noise is large.
 NOISY_SPP = 4
 #: A seed of neither the target nor the confirmation: the reference for the noise of independent renders.
 NOISE_SEED = 31337

@@ -15,7 +15,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -322,23 +321,10 @@ def test_screenshot_with_overlays_and_path_tracing(page, tmp_path):
     page.execute_script(ELEMENT_JS, "trace", "button").click()
     wait_for(lambda: "16 spp" in (page.execute_script(FIND_JS + "return model('traced_plot').title.text") or ""),
              "the path-traced panel to refine", timeout=90)
-    problems = [e["message"] for e in page.get_log("browser") if e["level"] == "SEVERE"]
-    assert not problems
     time.sleep(0.5)
-    target = os.environ.get("MITSUBA_SHADE_LAB_SCREENSHOT") or str(tmp_path / "lab.png")
-    page.save_screenshot(target)
-    with open(target, "rb") as handle_:
-        assert handle_.read(8) == b"\x89PNG\r\n\x1a\n"
+    browser_helper.save_checked_screenshot(page, os.environ.get("MITSUBA_SHADE_LAB_SCREENSHOT") or tmp_path / "lab.png")
 
 
 def test_ctrl_c_stops_cleanly(server, page):
     """Ctrl-C (SIGINT) stops the server: exit status 0, 'stopped', no traceback, the port closed."""
-    process = server["process"]
-    port = int(server["url"].rstrip("/").rsplit(":", 1)[1])
-    process.send_signal(signal.SIGINT)
-    assert process.wait(20) == 0
-    time.sleep(0.2)
-    assert any("stopped" in line for line in server["stdout"])
-    assert "Traceback" not in "".join(server["stderr"]), "".join(server["stderr"])
-    with pytest.raises(OSError):
-        socket.create_connection(("127.0.0.1", port), timeout=2).close()
+    browser_helper.assert_server_stops_cleanly(server, timeout=20)

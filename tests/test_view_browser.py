@@ -453,24 +453,11 @@ def test_screenshot_and_no_errors_after_use(page, server, tmp_path):
     element(page, "trace", "button").click()  # the path-traced sphere beside the rasterized ones
     wait_for(lambda: "16 spp" in (page.execute_script(FIND_JS + "return model('traced_plot').title.text") or ""),
              "the path-traced sphere to refine")
-    problems = [e["message"] for e in page.get_log("browser") if e["level"] == "SEVERE"]
-    assert not problems
     page.set_window_size(1560, 1240)
     time.sleep(0.5)
-    target = os.environ.get("MITSUBA_SHADE_VIEW_SCREENSHOT") or str(tmp_path / "view.png")
-    page.save_screenshot(target)
-    with open(target, "rb") as handle:
-        assert handle.read(8) == b"\x89PNG\r\n\x1a\n"
+    browser_helper.save_checked_screenshot(page, os.environ.get("MITSUBA_SHADE_VIEW_SCREENSHOT") or tmp_path / "view.png")
 
 
 def test_stop_cleanly(server, driver):
     """Ctrl-C (SIGINT) stops the server: exit status 0, 'stopped', no traceback, the port closed."""
-    process = server["process"]
-    port = int(server["url"].rstrip("/").rsplit(":", 1)[1])
-    process.send_signal(signal.SIGINT)
-    assert process.wait(15) == 0
-    time.sleep(0.2)
-    assert any("stopped" in line for line in server["stdout"])
-    assert "Traceback" not in "".join(server["stderr"]), "".join(server["stderr"])
-    with pytest.raises(OSError):
-        socket.create_connection(("127.0.0.1", port), timeout=2).close()
+    browser_helper.assert_server_stops_cleanly(server, timeout=15)
