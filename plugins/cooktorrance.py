@@ -294,19 +294,7 @@ class CookTorranceBSDF(_plugin.plugin_base()):
                              f"fresnel={self.m_fresnel}; allowed with fresnel={self.m_fresnel}: {', '.join(mine)}")
 
         # roughness: alpha, or alpha_u and alpha_v together
-        has_u, has_v = "alpha_u" in props, "alpha_v" in props
-        if has_u or has_v:
-            if not (has_u and has_v):
-                _params.fail(PLUGIN, "alpha_u" if has_u else "alpha_v",
-                             "is given without its partner; allowed: both alpha_u and alpha_v, or alpha alone")
-            if "alpha" in props:
-                _params.fail(PLUGIN, "alpha", "is given together with alpha_u/alpha_v; allowed: one of the two forms")
-            self.m_anisotropic = True
-            self.m_alpha_u = _params.read(props, DECLARATION, "alpha_u")
-            self.m_alpha_v = _params.read(props, DECLARATION, "alpha_v")
-        else:
-            self.m_anisotropic = False
-            self.m_alpha_u = self.m_alpha_v = _params.read(props, DECLARATION, "alpha")
+        self.m_anisotropic, self.m_alpha_u, self.m_alpha_v = _params.read_roughness(props, DECLARATION)
 
         # Fresnel term
         self.m_eta = self.m_k = self.m_f0 = None

@@ -142,19 +142,7 @@ class WardBSDF(_plugin.plugin_base()):
         super().__init__(props)
         self.m_diffuse_reflectance = _params.read(props, DECLARATION, "diffuse_reflectance")
         self.m_specular_reflectance = _params.read(props, DECLARATION, "specular_reflectance")
-        has_u, has_v = "alpha_u" in props, "alpha_v" in props
-        if has_u or has_v:
-            if not (has_u and has_v):
-                _params.fail(PLUGIN, "alpha_u" if has_u else "alpha_v",
-                             "is given without its partner; allowed: both alpha_u and alpha_v, or alpha alone")
-            if "alpha" in props:
-                _params.fail(PLUGIN, "alpha", "is given together with alpha_u/alpha_v; allowed: one of the two forms")
-            self.m_anisotropic = True
-            self.m_alpha_u = _params.read(props, DECLARATION, "alpha_u")
-            self.m_alpha_v = _params.read(props, DECLARATION, "alpha_v")
-        else:
-            self.m_anisotropic = False
-            self.m_alpha_u = self.m_alpha_v = _params.read(props, DECLARATION, "alpha")
+        self.m_anisotropic, self.m_alpha_u, self.m_alpha_v = _params.read_roughness(props, DECLARATION)
         self._validate()
 
         diffuse = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide

@@ -39,6 +39,22 @@ def fail(plugin: str, name: str, message: str):
     raise ParameterError(" ".join(f"{plugin}: parameter '{name}' {message}".split()))
 
 
+def read_roughness(props, declaration):
+    """``(anisotropic, alpha_u, alpha_v)``: a microfacet roughness given as ``alpha`` alone (isotropic:
+    ``alpha_u`` and ``alpha_v`` are the same texture) or as ``alpha_u`` and ``alpha_v`` together, as
+    Mitsuba's rough plugins take it. One of a pair alone, or both forms at once, is refused naming it."""
+    has_u, has_v = "alpha_u" in props, "alpha_v" in props
+    if not (has_u or has_v):
+        alpha = read(props, declaration, "alpha")
+        return False, alpha, alpha
+    if not (has_u and has_v):
+        fail(declaration.name, "alpha_u" if has_u else "alpha_v",
+             "is given without its partner; allowed: both alpha_u and alpha_v, or alpha alone")
+    if "alpha" in props:
+        fail(declaration.name, "alpha", "is given together with alpha_u/alpha_v; allowed: one of the two forms")
+    return True, read(props, declaration, "alpha_u"), read(props, declaration, "alpha_v")
+
+
 def read(props, declaration, name: str):
     """The value of the declared parameter ``name``, read and checked as its declaration says.
 
