@@ -359,3 +359,18 @@ def test_public_accessors_and_material_mapping():
     ct = load("cooktorrance", fresnel="schlick", diffuse_reflectance={"type": "rgb", "value": [0.2, 0.3, 0.4]})
     np.testing.assert_allclose(material_from_bsdf(ct).kd, [0.2, 0.3, 0.4], rtol=1e-6)
     np.testing.assert_allclose(material_from_bsdf(load("cooktorrance")).kd, 0.5)  # no base: the default grey
+
+
+@pytest.mark.parametrize("plugin", ["cooktorrance", "ward"])
+def test_roughness_pairs_are_refused_naming_the_parameter(plugin):
+    """Bug caught: an anisotropic roughness given half (alpha_u alone, which would silently use alpha_u for
+    both axes or the default for the other) or mixed with alpha (two answers for one roughness)."""
+    import mitsuba as mi
+
+    mi.set_variant("llvm_ad_rgb")
+    with pytest.raises(RuntimeError, match="'alpha_u' is given without its partner"):
+        mi.load_dict({"type": plugin, "alpha_u": 0.2})
+    with pytest.raises(RuntimeError, match="'alpha' is given together with alpha_u/alpha_v"):
+        mi.load_dict({"type": plugin, "alpha": 0.1, "alpha_u": 0.2, "alpha_v": 0.3})
+    pair = mi.load_dict({"type": plugin, "alpha_u": 0.2, "alpha_v": 0.3})  # control: the whole pair loads
+    assert mi.has_flag(pair.flags(), mi.BSDFFlags.Anisotropic)
