@@ -318,19 +318,24 @@ def rgba(picture: np.ndarray) -> np.ndarray:
 
 def _packed_srgb(image, size: int):
     """:func:`rgba` of :func:`srgb8` of a row-major (size, size, 3) linear image held by Dr.Jit (mi.Float of
-    width 3 size^2), computed on the device: mi.UInt32 of width size^2 (the sRGB curve exactly, no table)."""
+    width 3 size^2), computed on the device with the same table: mi.UInt32 of width size^2.
+
+    The table, not the curve: the curve's power function for three channels of
+    nine panels took 8 ms of a 384^2 light drag; a table read takes a tenth.
+    """
     import drjit as dr
     import mitsuba as mi
 
+    table = mi.UInt32(_srgb_table().astype(np.uint32))
     j = dr.arange(mi.UInt32, size * size)
     row = j // size
     source = ((size - 1 - row) * size + (j - row * size)) * 3  # destination rows bottom-up
     packed = mi.UInt32(255 << 24)
     for c in range(3):
-        v = dr.clip(dr.gather(mi.Float, image, source + c), 0.0, 1.0)
-        v = dr.select(dr.isnan(v), 0.0, v)
-        encoded = dr.select(v <= 0.0031308, 12.92 * v, 1.055 * dr.power(v, 1.0 / 2.4) - 0.055)
-        packed |= mi.UInt32(dr.round(encoded * 255.0)) << (8 * c)
+        v = dr.gather(mi.Float, image, source + c)
+        scaled = dr.select(dr.isnan(v), 0.0, v) * float(SRGB_TABLE_SIZE - 1) + 0.5  # as srgb8, in float32
+        index = mi.UInt32(dr.clip(scaled, 0.0, float(SRGB_TABLE_SIZE - 1)))
+        packed |= dr.gather(mi.UInt32, table, index) << (8 * c)
     return packed
 
 
@@ -355,20 +360,25 @@ SRGB_TABLE_SIZE = 16384
 _SRGB_TABLE = None
 
 
-def srgb8(linear) -> np.ndarray:
-    """Linear values as 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1] first; NaN reads as 0.
-
-    Through a table (:data:`SRGB_TABLE_SIZE` entries of the exact curve): a 384^2 panel in about a
-    millisecond, where the power function takes tens."""
+def _srgb_table() -> np.ndarray:
+    """8-bit sRGB (IEC 61966-2-1) of :data:`SRGB_TABLE_SIZE` evenly spaced linear values in [0, 1] (uint8)."""
     from mitsuba_shade.compare import plotting
 
     global _SRGB_TABLE
     if _SRGB_TABLE is None:
         levels = np.arange(SRGB_TABLE_SIZE) / (SRGB_TABLE_SIZE - 1)
         _SRGB_TABLE = np.round(plotting.srgb(levels) * 255.0).astype(np.uint8)
+    return _SRGB_TABLE
+
+
+def srgb8(linear) -> np.ndarray:
+    """Linear values as 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1] first; NaN reads as 0.
+
+    Through a table (:func:`_srgb_table`, the exact curve at :data:`SRGB_TABLE_SIZE` levels, nearest
+    level): a 384^2 panel in about a millisecond, where the power function takes tens."""
     scaled = np.nan_to_num(np.asarray(linear, dtype=np.float32), nan=0.0) * np.float32(SRGB_TABLE_SIZE - 1)
     index = np.clip(scaled + np.float32(0.5), 0, SRGB_TABLE_SIZE - 1).astype(np.int32)
-    return _SRGB_TABLE[index]
+    return _srgb_table()[index]
 
 
 # --- the lab ----------------------------------------------------------------------------------------
@@ -479,30 +489,39 @@ class Lab:
         self.render(PANELS)
 
     def render(self, panels=PANELS) -> list:
-        """Shade ``panels`` (a list of (frequency, model)) from the kept visibility; returns them."""
+        """Shade ``panels`` (a list of (frequency, model)) from the kept visibility; returns them.
+
+        Every panel is traced first and all are evaluated together: Dr.Jit then
+        shades them in one kernel (one per stage: the backgrounds, the shading
+        with its scatters, the sRGB packing), and the interpolated attributes
+        the panels share are computed once. Evaluated panel by panel, a light
+        drag over nine panels launched about 240 kernels.
+        """
         import drjit as dr
-        import mitsuba as mi
+
+        from mitsuba_shade.raster import pipeline
 
         background = np.asarray(self.renderer.scene.background, np.float32)
+        if not len(self.covered):
+            image = np.empty((self.size, self.size, 3), np.float32)
+            image[...] = background
+            for panel in panels:
+                self.pictures[panel] = rgba(srgb8(image))
+                self.images[panel] = image
+            return list(panels)
         n = self.size * self.size
-        for frequency, model in panels:
-            if len(self.covered):
-                # shaded and laid out as (h, w, 3) on the device (one kernel), read back once
-                colors = self.renderer.shade_samples(self.geometry, self.visibility, frequency, model)
-                image = dr.empty(mi.Float, 3 * n)
-                for c in range(3):
-                    dr.scatter(image, dr.full(mi.Float, float(background[c]), n), dr.arange(mi.UInt32, n) * 3 + c)
-                    dr.scatter(image, colors[c], self.visibility.covered * 3 + c)
-                dr.eval(image)
-                packed = _packed_srgb(image, self.size)
-                dr.eval(packed)
-                self.pictures[frequency, model] = packed.numpy().reshape(self.size, self.size)
-                image = image.numpy().reshape(self.size, self.size, 3)
-            else:
-                image = np.empty((self.size, self.size, 3), np.float32)
-                image[...] = background
-                self.pictures[frequency, model] = rgba(srgb8(image))
-            self.images[frequency, model] = np.nan_to_num(image, nan=0.0, copy=False)
+        backgrounds = pipeline.backgrounds(background, n, len(panels))  # one kernel for all of them
+        images = []
+        for (frequency, model), image in zip(panels, backgrounds):
+            colors = self.renderer.shade_samples(self.geometry, self.visibility, frequency, model)
+            images.append(pipeline.scatter_interleaved(image, colors, self.visibility))
+        dr.eval(*images)
+        packed = [_packed_srgb(image, self.size) for image in images]
+        dr.eval(*packed)
+        for panel, image, picture in zip(panels, images, packed):
+            self.pictures[panel] = picture.numpy().reshape(self.size, self.size)
+            # finite: shade() zeroes what is not (brdf.finite_or_zero), and the background is a number
+            self.images[panel] = image.numpy().reshape(self.size, self.size, 3)
         return list(panels)
 
     # -- changes from the page --------------------------------------------------------------------

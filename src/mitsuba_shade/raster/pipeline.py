@@ -49,6 +49,19 @@ DEFAULT_BATCH_FRAGMENTS = 1 << 24
 
 
 
+def filled(kind, value, n):
+    """An evaluated array of ``n`` copies of ``value`` (a Dr.Jit type ``kind``), written by a kernel.
+
+    ``dr.full`` of a nonzero value fills the array with a memset that runs on
+    one thread: 0.74 ms for a 1024^2 z-buffer and 2.4 ms for a 1024^2 RGB
+    image on the LLVM backend, where this kernel, spread over every core,
+    takes 0.21 and 0.35 ms.
+    """
+    array = dr.zeros(kind, n) + dr.opaque(kind, value)
+    dr.eval(array)
+    return array
+
+
 def _types():
     return mi.Float, mi.UInt32, dr.uint64_array_t(mi.Float), dr.int32_array_t(mi.Float)
 
@@ -540,7 +553,7 @@ def rasterize(x, y, inv_z, faces, width, height, near=0.0, far=float("inf"), cul
     """
     options = options or RasterOptions()
     _, _, UInt64, _ = _types()
-    target = DepthTarget(dr.full(UInt64, 0xFFFFFFFFFFFFFFFF, width * height), width, near, far)
+    target = DepthTarget(filled(UInt64, 0xFFFFFFFFFFFFFFFF, width * height), width, near, far)
     if dr.width(faces[0]) > 0:
         triangles = ScreenTriangles.gather(x, y, inv_z, faces, width, height, cull_backfaces)
         if options.small_box > 0:
@@ -750,12 +763,11 @@ class TriangleSetup:
                              dr.gather(type(self.triangle_id), self.triangle_id, index))
 
 
-def _test_and_store(target: DepthTarget, setup: TriangleSetup, px, py, active, read_first=False):
+def _test_and_store(target: DepthTarget, setup: TriangleSetup, px, py, active):
     """Edge and depth test of the sample at pixel (px, py) (mi.Float, integral), atomic-min into the z-buffer.
 
     The one place where a sample is tested: both enumerations call it, so they
-    agree bit for bit. ``read_first``: read the z-buffer with a plain (vector)
-    load and issue the atomic only where the key may win.
+    agree bit for bit.
     """
     _, UInt32, UInt64, _ = _types()
     sx, sy = px + 0.5, py + 0.5
@@ -770,9 +782,11 @@ def _test_and_store(target: DepthTarget, setup: TriangleSetup, px, py, active, r
     key = (UInt64(dr.reinterpret_array(UInt32, depth)) << 32) | setup.triangle_id
     pixel = UInt32(py) * target.width + UInt32(px)
     # Direct: plain atomics. (Auto would pick Expand on LLVM up to 1024^2 samples: a copy of
-    # the z-buffer per core, merged afterwards, which measures no faster and costs memory.)
-    if read_first:
-        inside &= key < dr.gather(UInt64, target.zbuffer, pixel, active=inside)
+    # the z-buffer per core, merged afterwards, which measures no faster and costs memory.) The
+    # LLVM backend's atomic minimum loads the current key first and skips the locked exchange
+    # where it is not larger, so a sample behind the z-buffer costs a plain load. (Reading the
+    # z-buffer here as well made Dr.Jit copy the whole z-buffer before the kernel, because the
+    # kernel both read and wrote it: 8 MB at 1024^2, more than the back faces' atomics saved.)
     dr.scatter_reduce(dr.ReduceOp.Min, target.zbuffer, key, pixel, active=inside, mode=dr.ReduceMode.Direct)
 
 
@@ -793,8 +807,8 @@ def _rasterize_small_boxes(target: DepthTarget, triangles: ScreenTriangles, cull
     else:
         # Front faces first, then back faces, which mostly lie behind them (all of them, on a
         # closed mesh): those the tiles' farthest depth already hides are dropped whole
-        # (:func:`_unoccluded`), the others read the z-buffer first and skip the costly
-        # atomic where it already holds a nearer key.
+        # (:func:`_unoccluded`); the others mostly lose their samples' depth tests, which
+        # cost a plain load each (see :func:`_test_and_store`).
         passes = [small & triangles.front, small & ~triangles.front]
     dr.eval(large, *passes)  # one kernel for the masks
     # Each pass spreads its own triangles over the lanes (more lanes per triangle than ``lanes``
@@ -806,8 +820,7 @@ def _rasterize_small_boxes(target: DepthTarget, triangles: ScreenTriangles, cull
         back = dr.compress(passes[1])
         if options.hierarchical_z and dr.width(back) > 0:
             back = _unoccluded(target, triangles, back)
-        _loop_over_boxes(target, triangles, back, max(lanes, options.lanes_per_triangle(dr.width(back))),
-                         read_first=True)
+        _loop_over_boxes(target, triangles, back, max(lanes, options.lanes_per_triangle(dr.width(back))))
     return large
 
 
@@ -872,11 +885,12 @@ def _unoccluded(target: DepthTarget, triangles: ScreenTriangles, ids):
     return dr.gather(UInt32, ids, dr.compress(~hidden))
 
 
-def _loop_over_boxes(target: DepthTarget, triangles: ScreenTriangles, ids, lanes=1, read_first=False):
+def _loop_over_boxes(target: DepthTarget, triangles: ScreenTriangles, ids, lanes=1):
     """The triangles ``ids`` (mi.UInt32): ``lanes`` lanes each, a symbolic loop over its bounding box.
 
     The setup is computed once per lane and stays in registers; lane j of a
-    triangle walks rows j, j + lanes, ... of its box.
+    triangle walks rows j, j + lanes, ... of its box, each over its span only
+    (:class:`RowCrossings`).
     """
     Float, UInt32, UInt64, _ = _types()
     if dr.width(ids) == 0:
@@ -893,16 +907,64 @@ def _loop_over_boxes(target: DepthTarget, triangles: ScreenTriangles, ids, lanes
     n = dr.width(tri)
     px = Float(x_lo)
     py = chosen.y_lo + row_offset  # past the box (a lane beyond its rows): no iteration
+    crossings = RowCrossings.of(setup)
+    px, last = crossings.span(py, x_lo, x_hi)
 
-    def body(px, py):
-        _test_and_store(target, setup, px, py, dr.full(mi.Bool, True, n), read_first)
-        wrap = px >= x_hi
-        return dr.select(wrap, x_lo, px + 1.0), dr.select(wrap, py + float(lanes), py)
+    def body(px, py, last):
+        _test_and_store(target, setup, px, py, dr.full(mi.Bool, True, n))
+        wrap = px >= last
+        next_py = py + float(lanes)
+        first, next_last = crossings.span(next_py, x_lo, x_hi)
+        return dr.select(wrap, first, px + 1.0), dr.select(wrap, next_py, py), dr.select(wrap, next_last, last)
 
     # Symbolic whatever the JitFlag: one kernel (an evaluated loop would launch one per iteration).
-    dr.while_loop(state=(px, py), cond=lambda px, py: py <= y_hi, body=body, label="rasterize_small",
+    dr.while_loop(state=(px, py, last), cond=lambda px, py, last: py <= y_hi, body=body, label="rasterize_small",
                   mode="symbolic")
     dr.eval(target.zbuffer)
+
+
+#: Samples added on either side of a row's span by :class:`RowCrossings`. The span's ends are
+#: float32 estimates of where the edge functions change sign, off by at most a few units in the
+#: last place of the coordinates (below 1/100 sample within the guard band): one whole sample
+#: of margin keeps every sample the exact test passes inside the span.
+SPAN_MARGIN = 1.0
+
+
+@dataclass
+class RowCrossings:
+    """Where each edge of a triangle crosses a row, so that the loop visits only a row's span, not its box.
+
+    Along a row the edge function of :func:`_test_and_store` is monotone in
+    x (also in float32: every rounding step is monotone), so the samples it
+    passes form one interval, bounded by the edge's crossing: above it for an
+    edge with ``sign * ey < 0``, below it for ``sign * ey > 0``, no bound for
+    a horizontal edge. The span is the intersection of the three intervals,
+    widened by :data:`SPAN_MARGIN` and clamped to the box; the exact test
+    still decides each sample in it, so the result is the box walk's bit for
+    bit. Thin triangles gain most: their box is mostly outside them.
+    """
+
+    edges: list  # (ax, ay, slope = ex / ey, limits_first, limits_last) per edge
+
+    @classmethod
+    def of(cls, setup: TriangleSetup) -> "RowCrossings":
+        edges = []
+        for ax, ay, ex, ey, s, _ in setup.edges:
+            direction = s * ey
+            edges.append((ax, ay, ex / ey, direction < 0, direction > 0))  # a lower, an upper bound
+        return cls(edges)
+
+    def span(self, py, x_lo, x_hi):
+        """(first, last) sample columns of row ``py`` that may be inside, first <= last, within [x_lo, x_hi]."""
+        sy = py + 0.5
+        lower, upper = x_lo, x_hi
+        for ax, ay, slope, limits_first, limits_last in self.edges:
+            crossing = ax + (sy - ay) * slope
+            known = dr.isfinite(crossing)  # NaN or inf (a horizontal edge's 0/0, an overflow): no bound
+            lower = dr.select(known & limits_first, dr.maximum(lower, dr.ceil(crossing - 0.5 - SPAN_MARGIN)), lower)
+            upper = dr.select(known & limits_last, dr.minimum(upper, dr.floor(crossing - 0.5 + SPAN_MARGIN)), upper)
+        first = dr.minimum(lower, x_hi)
+        return first, dr.maximum(upper, first)
 
 
 def _rasterize_fragments(target: DepthTarget, triangles: ScreenTriangles, nonempty, batch_fragments):
@@ -1033,7 +1095,7 @@ def scatter_image(values, visibility: VisibilityBuffer, background):
     values : mi.Color3f of width k; background : (3,) floats for uncovered samples
     """
     n = visibility.width * visibility.height
-    image = mi.Color3f(*(dr.full(mi.Float, float(background[c]), n) for c in range(3)))
+    image = mi.Color3f(*(filled(mi.Float, float(background[c]), n) for c in range(3)))
     dr.scatter(image, values, visibility.covered)
     return image
 
@@ -1044,12 +1106,30 @@ def interleaved_image(values, visibility: VisibilityBuffer, background):
     The layout of an ``(h, w, 3)`` array, so that reading it back is a single
     zero-copy ``.numpy()``. values : mi.Color3f of width k.
     """
-    n = visibility.width * visibility.height
-    image = _background(background, n)
+    image = backgrounds(background, visibility.width * visibility.height, 1)[0]
+    return scatter_interleaved(image, values, visibility)
+
+
+def scatter_interleaved(image, values, visibility: VisibilityBuffer):
+    """``values`` (mi.Color3f of width k) scattered into ``image`` (an evaluated mi.Float of width 3 w h,
+    see :func:`interleaved_image`) at the covered samples; returns it."""
     # One nested scatter (writes 3 i + c): three separate scatters into the same
     # target would each launch a kernel and recompute the shading.
     dr.scatter(image, values, visibility.covered)
     return image
+
+
+def backgrounds(background, n, count):
+    """``count`` evaluated images (mi.Float of width 3 n, channels interleaved) of the colour ``background``
+    ((3,) floats), written by one kernel (see :func:`filled`)."""
+    values = [float(background[c]) for c in range(3)]
+    if values[0] == values[1] == values[2]:
+        images = [dr.zeros(mi.Float, 3 * n) + dr.opaque(mi.Float, values[0]) for _ in range(count)]
+    else:
+        pattern = dr.gather(mi.Float, mi.Float(values), dr.arange(mi.UInt32, 3 * n) % 3)
+        images = [pattern + dr.opaque(mi.Float, 0.0) for _ in range(count)]  # opaque: distinct arrays
+    dr.eval(*images)
+    return images
 
 
 def interleave(image):
@@ -1058,13 +1138,6 @@ def interleave(image):
     out = dr.empty(mi.Float, 3 * n)
     dr.scatter(out, image, dr.arange(mi.UInt32, n))  # nested scatter: out[3 i + c] = image[c][i]
     return out
-
-
-def _background(background, n):
-    values = [float(background[c]) for c in range(3)]
-    if values[0] == values[1] == values[2]:
-        return dr.full(mi.Float, values[0], 3 * n)
-    return dr.gather(mi.Float, mi.Float(values), dr.arange(mi.UInt32, 3 * n) % 3)
 
 
 def resolve(image, width, height, factor):
