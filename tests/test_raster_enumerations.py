@@ -37,6 +37,50 @@ def test_loop_and_fragment_enumerations_agree_bit_for_bit(loop_lanes):
         np.testing.assert_array_equal(np.asarray(vb.barycentric), np.asarray(fragments.barycentric))
 
 
+def _slivers(size, m, seed):
+    """Long thin triangles at every angle (near-horizontal and near-vertical edges, whose row crossings are
+    the least well conditioned), some with corners on sample centres (ties of the fill rule), some reaching
+    far beyond the raster."""
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(-5, size + 5, (m, 2))
+    length = rng.uniform(5, 3 * size, (m, 1))
+    angle = rng.uniform(0, np.pi, (m, 1))
+    angle[: m // 4] = rng.choice([0.0, np.pi / 2], (m // 4, 1)) + rng.normal(0, 1e-4, (m // 4, 1))
+    b = a + length * np.hstack([np.cos(angle), np.sin(angle)])
+    width = rng.uniform(0.05, 2.0, (m, 1)) * np.hstack([-np.sin(angle), np.cos(angle)])
+    c = 0.5 * (a + b) + width
+    v = np.stack([a, b, c], 1)
+    v[: m // 8] = np.floor(v[: m // 8]) + 0.5  # corners on sample centres
+    return v.reshape(-1, 2), rng.uniform(0.1, 1.0, 3 * m), np.arange(3 * m)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_row_spans_keep_every_sample_of_thin_triangles(seed):
+    """The loop visits only each row's span (:class:`pipeline.RowCrossings`): on slivers it must still find
+    every sample the box walk of the fragment batches finds, bit for bit."""
+    size = 64
+    v, inv_z, faces = _slivers(size, 300, seed)
+
+    def run(options):
+        return raster2d(v[:, 0], v[:, 1], faces, options, inv_z, size, size)
+
+    loop, fragments = run(RasterOptions(small_box=size * size)), run(RasterOptions(small_box=0))
+    assert (triangle_image(fragments) != pipeline.NO_TRIANGLE).sum() > size * size // 4
+    np.testing.assert_array_equal(triangle_image(loop), triangle_image(fragments))
+    np.testing.assert_array_equal(np.asarray(loop.depth), np.asarray(fragments.depth))
+
+
+def test_a_span_without_its_margin_loses_samples(monkeypatch):
+    """Negative control of the test above: spans cut one sample inside the estimated crossings (margin -1
+    instead of +1) drop covered samples of the slivers, and the comparison sees it."""
+    size = 64
+    v, inv_z, faces = _slivers(size, 300, 3)
+    monkeypatch.setattr(pipeline, "SPAN_MARGIN", -1.0)
+    loop = raster2d(v[:, 0], v[:, 1], faces, RasterOptions(small_box=size * size), inv_z, size, size)
+    fragments = raster2d(v[:, 0], v[:, 1], faces, RasterOptions(small_box=0), inv_z, size, size)
+    assert (triangle_image(loop) != triangle_image(fragments)).sum() > 0
+
+
 def test_loop_lanes_follow_the_options():
     """The lane count per triangle is the options' (a stale module global would ignore them)."""
     assert RasterOptions(loop_lanes=1).lanes_per_triangle(10) == 1

@@ -186,7 +186,9 @@ def clip(positions_camera, faces, near, far, focal, width, height, guard_band=GU
     special = partial | (keep & beyond)
     dr.eval(keep, special)
     kept = dr.compress(keep)
-    out_faces = [[dr.gather(mi.UInt32, f, kept) for f in faces]]
+    # Every triangle kept whole (a mesh in view): its index lists as they are, not gathered again.
+    out_faces = [list(faces) if dr.width(kept) == dr.width(faces[0]) else [dr.gather(mi.UInt32, f, kept)
+                                                                           for f in faces]]
     sources = [kept]
     if dr.width(dr.compress(special)) == 0:
         return _assemble(positions_camera, None, out_faces, sources)
