@@ -17,7 +17,10 @@ Prints, measured in the same run on the same cores:
    the estimate the frame's memory check uses
    (:func:`mitsuba_shade.raster.api.frame_memory_estimate`).
 
-Usage: ``.venv/bin/python bench/bench_raster.py [--large] [--repeat N]``.
+Usage: ``.venv/bin/python bench/bench_raster.py [--large] [--repeat N] [--skip-scaling] [--profile]``.
+``--profile`` prints, under each comparison, the kernel time of each stage of
+our frame (transform and clip, z-buffer and visibility, shading and layout,
+read-back), each stage evaluated on its own.
 ``--large`` adds 5.2M triangles and 4096^2 to the scaling table.
 """
 
@@ -80,6 +83,11 @@ def random_triangles(count, seed=0):
 
 
 def ours(vertices, faces, size, cull=False):
+    renderer = _renderer(vertices, faces, size)
+    return lambda: renderer.render("phong", "classic", cull_backfaces=cull)
+
+
+def _renderer(vertices, faces, size):
     from mitsuba_shade import raster
 
     normals = vertices / np.maximum(np.linalg.norm(vertices, axis=1, keepdims=True), 1e-12)
@@ -88,8 +96,7 @@ def ours(vertices, faces, size, cull=False):
     material = raster.Material(kd=np.array(KD), ks=np.array(KS), shininess=SHININESS)
     scene = raster.RasterScene([mesh], [material], [raster.Light("point", LIGHT_POSITION, LIGHT_INTENSITY)],
                                camera, ambient=np.full(3, AMBIENT))
-    renderer = raster.Renderer(scene)
-    return lambda: renderer.render("phong", "classic", cull_backfaces=cull)
+    return raster.Renderer(scene)
 
 
 VERTEX_SHADER = """
@@ -225,6 +232,55 @@ def frame_work(vertices, faces, size, cull):
     return len(faces), len(vertices), tested, dr.width(visibility.covered)
 
 
+def stage_profile(vertices, faces, size, cull, repeat=5):
+    """Kernel time (ms, the fastest of ``repeat`` frames) of each stage of one of our frames, each stage
+    evaluated on its own: where the frame's time goes."""
+    from mitsuba_shade.raster import pipeline
+
+    renderer = _renderer(vertices, faces, size)
+    camera, device = renderer.scene.camera, renderer.device
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    best = {}
+    try:
+        for _ in range(repeat + 1):  # the first frame compiles
+            times = {}
+
+            def stage(name, fn):
+                dr.kernel_history()
+                dr.sync_thread()
+                result = fn()
+                dr.sync_thread()
+                times[name] = sum(k.get("execution_time", 0.0) for k in dr.kernel_history())
+                return result
+
+            def transform():
+                p = pipeline.to_camera(device.positions, camera.world_to_camera)
+                geometry = pipeline.clip(p, device.faces, camera.near, camera.far, camera.focal_pixels,
+                                         camera.width, camera.height)
+                x, y, inv_z = pipeline.project(geometry.positions, camera.focal_pixels, camera.width, camera.height)
+                dr.eval(x, y, inv_z, geometry.faces)
+                return geometry, (x, y, inv_z)
+
+            geometry, (x, y, inv_z) = stage("transform+clip", transform)
+            visibility = stage("z-buffer+visibility", lambda: pipeline.rasterize(
+                x, y, inv_z, geometry.faces, camera.width, camera.height, camera.near, camera.far, cull,
+                renderer.options))
+
+            def shading():
+                colors = renderer.shade_samples(geometry, visibility, "phong", "classic")
+                image = pipeline.interleaved_image(colors, visibility, renderer.scene.background)
+                dr.eval(image)
+                return image
+
+            image = stage("shading+layout", shading)
+            stage("read-back", lambda: image.numpy())
+            for name, value in times.items():
+                best[name] = min(best.get(name, float("inf")), value)
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    return best
+
+
 def limit_ms(work, size, limits):
     """The time (ms) the machine's limits allow for a frame's ``work`` (:func:`frame_work`)."""
     triangles, vertices, tested, covered = work
@@ -235,7 +291,7 @@ def limit_ms(work, size, limits):
     return 1e3 * max(memory, compute)
 
 
-def compare_with_llvmpipe(label, vertices, faces, cull, repeat, limits):
+def compare_with_llvmpipe(label, vertices, faces, cull, repeat, limits, profile=False):
     """One row: ours and llvmpipe alternately, their ratio, and ours as a multiple of the limit."""
     ours_frame = ours(vertices, faces, 1024, cull)
     try:
@@ -249,6 +305,9 @@ def compare_with_llvmpipe(label, vertices, faces, cull, repeat, limits):
     bound = limit_ms(frame_work(vertices, faces, 1024, cull), 1024, limits)
     print(f"  {label:26s} cull={'on ' if cull else 'off'}  ours {spread(ours_times)}  {gl_text}  "
           f"limit {bound:5.2f} ms: ours {statistics.median(ours_times) / bound:5.1f}x", flush=True)
+    if profile:
+        stages = stage_profile(vertices, faces, 1024, cull)
+        print("      kernel ms by stage: " + ", ".join(f"{name} {ms:.2f}" for name, ms in stages.items()), flush=True)
     return renderer_name
 
 
@@ -321,6 +380,8 @@ def main():
     parser.add_argument("--repeat", type=int, default=7, help="timed frames per measurement (median)")
     parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     parser.add_argument("--skip-scaling", action="store_true", help="only the comparisons")
+    parser.add_argument("--profile", action="store_true",
+                        help="under each comparison, the kernel time of each stage of our frame")
     args = parser.parse_args()
     mi.set_variant("llvm_ad_rgb")
     if args.child:
@@ -339,12 +400,12 @@ def main():
         vertices, faces = icosphere(subdivisions)
         for cull in (False, True):
             renderer_name = compare_with_llvmpipe(f"icosphere {len(faces):>9,d} tris", vertices, faces, cull,
-                                                  args.repeat, limits) or renderer_name
+                                                  args.repeat, limits, args.profile) or renderer_name
     for count in (10 ** 5, 10 ** 6):
         vertices, faces = random_triangles(count)
-        compare_with_llvmpipe(f"random    {count:>9,d} tris", vertices, faces, False, args.repeat, limits)
+        compare_with_llvmpipe(f"random    {count:>9,d} tris", vertices, faces, False, args.repeat, limits, args.profile)
     vertices, faces = icosphere(8)
-    compare_with_llvmpipe(f"icosphere {len(faces):>9,d} tris", vertices, faces, False, args.repeat, limits)
+    compare_with_llvmpipe(f"icosphere {len(faces):>9,d} tris", vertices, faces, False, args.repeat, limits, args.profile)
     print(f"  (llvmpipe: {renderer_name})")
     for subdivisions in (6, 7):
         vertices, faces = icosphere(subdivisions)
