@@ -491,11 +491,13 @@ class Lab:
     def render(self, panels=PANELS) -> list:
         """Shade ``panels`` (a list of (frequency, model)) from the kept visibility; returns them.
 
-        Every panel is traced first and all are evaluated together: Dr.Jit then
-        shades them in one kernel (one per stage: the backgrounds, the shading
-        with its scatters, the sRGB packing), and the interpolated attributes
-        the panels share are computed once. Evaluated panel by panel, a light
-        drag over nine panels launched about 240 kernels.
+        Every panel is traced first and all are evaluated together
+        (:meth:`~mitsuba_shade.raster.Renderer.shade_panels`): Dr.Jit then
+        shades them in a few kernels (the backgrounds; the per-face and
+        per-vertex colours; the samples with their scatters; the sRGB packing),
+        and the interpolated attributes the panels share are computed once.
+        Evaluated panel by panel, a light drag over nine panels launched about
+        240 kernels.
         """
         import drjit as dr
 
@@ -511,10 +513,8 @@ class Lab:
             return list(panels)
         n = self.size * self.size
         backgrounds = pipeline.backgrounds(background, n, len(panels))  # one kernel for all of them
-        images = []
-        for (frequency, model), image in zip(panels, backgrounds):
-            colors = self.renderer.shade_samples(self.geometry, self.visibility, frequency, model)
-            images.append(pipeline.scatter_interleaved(image, colors, self.visibility))
+        colors = self.renderer.shade_panels(self.geometry, self.visibility, panels)
+        images = [pipeline.scatter_interleaved(image, c, self.visibility) for image, c in zip(backgrounds, colors)]
         dr.eval(*images)
         packed = [_packed_srgb(image, self.size) for image in images]
         dr.eval(*packed)

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -163,6 +165,60 @@ class Renderer:
         geometry and visibility: the interpolated vertex attributes are then
         taken again while the attributes stay.
         """
+        # A differentiable frame's BSDF parameters may change between frames: its albedo is tabulated afresh.
+        args = self._shade_args(model, time, inputs, fresh_albedo=inputs is not None)
+        inputs = args.inputs
+        if shading in ("flat", "gouraud"):
+            return self._to_samples(shading, self._shade_points(shading, args), geometry, visibility)
+        return self._shade_fragments(geometry, visibility, args, reuse)
+
+    def shade_panels(self, geometry, visibility, panels, time: float = 0.0) -> list:
+        """:meth:`shade_samples` of the uploaded scene for each (shading, model) of ``panels``, built so that
+        one evaluation computes them all: the per-face and per-vertex colours of every flat and Gouraud
+        panel are evaluated together first (one kernel per size), so that gathering them to the samples
+        evaluates nothing in between and the panels' sample kernels fuse into one."""
+        args = {panel: self._shade_args(panel[1], time) for panel in panels}
+        points = {panel: self._shade_points(panel[0], args[panel]) for panel in panels
+                  if panel[0] in ("flat", "gouraud")}
+        dr.eval(*points.values())
+        return [self._to_samples(panel[0], points[panel], geometry, visibility) if panel in points
+                else self._shade_fragments(geometry, visibility, args[panel], None) for panel in panels]
+
+    def _shade_args(self, model, time, inputs=None, fresh_albedo=False) -> "_ShadeArgs":
+        """What :func:`~mitsuba_shade.raster.shade.shade` reads: ``inputs`` (a differentiable frame's) or
+        the uploaded scene's, and the scene's materials, eye, the model and time."""
+        if inputs is None:
+            device, scene = self.device, self.scene
+            inputs = differentiable.FrameInputs(device.positions, device.normals, device.uvs, device.colors,
+                                                device.face_normals, device.face_centroids, device.face_uvs,
+                                                scene.lights, scene.ambient, scene.background)
+        return _ShadeArgs(inputs, (self.scene.materials, inputs.lights, inputs.ambient, self.scene.camera.origin,
+                                   model, time, fresh_albedo))
+
+    def _shade_points(self, shading, args: "_ShadeArgs"):
+        """Flat: the colour of each face, at its centroid with its Newell normal. Gouraud: of each vertex."""
+        device, inputs = self.device, args.inputs
+        colors = inputs.colors
+        if shading == "flat":
+            face_colors = None
+            if colors is not None:
+                face_colors = sum(dr.gather(mi.Color3f, colors, f) for f in device.faces) * (1.0 / 3.0)
+            points = ShadingPoints(inputs.face_centroids, inputs.face_normals, inputs.face_uvs, device.face_shape,
+                                   face_colors)
+        else:
+            points = ShadingPoints(inputs.positions, inputs.normals, inputs.uvs, device.vertex_shape, colors)
+        return shade(points, *args.shade)
+
+    @staticmethod
+    def _to_samples(shading, values, geometry, visibility):
+        """Per-face (flat) or per-vertex (Gouraud) colours at the covered samples."""
+        if shading == "flat":
+            return pipeline.per_face(values, geometry, visibility)
+        return pipeline.interpolate(values, geometry, visibility)
+
+    def _shade_fragments(self, geometry, visibility, args: "_ShadeArgs", reuse):
+        """Phong frequency: the model at every covered sample, from the interpolated attributes."""
+        inputs = args.inputs
 
         def at_samples(name, attribute, how):
             if attribute is None:
@@ -171,35 +227,13 @@ class Renderer:
                 return how(attribute, geometry, visibility)
             return reuse.get(name, [attribute], lambda: how(attribute, geometry, visibility))
 
-        device, scene = self.device, self.scene
-        fresh_albedo = inputs is not None
-        if inputs is None:
-            inputs = differentiable.FrameInputs(device.positions, device.normals, device.uvs, device.colors,
-                                                device.face_normals, device.face_centroids, device.face_uvs,
-                                                scene.lights, scene.ambient, scene.background)
-        eye = scene.camera.origin
-        args = (scene.materials, inputs.lights, inputs.ambient, eye, model, time, fresh_albedo)
-        colors = inputs.colors
-        if shading == "flat":
-            # One evaluation per face, at its centroid with its Newell normal.
-            face_colors = None
-            if colors is not None:
-                face_colors = sum(dr.gather(mi.Color3f, colors, f) for f in device.faces) * (1.0 / 3.0)
-            faces = ShadingPoints(inputs.face_centroids, inputs.face_normals, inputs.face_uvs, device.face_shape,
-                                  face_colors)
-            per_face = shade(faces, *args)
-            return pipeline.per_face(per_face, geometry, visibility)
-        if shading == "gouraud":
-            vertices = ShadingPoints(inputs.positions, inputs.normals, inputs.uvs, device.vertex_shape, colors)
-            per_vertex = shade(vertices, *args)
-            return pipeline.interpolate(per_vertex, geometry, visibility)
         fragments = ShadingPoints(
             at_samples("sample positions", inputs.positions, pipeline.interpolate),
             at_samples("sample normals", inputs.normals, pipeline.interpolate),
             at_samples("sample uvs", inputs.uvs, pipeline.interpolate),
-            at_samples("sample shapes", device.face_shape, pipeline.per_face),
-            at_samples("sample colors", colors, pipeline.interpolate))
-        return shade(fragments, *args)
+            at_samples("sample shapes", self.device.face_shape, pipeline.per_face),
+            at_samples("sample colors", inputs.colors, pipeline.interpolate))
+        return shade(fragments, *args.shade)
 
     def render_tensor(self, shading: str = "phong", model: str = "bsdf", ssaa: int = 1,
                       cull_backfaces: bool = False, time: float = 0.0, params=None, antialias: bool = True):
@@ -355,6 +389,15 @@ class Renderer:
         image = pipeline.scatter_image(colors, visibility, self.scene.background)
         image = pipeline.resolve(image, camera.width, camera.height, ssaa)
         return to_numpy(image, camera.width, camera.height)
+
+
+@dataclass
+class _ShadeArgs:
+    """The frame inputs of a shading, and the arguments of :func:`~mitsuba_shade.raster.shade.shade` after
+    the points (materials, lights, ambient, eye, model, time, fresh_albedo)."""
+
+    inputs: object
+    shade: tuple
 
 
 class _FrameGeometry:
