@@ -16,7 +16,11 @@ sandboxes set it): with it every module is compiled from source at every
 start, which no installed package pays and which would time Python's
 compiler rather than the command.
 
-Usage: ``.venv/bin/python bench/bench_startup.py [--runs N] [--scene XML]``
+With ``--all`` it loops over every scene under ``scenes/`` and
+``bench/scenes/startup_sphere.xml`` (an analytic ``<shape type="sphere">``,
+which the rasterizer tessellates) and prints one row per scene.
+
+Usage: ``.venv/bin/python bench/bench_startup.py [--runs N] [--scene XML ... | --all] [--raster-args ARGS]``
 """
 
 from __future__ import annotations
@@ -48,10 +52,36 @@ def _timed(cmd, cwd) -> float:
     return elapsed
 
 
+#: The scene with an analytic sphere that ``--all`` adds to those under scenes/.
+SPHERE_SCENE = ROOT / "bench" / "scenes" / "startup_sphere.xml"
+
+
+def measure(exe, scene: Path, runs: int, raster_args: str) -> dict:
+    """Median and range of (a) and (b) for one scene: ``{name: [seconds, ...]}``, alternating."""
+    scene = str(scene.resolve())
+    with tempfile.TemporaryDirectory() as tmp:
+        output = Path(tmp) / "startup.exr"
+        cli = [exe, "raster", scene, "-o", str(output), "--resolution", "256x256", "--force"] + raster_args.split()
+        bare = [sys.executable, "-c",
+                "import mitsuba_shade, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); "
+                f"mi.load_file({scene!r})"]
+        commands = {f"cli raster 256x256 {raster_args}".rstrip(): cli, "bare import+set_variant+load_file": bare}
+        times = {name: [] for name in commands}
+        for cmd in commands.values():  # warm-up: fills Dr.Jit's kernel cache
+            _timed(cmd, tmp)
+        for _ in range(runs):
+            for name, cmd in commands.items():
+                times[name].append(_timed(cmd, tmp))
+    return times
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=7, help="timed runs of each command (default: 7)")
-    parser.add_argument("--scene", default=str(ROOT / "scenes" / "phong_vs_roughplastic.xml"))
+    parser.add_argument("--scene", nargs="+", default=[str(ROOT / "scenes" / "phong_vs_roughplastic.xml")],
+                        help="one or more scenes (default: scenes/phong_vs_roughplastic.xml)")
+    parser.add_argument("--all", action="store_true",
+                        help="every scene under scenes/ and bench/scenes/startup_sphere.xml, one row each")
     parser.add_argument("--raster-args", default="",
                         help="extra arguments of the raster command, e.g. '--model classic' (no albedo table)")
     args = parser.parse_args()
@@ -59,25 +89,25 @@ def main() -> None:
     exe = shutil.which("mitsuba-shade", path=str(Path(sys.executable).parent)) or shutil.which("mitsuba-shade")
     if exe is None:
         sys.exit("bench_startup: the mitsuba-shade console script is not installed next to this python")
-    scene = str(Path(args.scene).resolve())
-    with tempfile.TemporaryDirectory() as tmp:
-        output = Path(tmp) / "startup.exr"
-        cli = [exe, "raster", scene, "-o", str(output), "--resolution", "256x256", "--force"] + args.raster_args.split()
-        bare = [sys.executable, "-c",
-                "import mitsuba_shade, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); "
-                f"mi.load_file({scene!r})"]
-        commands = {f"cli raster 256x256 {args.raster_args}".rstrip(): cli, "bare import+set_variant+load_file": bare}
-        times = {name: [] for name in commands}
-        for cmd in commands.values():  # warm-up: fills Dr.Jit's kernel cache
-            _timed(cmd, tmp)
-        for _ in range(args.runs):
-            for name, cmd in commands.items():
-                times[name].append(_timed(cmd, tmp))
-    print(f"start-up, {args.runs} runs each, alternating, fresh processes ({os.cpu_count()} CPUs)")
-    for name, values in times.items():
-        print(f"  {name:36s} median {statistics.median(values):.3f} s  range {min(values):.3f}-{max(values):.3f} s")
-    a, b = (statistics.median(v) for v in times.values())
-    print(f"ratio cli / bare = {a / b:.2f}  (target <= {TARGET})  {'ok' if a / b <= TARGET else 'ABOVE TARGET'}")
+    scenes = (sorted((ROOT / "scenes").glob("*.xml")) + [SPHERE_SCENE]) if args.all else [Path(s) for s in args.scene]
+    print(f"start-up, {args.runs} runs each, alternating, fresh processes ({os.cpu_count()} CPUs)"
+          + (f", raster args '{args.raster_args}'" if args.raster_args else ""))
+    if len(scenes) > 1:
+        print(f"  {'scene':44s} {'cli s':>6s} {'bare s':>6s} {'ratio':>6s}")
+    worst = 0.0
+    for scene in scenes:
+        times = measure(exe, scene, args.runs, args.raster_args)
+        a, b = (statistics.median(v) for v in times.values())
+        worst = max(worst, a / b)
+        if len(scenes) > 1:
+            print(f"  {scene.name:44s} {a:6.3f} {b:6.3f} {a / b:6.2f}  {'ok' if a / b <= TARGET else 'ABOVE'}",
+                  flush=True)
+            continue
+        for name, values in times.items():
+            print(f"  {name:36s} median {statistics.median(values):.3f} s  range {min(values):.3f}-{max(values):.3f} s")
+        print(f"ratio cli / bare = {a / b:.2f}  (target <= {TARGET})  {'ok' if a / b <= TARGET else 'ABOVE TARGET'}")
+    if len(scenes) > 1:
+        print(f"worst ratio cli / bare = {worst:.2f}  (target <= {TARGET})  {'ok' if worst <= TARGET else 'ABOVE TARGET'}")
 
 
 if __name__ == "__main__":

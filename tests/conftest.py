@@ -17,6 +17,8 @@ The fixture sets the variant before the test and again after it, so a test
 that switches variants itself cannot leak its choice into the next one.
 """
 
+import os
+
 import mitsuba_shade  # noqa: F401  (must precede mitsuba/drjit: it picks libLLVM)
 import mitsuba as mi
 import pytest
@@ -26,6 +28,9 @@ DEFAULT_VARIANT = "llvm_ad_rgb"
 
 
 def pytest_configure(config):
+    # No on-disk cache of fitted phongs (raster.fallback) for the suite and the commands it runs: every test
+    # fits for itself and nothing is written outside tmp_path; a test of the cache sets its own folder.
+    os.environ["MITSUBA_SHADE_CACHE_DIR"] = ""
     config.addinivalue_line("markers", "variant(name): run the test in Mitsuba variant NAME "
                                        f"(default {DEFAULT_VARIANT})")
 

@@ -177,3 +177,34 @@ def test_sphere_subdivisions_set_the_tessellation_and_flat_shading_shows_it():
     for bad in (-1, 8, 2.5, True):
         with pytest.raises(InputError, match="subdivisions"):
             raster.from_mitsuba(scene, bad)
+
+
+def test_a_fitted_phong_is_kept_on_disk_for_the_next_process(tmp_path, monkeypatch, capsys):
+    """The bug: every `raster --model classic` of a scene with a cooktorrance or roughplastic fitted its phong
+    again (about a second per BSDF at start-up). Now the fit is read back from the on-disk cache, with the
+    fit's own values (the same image), and stderr still names the fitted phong. Negative controls: another
+    parameter value is another BSDF (fitted again), and a corrupted file is ignored, not trusted."""
+    from mitsuba_shade import fit
+    from mitsuba_shade.raster import fallback
+
+    monkeypatch.setenv(fallback.CACHE_ENV, str(tmp_path))
+    monkeypatch.setattr(fallback, "_CACHE", {})
+    gold = mi.load_dict({"type": "cooktorrance", "material": "Au", "alpha": 0.2})
+    fitted = fallback.fitted_coefficients(gold)
+    files = list((tmp_path / "fitted-phong").glob("*.json"))
+    assert fitted is not None and len(files) == 1
+    capsys.readouterr()
+
+    calls = []
+    real_fit = fit.fit
+    monkeypatch.setattr(fit, "fit", lambda *a, **k: calls.append(a) or real_fit(*a, **k))
+    monkeypatch.setattr(fallback, "_CACHE", {})  # a new process: only the disk remembers
+    again = fallback.fitted_coefficients(mi.load_dict({"type": "cooktorrance", "material": "Au", "alpha": 0.2}))
+    assert calls == [] and "fitted phong" in capsys.readouterr().err
+    assert all(np.array_equal(a, b) for a, b in zip(fitted, again))  # bit for bit: the image does not change
+
+    other = fallback.fitted_coefficients(mi.load_dict({"type": "cooktorrance", "material": "Au", "alpha": 0.3}))
+    assert len(calls) == 1 and other[2] != fitted[2]  # another roughness: its own fit
+    files[0].write_text("{not json")
+    monkeypatch.setattr(fallback, "_CACHE", {})
+    assert fallback.fitted_coefficients(gold)[2] == fitted[2] and len(calls) == 2  # refitted, not trusted

@@ -153,6 +153,9 @@ def albedo_device(bsdf, mu, samples: int = QMC_SAMPLES, time: float = 0.0, phi_i
     sample2 = mi.Point2f(dr.gather(mi.Float, points[0], k), dr.gather(mi.Float, points[1], k))
     _, weight = bsdf.sample(ctx or mi.BSDFContext(), si, sample1, sample2)
     weight = mi.Color3f(weight)
+    # One kernel for the three channels: each block sum evaluates its input, so without this the BSDF's
+    # sampling kernel ran once per channel (three times the work, 20 ms of the raster command's start-up).
+    dr.eval(weight)
     return [dr.block_sum(weight[c], samples) * (1.0 / samples) for c in range(3)]
 
 

@@ -14,7 +14,6 @@ import math
 
 import mitsuba as mi
 import numpy as np
-import trimesh
 
 from mitsuba_shade import raster
 from mitsuba_shade import environment as env
@@ -219,6 +218,8 @@ def sphere_image(bsdf, res: int = SPHERE_RES, environment: str = "studio") -> np
     Returns the linear RGB image (res, res, 3) float32.
     """
     env.sphere_emitters(environment)  # an unknown name is refused before any work
+    import trimesh  # start-up: trimesh pulls in SciPy (~0.6 s), and fit imports this module (raster's fitted phong)
+
     mesh = raster.mesh_from_trimesh(trimesh.creation.icosphere(subdivisions=4), "sphere", use_normals=True)
     camera = raster.Camera.look_at([0, 0, 4.0], [0, 0, 0], [0, 1, 0], 40.0, res, res)
     light = raster.Light("directional", SPHERE_LIGHT_DIRECTION, SPHERE_LIGHT_IRRADIANCE)

@@ -15,18 +15,43 @@ The fit runs on first use (a classic or toon frame showing the material),
 once per BSDF (cached by its description, so the same material in another
 scene is not fitted again), and says so once on stderr. Where the fit cannot
 run, the material keeps its defaults (kd 0.5 grey, ks 0) and stderr says that.
+
+A fit takes about a second per BSDF (and importing :mod:`mitsuba_shade.fit`),
+which every ``mitsuba-shade raster --model classic`` paid again at start-up,
+so successful fits are also kept on disk, one small JSON file each under
+:func:`cache_folder` (``$XDG_CACHE_HOME/mitsuba-shade/fitted-phong``,
+``~/.cache/...`` by default; :data:`CACHE_ENV` moves it, or set empty turns it
+off). A file is found again only by the same BSDF (its class, description and
+every traversed parameter value, bit for bit) fitted by the same code (the
+versions of Mitsuba, Dr.Jit and this package, and the size and modification
+time of each of this package's source files): the coefficients read back are
+the fit's own float64 values, so the image is the one a fresh fit draws. A
+failed fit is not kept; a cache that cannot be read or written is skipped.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import sys
+import tempfile
+from pathlib import Path
 
+import drjit as dr
+import mitsuba as mi
 import numpy as np
 
+import mitsuba_shade
 from mitsuba_shade.errors import InputError
 
 #: BSDF description -> (kd, ks, shininess) or None (the fit failed), the fits done in this process.
 _CACHE: dict = {}
+
+#: Environment variable: the folder of the on-disk fit cache; set but empty, no cache on disk.
+CACHE_ENV = "MITSUBA_SHADE_CACHE_DIR"
+#: Bumped when the cache file's layout changes.
+CACHE_FORMAT = 1
 
 
 def needs_fit(bsdf, ks) -> bool:
@@ -57,9 +82,15 @@ def fitted_coefficients(bsdf):
     key = _key(bsdf)
     if key in _CACHE:
         return _CACHE[key]
+    name = _describe(bsdf)
+    stored = _read_cache(bsdf, key)
+    if stored is not None:
+        coefficients, relative_error = stored
+        _note_fitted(name, coefficients, relative_error)
+        _CACHE[key] = coefficients
+        return coefficients
     from mitsuba_shade import fit  # cycle: fit -> measure.lobes -> raster (shade imports this module)
 
-    name = _describe(bsdf)
     try:
         result = fit.fit(bsdf, model="phong")
         values = result.parameters
@@ -68,16 +99,101 @@ def fitted_coefficients(bsdf):
                         float(values["exponent"]))
         if not all(np.all(np.isfinite(c)) for c in coefficients):
             raise ValueError("the fit gave a non-finite coefficient")
-        kd, ks, exponent = coefficients
-        print(f"raster: BSDF {name} has no classic coefficients; the classic and toon models use its fitted "
-              f"phong: kd {np.round(kd, 3).tolist()}, ks {np.round(ks, 3).tolist()}, exponent {exponent:.3g} "
-              f"(relative fit error {result.relative_error:.2g})", file=sys.stderr)
+        _note_fitted(name, coefficients, result.relative_error)
+        _write_cache(bsdf, key, coefficients, float(result.relative_error))
     except (InputError, ValueError, RuntimeError, TypeError, KeyError) as exc:
         coefficients = None
         print(f"raster: BSDF {name} has no classic coefficients and its phong fit failed ({exc}); the classic "
               "and toon models use kd 0.5 grey, ks 0", file=sys.stderr)
     _CACHE[key] = coefficients
     return coefficients
+
+
+def _note_fitted(name, coefficients, relative_error) -> None:
+    kd, ks, exponent = coefficients
+    print(f"raster: BSDF {name} has no classic coefficients; the classic and toon models use its fitted "
+          f"phong: kd {np.round(kd, 3).tolist()}, ks {np.round(ks, 3).tolist()}, exponent {exponent:.3g} "
+          f"(relative fit error {relative_error:.2g})", file=sys.stderr)
+
+
+def cache_folder() -> Path | None:
+    """The folder of the on-disk fit cache, or None (:data:`CACHE_ENV` set but empty: no cache on disk)."""
+    folder = os.environ.get(CACHE_ENV)
+    if folder is not None:
+        return Path(folder) / "fitted-phong" if folder else None
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "mitsuba-shade" / "fitted-phong"
+
+
+def _code_stamp() -> list:
+    """What identifies the code that fits: versions, and each source file's size and modification time."""
+    roots = [Path(mitsuba_shade.__file__).parent]
+    plugins = sys.modules.get("mitsuba_shade.plugins")
+    roots += [Path(p) for p in getattr(plugins, "__path__", [])]
+    files = []
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            stat = path.stat()
+            files.append([str(path), stat.st_size, stat.st_mtime_ns])
+    return [CACHE_FORMAT, mi.__version__, dr.__version__, mitsuba_shade.__version__, files]
+
+
+def _cache_path(bsdf, key: str) -> Path | None:
+    """The cache file of ``bsdf``: named by the hash of its description, parameter values and the code stamp."""
+    folder = cache_folder()
+    if folder is None:
+        return None
+    digest = hashlib.sha256(json.dumps([key, _code_stamp()]).encode())
+    params = mi.traverse(bsdf)
+    for name in sorted(params.keys()):  # the values themselves: to_string may round them or leave them out
+        value = params[name]
+        digest.update(name.encode())
+        try:
+            array = np.ascontiguousarray(np.asarray(value))
+            digest.update(f"{array.dtype}{array.shape}".encode() + array.tobytes())
+        except (TypeError, ValueError, RuntimeError):
+            digest.update(repr(value).encode())
+    return folder / f"{digest.hexdigest()}.json"
+
+
+def _read_cache(bsdf, key: str):
+    """``((kd, ks, shininess), relative error)`` stored for ``bsdf``, or None (no file, another BSDF, unreadable)."""
+    try:
+        path = _cache_path(bsdf, key)
+        if path is None or not path.is_file():
+            return None
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("key") != key:
+            return None
+        kd, ks = (np.asarray(data[name], np.float64).reshape(3) for name in ("kd", "ks"))
+        shininess, error = float(data["shininess"]), float(data["relative_error"])
+    except (OSError, ValueError, TypeError, KeyError, RuntimeError):
+        return None
+    if not (np.all(np.isfinite(kd)) and np.all(np.isfinite(ks)) and np.isfinite(shininess)):
+        return None
+    return (kd, ks, shininess), error
+
+
+def _write_cache(bsdf, key: str, coefficients, relative_error: float) -> None:
+    """Keep a successful fit on disk, atomically (a concurrent reader sees the whole file or none)."""
+    kd, ks, shininess = coefficients
+    try:
+        path = _cache_path(bsdf, key)
+        if path is None:
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = json.dumps({"key": key, "kd": kd.tolist(), "ks": ks.tolist(), "shininess": shininess,
+                           "relative_error": relative_error})  # floats as repr: they read back bit for bit
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as handle:
+                handle.write(text)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    except (OSError, RuntimeError, TypeError, ValueError):
+        pass  # a read-only or full disk: the next run fits again
 
 
 def classic_material(material):
