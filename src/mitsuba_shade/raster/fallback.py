@@ -17,7 +17,7 @@ scene is not fitted again), and says so once on stderr. Where the fit cannot
 run, the material keeps its defaults (kd 0.5 grey, ks 0) and stderr says that.
 
 A fit takes about a second per BSDF (and importing :mod:`mitsuba_shade.fit`),
-which every ``mitsuba-shade raster --model classic`` paid again at start-up,
+which every classic or toon frame of a new process paid again at start-up,
 so successful fits are also kept on disk, one small JSON file each under
 :func:`cache_folder` (``$XDG_CACHE_HOME/mitsuba-shade/fitted-phong``,
 ``~/.cache/...`` by default; :data:`CACHE_ENV` moves it, or set empty turns it
