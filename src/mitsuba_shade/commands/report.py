@@ -9,7 +9,6 @@ from pathlib import Path
 
 from mitsuba_shade.commands._common import (ProgressBar, add_force_argument, add_variant_argument, default_output_path,
                                             use_variant)
-from mitsuba_shade.compare import report
 
 HELP = "run verify, regress, the lobe comparisons and the figures; write one HTML page"
 DESCRIPTION = ("Run the verification battery, the regression set at its default size, the demo's lobe "
@@ -26,6 +25,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from mitsuba_shade.compare import report  # start-up: 5 ms (html, platform), which every command paid
     from mitsuba_shade.compare import verify  # start-up: ~0.65 s (trimesh, SciPy) that `report --help` need not pay
 
     out_dir = Path(args.output)

@@ -170,7 +170,14 @@ def radical_inverse(k: np.ndarray, base: int) -> np.ndarray:
     return result
 
 
+#: samples -> the Halton points as host arrays: the same for every BSDF, computed once (1.4 ms
+#: each time otherwise, 30 ms of a raster start-up with 21 materials).
+_HALTON: dict = {}
+
+
 def halton_points(samples: int):
     """The first ``samples`` Halton points in bases 2, 3, 5 as three mi.Float (index 0 skipped: it is the origin)."""
-    k = np.arange(1, samples + 1)
-    return [mi.Float(np.minimum(radical_inverse(k, base), 1 - 2 ** -24).astype(np.float32)) for base in (2, 3, 5)]
+    if samples not in _HALTON:
+        k = np.arange(1, samples + 1)
+        _HALTON[samples] = [np.minimum(radical_inverse(k, base), 1 - 2 ** -24).astype(np.float32) for base in (2, 3, 5)]
+    return [mi.Float(column) for column in _HALTON[samples]]

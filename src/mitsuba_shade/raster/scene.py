@@ -695,14 +695,24 @@ def flat_polygons(positions: np.ndarray, faces: np.ndarray, face_shape: np.ndarr
         return np.zeros(0, np.int64)
     positions = np.asarray(positions, dtype=np.float64)
     shape = np.zeros(m, np.int64) if face_shape is None else np.asarray(face_shape, np.int64)
-    corners = positions[faces].reshape(-1, 3)
-    vertex = _row_ids(np.column_stack([corners, np.repeat(shape, 3)])).reshape(m, 3)
-    edges = np.sort(np.stack([vertex[:, [0, 1]], vertex[:, [1, 2]], vertex[:, [2, 0]]], axis=1).reshape(-1, 2),
-                    axis=1)
+    vertex_shape = np.full(len(positions), -1, np.int64)
+    vertex_shape[faces] = shape[:, None]
+    if np.array_equal(vertex_shape[faces], np.broadcast_to(shape[:, None], faces.shape)):
+        # Each vertex in one mesh (as prepare concatenates them): ids per vertex, 6x fewer rows than corners.
+        used = vertex_shape >= 0
+        ids = np.zeros(len(positions), np.int64)
+        ids[used] = _row_ids(np.column_stack([positions[used], vertex_shape[used]]))
+        vertex = ids[faces]
+    else:  # a vertex shared by two meshes' faces: one id per (position, mesh) of each corner
+        corners = positions[faces].reshape(-1, 3)
+        vertex = _row_ids(np.column_stack([corners, np.repeat(shape, 3)])).reshape(m, 3)
+    start, end = vertex.reshape(-1), np.roll(vertex, -1, axis=1).reshape(-1)  # edges (0 1), (1 2), (2 0)
+    # Each edge as one integer (low id, high id): one stable argsort, the order a lexsort of the pairs gives.
+    edges = np.minimum(start, end) * (int(vertex.max()) + 1) + np.maximum(start, end)
     owner = np.repeat(np.arange(m), 3)
-    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    order = np.argsort(edges, kind="stable")
     edges, owner = edges[order], owner[order]
-    shared = np.all(edges[1:] == edges[:-1], axis=1)
+    shared = edges[1:] == edges[:-1]
     a, b = owner[:-1][shared], owner[1:][shared]
     normals = normals_mod.face_normals(positions, faces)
     centroids = positions[faces].mean(axis=1)
