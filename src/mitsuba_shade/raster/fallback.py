@@ -26,7 +26,8 @@ every traversed parameter value, bit for bit) fitted by the same code (the
 versions of Mitsuba, Dr.Jit and this package, and the size and modification
 time of each of this package's source files): the coefficients read back are
 the fit's own float64 values, so the image is the one a fresh fit draws. A
-failed fit is not kept; a cache that cannot be read or written is skipped.
+failed fit is not kept, nor the fit of a BSDF without a description (``to_string``
+fails: Mitsuba's ``blendbsdf``); a cache that cannot be read or written is skipped.
 """
 
 from __future__ import annotations
@@ -139,9 +140,11 @@ def _code_stamp() -> list:
 
 
 def _cache_path(bsdf, key: str) -> Path | None:
-    """The cache file of ``bsdf``: named by the hash of its description, parameter values and the code stamp."""
+    """The cache file of ``bsdf``: named by the hash of its description, parameter values and the code stamp.
+    None without a cache folder, or for a BSDF whose ``to_string`` fails (a ``blendbsdf`` here): its key is
+    its identity in this process, which names nothing in another."""
     folder = cache_folder()
-    if folder is None:
+    if folder is None or key == f"{bsdf.class_name()}@{id(bsdf)}":
         return None
     digest = hashlib.sha256(json.dumps([key, _code_stamp()]).encode())
     params = mi.traverse(bsdf)
