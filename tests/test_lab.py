@@ -287,9 +287,12 @@ def test_slider_moves_reuse_the_compiled_kernels():
     LLVM compilation. Negative control: toon smooth is still a literal (a Python branch of the band
     formula), so a fresh smooth value does compile, which shows the count can see a literal."""
     lab = make_lab()
+    # Warm-up: each control once, since each set of panels (six, three classic, three toon, nine) is
+    # shaded by kernels of its own (the panels of a move are evaluated together).
     lab.set_classic("kd", 0.41)
+    lab.set_classic("exponent", 1.2)
     lab.set_classic("highlight", 0.91)
-    lab.set_light(20.0, 10.0)  # warm-up
+    lab.set_light(20.0, 10.0)
     fresh = 0.3 + secrets.randbelow(10 ** 6) * 1e-8  # never used before: Dr.Jit's disk cache cannot hide a literal
     assert _compiled_kernels(lambda: lab.set_classic("kd", fresh)) == 0
     assert _compiled_kernels(lambda: lab.set_classic("ks", fresh / 2)) == 0
