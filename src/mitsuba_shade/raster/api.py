@@ -189,9 +189,9 @@ class Renderer:
         the uploaded scene's, and the scene's materials, eye, the model and time."""
         if inputs is None:
             device, scene = self.device, self.scene
+            # The flat points as None: read from the device where flat shading needs them (made on first use).
             inputs = differentiable.FrameInputs(device.positions, device.normals, device.uvs, device.colors,
-                                                device.face_normals, device.face_centroids, device.face_uvs,
-                                                scene.lights, scene.ambient, scene.background)
+                                                None, None, None, scene.lights, scene.ambient, scene.background)
         return _ShadeArgs(inputs, (self.scene.materials, inputs.lights, inputs.ambient, self.scene.camera.origin,
                                    model, time, fresh_albedo))
 
@@ -203,8 +203,10 @@ class Renderer:
             face_colors = None
             if colors is not None:
                 face_colors = sum(dr.gather(mi.Color3f, colors, f) for f in device.faces) * (1.0 / 3.0)
-            points = ShadingPoints(inputs.face_centroids, inputs.face_normals, inputs.face_uvs, device.face_shape,
-                                   face_colors)
+            uploaded = inputs.face_normals is None
+            points = ShadingPoints(device.face_centroids if uploaded else inputs.face_centroids,
+                                   device.face_normals if uploaded else inputs.face_normals,
+                                   device.face_uvs if uploaded else inputs.face_uvs, device.face_shape, face_colors)
         else:
             points = ShadingPoints(inputs.positions, inputs.normals, inputs.uvs, device.vertex_shape, colors)
         return shade(points, *args.shade)

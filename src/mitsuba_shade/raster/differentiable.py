@@ -97,7 +97,8 @@ class FrameInputs:
 
     positions : mi.Point3f (device vertices); normals : mi.Vector3f; uvs : mi.Point2f
     colors : mi.Color3f or None; face_normals : mi.Vector3f; face_centroids : mi.Point3f
-    face_uvs : mi.Point2f; lights : list of FrameLight; ambient, background : Color3f or (3,) floats
+    face_uvs : mi.Point2f (the three None: the device scene's own, made where flat shading reads them)
+    lights : list of FrameLight; ambient, background : Color3f or (3,) floats
     """
 
     positions: object

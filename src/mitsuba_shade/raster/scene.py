@@ -641,6 +641,9 @@ class DeviceScene:
         Flat shading's points: one per *polygon* (see :func:`flat_polygons`), so every face of a
         polygon carries its polygon's normal, area-weighted centroid and centroid uv.
     face_polygon : mi.UInt32 of width m, the polygon of each face; polygon_count : int
+        These five are computed on first use (from ``flat_source``, the host arrays): finding the
+        polygons is the costliest part of the upload (18 ms at 10k triangles, 240 ms at 100k), and
+        only flat shading and differentiable frames read them.
     vertex_shape, face_shape : mi.UInt32, mesh index of each vertex / face
     vertex_source : mi.UInt32 of width n, the vertex of the concatenated input
         meshes each device vertex comes from (they differ where creases split vertices)
@@ -653,16 +656,44 @@ class DeviceScene:
     normals: object
     uvs: object
     faces: list
-    face_normals: object
-    face_centroids: object
-    face_uvs: object
     vertex_shape: object
     face_shape: object
     vertex_source: object = None
     source_offsets: list = field(default_factory=list)
     colors: object = None
-    face_polygon: object = None
-    polygon_count: int = 0
+    flat_source: tuple = ()  # (positions, faces, uvs, face_shape) on the host, until the flat points are made
+    _flat: dict = field(default_factory=dict, repr=False)
+
+    def _flat_points(self) -> dict:
+        if not self._flat:
+            positions, faces, uvs, face_shape = self.flat_source
+            faces = faces.astype(np.int64)
+            polygon = flat_polygons(positions, faces, face_shape)
+            if len(faces):
+                fnormals, centroids, face_uvs = polygon_points(positions, faces, uvs, polygon)
+            else:
+                fnormals, centroids, face_uvs = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2))
+            self._flat.update(face_normals=_device_vectors(fnormals, mi.Vector3f),
+                              face_centroids=_device_vectors(centroids, mi.Point3f),
+                              face_uvs=_device_vectors(face_uvs, mi.Point2f),
+                              face_polygon=mi.UInt32(polygon.astype(np.uint32)),
+                              polygon_count=int(polygon.max()) + 1 if len(polygon) else 0)
+            dr.eval(self._flat["face_normals"], self._flat["face_centroids"], self._flat["face_uvs"],
+                    self._flat["face_polygon"])
+            self.flat_source = ()
+        return self._flat
+
+    face_normals = property(lambda self: self._flat_points()["face_normals"])
+    face_centroids = property(lambda self: self._flat_points()["face_centroids"])
+    face_uvs = property(lambda self: self._flat_points()["face_uvs"])
+    face_polygon = property(lambda self: self._flat_points()["face_polygon"])
+    polygon_count = property(lambda self: self._flat_points()["polygon_count"])
+
+
+def _device_vectors(array, kind):
+    """An (n, k) host array as a Dr.Jit vector type ``kind`` (float32)."""
+    array = np.ascontiguousarray(np.asarray(array, dtype=np.float32))
+    return kind(*(mi.Float(array[:, c]) for c in range(array.shape[1])))
 
 
 #: Two faces sharing an edge are one flat polygon where their unit normals' dot product is at least
@@ -838,27 +869,19 @@ def prepare(scene: RasterScene, normals: str = "auto", crease_angle: float | Non
     positions, faces, vnormals, uvs = cat(all_p, 3), cat(all_f, 3).astype(np.int64), cat(all_n, 3), cat(all_uv, 2)
     vertex_shape = np.concatenate(v_shape) if v_shape else np.zeros(0, np.uint32)
     face_shape = np.concatenate(f_shape) if f_shape else np.zeros(0, np.uint32)
-    polygon = flat_polygons(positions, faces, face_shape)
-    if len(faces):
-        fnormals, centroids, face_uvs = polygon_points(positions, faces, uvs, polygon)
-    else:
-        fnormals, centroids, face_uvs = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2))
-
-    def vec(array, kind):
-        array = np.ascontiguousarray(np.asarray(array, dtype=np.float32))
-        return kind(*(mi.Float(array[:, c]) for c in range(array.shape[1])))
-
+    vec = _device_vectors
     device = DeviceScene(
         positions=vec(positions, mi.Point3f), normals=vec(vnormals, mi.Vector3f), uvs=vec(uvs, mi.Point2f),
         faces=[mi.UInt32(np.ascontiguousarray(faces[:, c].astype(np.uint32))) for c in range(3)],
-        face_normals=vec(fnormals, mi.Vector3f), face_centroids=vec(centroids, mi.Point3f),
-        face_uvs=vec(face_uvs, mi.Point2f), vertex_shape=mi.UInt32(vertex_shape), face_shape=mi.UInt32(face_shape),
+        vertex_shape=mi.UInt32(vertex_shape), face_shape=mi.UInt32(face_shape),
         vertex_source=mi.UInt32(np.concatenate(sources).astype(np.uint32) if sources else np.zeros(0, np.uint32)),
         source_offsets=source_offsets,
         colors=vec(np.concatenate(all_colors), mi.Color3f) if has_colors else None,
-        face_polygon=mi.UInt32(polygon.astype(np.uint32)), polygon_count=int(polygon.max()) + 1 if len(polygon) else 0)
-    dr.eval(device.positions, device.normals, device.uvs, device.faces, device.face_normals,
-            device.face_centroids, device.face_uvs, device.vertex_shape, device.face_shape, device.vertex_source)
+        # Kept compact (float32, uint32) until the flat points are made.
+        flat_source=(np.asarray(positions, np.float32), faces.astype(np.uint32), np.asarray(uvs, np.float32),
+                     face_shape))
+    dr.eval(device.positions, device.normals, device.uvs, device.faces, device.vertex_shape, device.face_shape,
+            device.vertex_source)
     if device.colors is not None:
         dr.eval(device.colors)
     return device
