@@ -907,7 +907,6 @@ def _loop_over_boxes(target: DepthTarget, triangles: ScreenTriangles, ids, lanes
     setup = TriangleSetup.of(chosen, UInt64(tri))
     x_lo, x_hi, y_hi = chosen.x_lo, chosen.x_hi, chosen.y_hi
     n = dr.width(tri)
-    px = Float(x_lo)
     py = chosen.y_lo + row_offset  # past the box (a lane beyond its rows): no iteration
     crossings = RowCrossings.of(setup)
     px, last = crossings.span(py, x_lo, x_hi)
