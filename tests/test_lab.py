@@ -418,3 +418,20 @@ def test_a_drag_shades_only_its_latest_point():
     expected.set_light_from_point(50.0, SIZE / 2)
     assert len(shaded) == 1 and page.lab.light == pytest.approx(expected.light)
     assert page.message.text == ""
+
+
+def test_device_srgb_packing_equals_the_host_table():
+    """The panels are packed to sRGB on the device through ``srgb8``'s table: the same bytes as the host
+    conversion, for values in range, below 0, above 1, infinite and NaN. Catches an index computed
+    differently on the two sides (rounding, clipping, the NaN rule), which shifts levels by one."""
+    import mitsuba as mi
+
+    from mitsuba_shade.lab import state
+
+    rng = np.random.default_rng(3)
+    image = rng.uniform(-0.2, 1.3, (32, 32, 3)).astype(np.float32)
+    image[0, 0] = (np.nan, np.inf, -np.inf)
+    image[1, :, 0] = np.linspace(0.0, 1.0, 32)  # every part of the curve, the linear toe included
+    host = state.rgba(state.srgb8(np.clip(image, -1e30, 1e30)))  # host: inf read as a huge value
+    device = state._packed_srgb(mi.Float(image.ravel()), 32).numpy().reshape(32, 32)
+    np.testing.assert_array_equal(device, host)
