@@ -661,7 +661,8 @@ class DeviceScene:
     vertex_source: object = None
     source_offsets: list = field(default_factory=list)
     colors: object = None
-    flat_source: tuple = ()  # (positions, faces, uvs, face_shape) on the host, until the flat points are made
+    # (positions, faces, uvs, face_shape) on the host, until the flat points are made
+    flat_source: tuple = field(default=(), repr=False)
     _flat: dict = field(default_factory=dict, repr=False)
 
     def _flat_points(self) -> dict:
