@@ -1,5 +1,8 @@
 """Shading models: the material mapping from Mitsuba BSDFs and the classic formula, evaluated exactly."""
 
+import subprocess
+import sys
+
 import mitsuba_shade  # noqa: F401
 import mitsuba as mi
 import numpy as np
@@ -208,3 +211,32 @@ def test_a_fitted_phong_is_kept_on_disk_for_the_next_process(tmp_path, monkeypat
     files[0].write_text("{not json")
     monkeypatch.setattr(fallback, "_CACHE", {})
     assert fallback.fitted_coefficients(gold)[2] == fitted[2] and len(calls) == 2  # refitted, not trusted
+
+
+def test_a_fitted_phong_is_found_again_by_another_process(tmp_path):
+    """Two bugs the in-process test above cannot see, since both gave a key that differs between processes:
+    a native BSDF (roughconductor) has no ``to_string`` in Python, so it was keyed by its address and
+    refitted in every run; and a texture's ``to_uv`` transform hashed as a NumPy object array, i.e. as its
+    address, so a textured cooktorrance wrote a new file at every run and never found one. Two real
+    processes now fit once: the second fits nothing, and the folder holds one file per BSDF."""
+    import os
+
+    code = """
+import mitsuba_shade, mitsuba as mi
+mitsuba_shade.set_variant("llvm_ad_rgb")
+from mitsuba_shade import fit
+from mitsuba_shade.raster import fallback
+calls, real = [], fit.fit
+fit.fit = lambda *a, **k: calls.append(1) or real(*a, **k)
+for spec in ({"type": "roughconductor", "material": "Cu", "alpha": 0.2},
+             {"type": "cooktorrance", "alpha": {"type": "checkerboard", "color0": 0.1, "color1": 0.3,
+                                                 "to_uv": mi.ScalarTransform4f().scale([4, 4, 1])}}):
+    assert fallback.fitted_coefficients(mi.load_dict(spec)) is not None
+print(len(calls))
+"""
+    env = dict(os.environ, MITSUBA_SHADE_CACHE_DIR=str(tmp_path))
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+            for _ in range(2)]
+    assert all(r.returncode == 0 for r in runs), [r.stderr[-2000:] for r in runs]
+    assert [r.stdout.split()[-1] for r in runs] == ["2", "0"]
+    assert len(list((tmp_path / "fitted-phong").glob("*.json"))) == 2

@@ -26,8 +26,9 @@ every traversed parameter value, bit for bit) fitted by the same code (the
 versions of Mitsuba, Dr.Jit and this package, and the size and modification
 time of each of this package's source files): the coefficients read back are
 the fit's own float64 values, so the image is the one a fresh fit draws. A
-failed fit is not kept, nor the fit of a BSDF without a description (``to_string``
-fails: Mitsuba's ``blendbsdf``); a cache that cannot be read or written is skipped.
+failed fit is not kept, nor the fit of a BSDF whose description or parameter
+values are not the same in every process (a description naming an address, a
+value NumPy holds as an object); a cache that cannot be read or written is skipped.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -63,16 +65,22 @@ def needs_fit(bsdf, ks) -> bool:
 
 
 def _key(bsdf) -> str:
+    """The BSDF's class and description (``str``: Mitsuba's own plugins have no ``to_string`` in Python,
+    where a Python plugin's ``str`` is its ``to_string``), or its identity in this process where the
+    description fails or names an address (it would name another BSDF in another process)."""
     try:
-        return f"{bsdf.class_name()}:{bsdf.to_string()}"
+        description = str(bsdf)
     except Exception:  # noqa: BLE001 (a plugin whose to_string fails: cache by identity)
+        description = None
+    if description is None or re.search(r"0x[0-9a-fA-F]{6,}", description):
         return f"{bsdf.class_name()}@{id(bsdf)}"
+    return f"{bsdf.class_name()}:{description}"
 
 
 def _describe(bsdf) -> str:
     """``id (Class)``, or the class alone: what the stderr note names."""
     try:
-        kind = bsdf.to_string().splitlines()[0].strip().rstrip("[ ") or bsdf.class_name()
+        kind = str(bsdf).splitlines()[0].strip().rstrip("[ ") or bsdf.class_name()
     except Exception:  # noqa: BLE001
         kind = bsdf.class_name()
     return f"{bsdf.id()} ({kind})" if bsdf.id() and bsdf.id() != kind else kind
@@ -141,22 +149,36 @@ def _code_stamp() -> list:
 
 def _cache_path(bsdf, key: str) -> Path | None:
     """The cache file of ``bsdf``: named by the hash of its description, parameter values and the code stamp.
-    None without a cache folder, or for a BSDF whose ``to_string`` fails (a ``blendbsdf`` here): its key is
-    its identity in this process, which names nothing in another."""
+    None without a cache folder, for a BSDF keyed by its identity in this process (see :func:`_key`), which
+    names nothing in another, or one with a value without stable bytes (see :func:`_value_bytes`)."""
     folder = cache_folder()
     if folder is None or key == f"{bsdf.class_name()}@{id(bsdf)}":
         return None
     digest = hashlib.sha256(json.dumps([key, _code_stamp()]).encode())
     params = mi.traverse(bsdf)
     for name in sorted(params.keys()):  # the values themselves: to_string may round them or leave them out
-        value = params[name]
-        digest.update(name.encode())
-        try:
-            array = np.ascontiguousarray(np.asarray(value))
-            digest.update(f"{array.dtype}{array.shape}".encode() + array.tobytes())
-        except (TypeError, ValueError, RuntimeError):
-            digest.update(repr(value).encode())
+        value = _value_bytes(params[name])
+        if value is None:  # a value without stable bytes would name another file in every process
+            return None
+        digest.update(name.encode() + value)
     return folder / f"{digest.hexdigest()}.json"
+
+
+def _value_bytes(value) -> bytes | None:
+    """The bytes of a traversed parameter's value that are the same in every process, or None.
+
+    A transform (a texture's ``to_uv``) is its matrix: as an array it is a NumPy object array, whose
+    bytes are the object's address, so every process named another file (a scene with a textured
+    cooktorrance wrote a new file at every run and never found one).
+    """
+    matrix = getattr(value, "matrix", None)
+    try:
+        array = np.ascontiguousarray(np.asarray(matrix if matrix is not None else value))
+    except (TypeError, ValueError, RuntimeError):
+        return None
+    if array.dtype == object:
+        return None
+    return f"{array.dtype}{array.shape}".encode() + array.tobytes()
 
 
 def _read_cache(bsdf, key: str):
