@@ -220,7 +220,7 @@ def test_page_path_traced_sphere_refines_and_restarts():
     a parameter change starts it afresh (its image would otherwise mix two BSDFs); off stops it."""
     page, doc = _page("phong:exponent=30")
     _model(doc, "trace").active = True
-    assert page._trace_callback is not None and _model(doc, "traced_plot").visible
+    assert page._trace.running and _model(doc, "traced_plot").visible
     page.trace_step()
     first = np.array(_model(doc, "traced").data["image"][0])
     page.trace_step()
@@ -230,7 +230,7 @@ def test_page_path_traced_sphere_refines_and_restarts():
     _model(doc, "param_exponent_text").value = "200"
     assert page.traced.spp == 0 and page.traced.bsdf is page.viewer.slots[0].bsdf
     _model(doc, "trace").active = False
-    assert page._trace_callback is None and page.traced is None
+    assert not page._trace.running and page.traced is None
 
 
 def test_lobe_image_turns_with_the_view():

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import math
 
+from mitsuba_shade import server_guard
+
 
 def bounded_int(low: int, high: int):
     """An argparse ``type``: an integer in ``[low, high]``, else a one-line error saying so."""
@@ -38,3 +40,31 @@ def finite_float(text: str) -> float:
 
 
 __all__ = ["bounded_int", "finite_float"]
+
+
+def host_address(text: str) -> str:
+    """An argparse ``type``: a host name or an IPv4 address, not empty and without blanks (an empty one
+    would reach the socket layer as a ValueError). An IPv6 address is refused: the Bokeh server's list of
+    allowed websocket origins takes ``host:port`` entries only, so its page could not connect. Whether
+    this machine has the address is known only when the server binds it."""
+    host = text.strip()
+    if not host or any(c.isspace() or c == "\x00" for c in host):
+        raise argparse.ArgumentTypeError(f"expected a host name or address such as 127.0.0.1, got {text!r}")
+    if ":" in host:
+        raise argparse.ArgumentTypeError(f"'{host}' is an IPv6 address, which the Bokeh server's origin check "
+                                         "does not take; give an IPv4 address (127.0.0.1) or a host name")
+
+    try:
+        server_guard.parse_host_port(host, 0)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return host
+
+
+def allowed_host(text: str) -> str:
+    """An argparse ``type``: another host the page may be opened as, ``HOST`` or ``HOST:PORT`` (no IPv6, no ``*``)."""
+    try:
+        server_guard.parse_host_port(text, 0)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text.strip()

@@ -23,7 +23,8 @@ A request without ``Origin`` (a typed address, ``curl``) is judged by its
 ``host='0.0.0.0'`` alone answers only ``localhost``/``127.0.0.1``.
 
 Use :func:`bokeh_server` to start a Bokeh server with the guard in place, or
-:func:`install` for any other ``tornado.web.Application``.
+:func:`install` for any other ``tornado.web.Application``. :class:`PeriodicTask`
+is the pages' progressive work (a path-traced panel refining) on a document.
 """
 
 from __future__ import annotations
@@ -170,3 +171,31 @@ def bokeh_server(applications, host: str = "127.0.0.1", port: int = 0, extra_hos
 
 
 __all__ = ["HostGuard", "LOOPBACK_HOSTS", "bokeh_server", "install", "parse_host_port"]
+
+
+class PeriodicTask:
+    """A periodic callback of a Bokeh document that can be started and stopped any number of times.
+
+    ``start`` adds it once however often it is called; ``stop`` removes it, also when Bokeh already
+    dropped it (a closed session: ``remove_periodic_callback`` then raises ``ValueError``).
+    """
+
+    def __init__(self, doc, callback, period_ms: int):
+        self.doc, self.callback, self.period_ms = doc, callback, period_ms
+        self._handle = None
+
+    @property
+    def running(self) -> bool:
+        return self._handle is not None
+
+    def start(self) -> None:
+        if self._handle is None:
+            self._handle = self.doc.add_periodic_callback(self.callback, self.period_ms)
+
+    def stop(self) -> None:
+        if self._handle is not None:
+            try:
+                self.doc.remove_periodic_callback(self._handle)
+            except ValueError:
+                pass
+            self._handle = None

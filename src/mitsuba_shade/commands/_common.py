@@ -20,7 +20,7 @@ import mitsuba as mi
 # tone take < 1 ms after io (measured with python -X importtime).
 import mitsuba_shade
 from mitsuba_shade import denoise, io, tone
-from mitsuba_shade.argtypes import bounded_int, finite_float  # noqa: F401 (their public home)
+from mitsuba_shade.argtypes import allowed_host, bounded_int, finite_float, host_address  # noqa: F401 (their public home)
 from mitsuba_shade.errors import PROG, InputError, UsageError  # noqa: F401 (importable from here)
 
 DEFAULT_VARIANT = "llvm_ad_rgb"
@@ -86,6 +86,25 @@ def option_flags(parser: argparse.ArgumentParser, extra: dict | None = None) -> 
 def add_variant_argument(parser, default=DEFAULT_VARIANT, help_text=None) -> None:
     parser.add_argument("--variant", default=default,
                         help=help_text or f"Mitsuba variant (default: {default})")
+
+
+#: The port of ``view`` and ``lab`` without ``--port`` (Bokeh's own default).
+DEFAULT_PORT = 5006
+
+
+def add_server_arguments(parser) -> None:
+    """The options of a command that starts a local web server: ``--port``, ``--host``,
+    ``--allow-websocket-origin`` (``allow_hosts``) and ``--no-browser`` (see :mod:`mitsuba_shade.server_guard`)."""
+    parser.add_argument("--port", type=bounded_int(0, 65535), default=DEFAULT_PORT,
+                        help=f"TCP port (default {DEFAULT_PORT}; 0: any free port)")
+    parser.add_argument("--host", type=host_address, default="127.0.0.1",
+                        help="address (IPv4) or host name to bind (default 127.0.0.1: this machine only)")
+    parser.add_argument("--allow-websocket-origin", action="append", default=[], type=allowed_host,
+                        metavar="HOST[:PORT]", dest="allow_hosts",
+                        help="another host name the page may be opened as (e.g. this machine's name on the "
+                             "network, with --host 0.0.0.0); repeatable. Requests naming any other host "
+                             "(Host or Origin header) are refused with 403")
+    parser.add_argument("--no-browser", action="store_true", help="do not open a browser")
 
 
 def add_force_argument(parser, what="an existing output file") -> None:

@@ -6,9 +6,8 @@ import argparse
 from pathlib import Path
 
 from mitsuba_shade import io
-from mitsuba_shade.commands._common import (add_variant_argument, bounded_int, check_variant, serve_until_stopped,
-                                            use_variant)
-from mitsuba_shade.commands.view import DEFAULT_PORT, allowed_host, host_address
+from mitsuba_shade.commands._common import (add_server_arguments, add_variant_argument, bounded_int, check_variant,
+                                            serve_until_stopped, use_variant)
 
 HELP = "shading lab in the browser: one object at flat/Gouraud/Phong x classic/toon/bsdf, live"
 DESCRIPTION = (
@@ -36,17 +35,9 @@ def add_arguments(parser) -> None:
 
     parser.add_argument("object", nargs="?", metavar="SCENE.xml | MESH.ply | MESH.obj",
                         help="the object (default: an icosphere with the phong plugin)")
-    parser.add_argument("--port", type=bounded_int(0, 65535), default=DEFAULT_PORT,
-                        help=f"TCP port (default {DEFAULT_PORT}; 0: any free port)")
-    parser.add_argument("--host", type=host_address, default="127.0.0.1",
-                        help="address (IPv4) or host name to bind (default 127.0.0.1: this machine only)")
-    parser.add_argument("--allow-websocket-origin", action="append", default=[], type=allowed_host,
-                        metavar="HOST[:PORT]", dest="allow_hosts",
-                        help="another host name the page may be opened as; repeatable. Requests naming any "
-                             "other host (Host or Origin header) are refused with 403")
+    add_server_arguments(parser)
     parser.add_argument("--size", type=bounded_int(*SIZE_RANGE), default=DEFAULT_SIZE,
                         help=f"pixels of a panel's side (default {DEFAULT_SIZE})")
-    parser.add_argument("--no-browser", action="store_true", help="do not open a browser")
     add_variant_argument(parser)
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mitsuba_shade import io, server_guard
-from mitsuba_shade.commands._common import (add_variant_argument, bounded_int, check_variant, serve_until_stopped,
-                                            use_variant)
+from mitsuba_shade import io
+from mitsuba_shade.commands._common import (add_server_arguments, add_variant_argument, check_variant,
+                                            serve_until_stopped, use_variant)
 
 HELP = "interactive BRDF viewer in the browser: live polar plot, lit sphere, slice, albedo, 3D lobe"
 DESCRIPTION = (
@@ -27,52 +27,12 @@ DESCRIPTION = (
     "      the page's file menu lists every .binary file in data/)\n"
     "  mitsuba-shade view measured:filename=data/gold.bsdf --data data --port 8080 --no-browser")
 FORMATTER = argparse.RawDescriptionHelpFormatter
-DEFAULT_PORT = 5006
-
-
-def host_address(text: str) -> str:
-    """An argparse ``type``: a host name or an IPv4 address, not empty and without blanks (an empty one
-    would reach the socket layer as a ValueError). An IPv6 address is refused: the Bokeh server's list of
-    allowed websocket origins takes ``host:port`` entries only, so its page could not connect. Whether
-    this machine has the address is known only when the server binds it."""
-    host = text.strip()
-    if not host or any(c.isspace() or c == "\x00" for c in host):
-        raise argparse.ArgumentTypeError(f"expected a host name or address such as 127.0.0.1, got {text!r}")
-    if ":" in host:
-        raise argparse.ArgumentTypeError(f"'{host}' is an IPv6 address, which the Bokeh server's origin check "
-                                         "does not take; give an IPv4 address (127.0.0.1) or a host name")
-
-    try:
-        server_guard.parse_host_port(host, 0)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return host
-
-
-def allowed_host(text: str) -> str:
-    """An argparse ``type`` for ``--allow-websocket-origin``: ``HOST`` or ``HOST:PORT`` (no IPv6, no ``*``)."""
-    try:
-        server_guard.parse_host_port(text, 0)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text.strip()
-
-
 def add_arguments(parser) -> None:
     parser.add_argument("bsdfs", nargs="*", metavar="BSDF",
                         help="TYPE:name=value,... or FILE.xml or FILE.json (default: phong:exponent=30)")
-    parser.add_argument("--port", type=bounded_int(0, 65535), default=DEFAULT_PORT,
-                        help=f"TCP port (default {DEFAULT_PORT}; 0: any free port)")
-    parser.add_argument("--host", type=host_address, default="127.0.0.1",
-                        help="address (IPv4) or host name to bind (default 127.0.0.1: this machine only)")
-    parser.add_argument("--allow-websocket-origin", action="append", default=[], type=allowed_host,
-                        metavar="HOST[:PORT]", dest="allow_hosts",
-                        help="another host name the page may be opened as (e.g. this machine's name on the "
-                             "network, with --host 0.0.0.0); repeatable. Requests naming any other host "
-                             "(Host or Origin header) are refused with 403")
+    add_server_arguments(parser)
     parser.add_argument("--data", action="append", default=[], metavar="DIR",
                         help="a folder whose files the page may open (e.g. measured BRDFs); repeatable")
-    parser.add_argument("--no-browser", action="store_true", help="do not open a browser")
     add_variant_argument(parser)
 
 

@@ -26,6 +26,7 @@ import traceback
 import numpy as np
 
 from mitsuba_shade.io import InputError
+from mitsuba_shade.server_guard import PeriodicTask
 from mitsuba_shade.lab import state
 
 log = logging.getLogger("mitsuba_shade.lab")
@@ -55,7 +56,7 @@ class Page:
 
         self.doc, self.lab = doc, lab
         self._syncing = False
-        self._trace_callback = None
+        self._trace = PeriodicTask(doc, self._guard(self.trace_step), TRACE_PERIOD_MS)
         self.timings: list[float] = []  # seconds of each change's update (state + Bokeh sources)
         n = lab.size
         self.message = Div(text="", name="message", width=300, styles={"color": "#b00020"})
@@ -366,16 +367,10 @@ class Page:
 
     def restart_trace(self) -> None:
         self.lab.start_trace()
-        if self._trace_callback is None:
-            self._trace_callback = self.doc.add_periodic_callback(self._guard(self.trace_step), TRACE_PERIOD_MS)
+        self._trace.start()
 
     def _stop_trace(self) -> None:
-        if self._trace_callback is not None:
-            try:
-                self.doc.remove_periodic_callback(self._trace_callback)
-            except ValueError:
-                pass
-            self._trace_callback = None
+        self._trace.stop()
 
     def trace_step(self) -> None:
         traced = self.lab.traced

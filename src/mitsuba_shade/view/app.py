@@ -29,6 +29,7 @@ import numpy as np
 
 from mitsuba_shade.compare import lobes
 from mitsuba_shade.io import InputError
+from mitsuba_shade.server_guard import PeriodicTask
 from mitsuba_shade.view import data, params, state
 
 log = logging.getLogger("mitsuba_shade.view")
@@ -175,7 +176,7 @@ class Page:
             self.spheres.append(fig)
 
         self.traced = None  # the edited BSDF's path-traced sphere while the toggle is on
-        self._trace_callback = None
+        self._trace = PeriodicTask(doc, self._guard(self.trace_step), TRACE_PERIOD_MS)
         self.trace_toggle = Toggle(label="path-trace the sphere (Mitsuba, progressive)", active=False,
                                    name="trace", width=320)
         self.trace_toggle.on_change("active", self._guard(lambda a, o, n: self.on_trace(n)))
@@ -561,16 +562,10 @@ class Page:
             self.traced.reset()  # the same scene: a parameter changed in place, kernels stay warm
         else:
             self.traced = data.TracedSphere(slot.bsdf, direction, environment=self.viewer.environment)
-        if self._trace_callback is None:
-            self._trace_callback = self.doc.add_periodic_callback(self._guard(self.trace_step), TRACE_PERIOD_MS)
+        self._trace.start()
 
     def _stop_trace(self) -> None:
-        if self._trace_callback is not None:
-            try:
-                self.doc.remove_periodic_callback(self._trace_callback)
-            except ValueError:
-                pass
-            self._trace_callback = None
+        self._trace.stop()
 
     def trace_step(self) -> None:
         if self.traced is None:
