@@ -8,8 +8,11 @@ Selenium) when they are missing; CI installs them (``.ci/run``).
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -52,6 +55,29 @@ def start_browser(width: int = 1200, height: int = 900):
     options.add_argument(f"--user-data-dir={profile}")
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options), profile
+
+
+@contextlib.contextmanager
+def opened_browser(width: int = 1200, height: int = 900):
+    """:func:`start_browser` for the ``with`` block: the driver, quit and its profile removed on exit."""
+    driver, profile = start_browser(width, height)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def wait_for(condition, what: str, timeout: float, poll: float = 0.005):
+    """The first truthy value of ``condition()``, polled every ``poll`` seconds; AssertionError naming
+    ``what`` after ``timeout`` seconds."""
+    end = time.perf_counter() + timeout
+    while time.perf_counter() < end:
+        value = condition()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"timed out waiting for {what}")
 
 
 def save_checked_screenshot(page, target) -> None:

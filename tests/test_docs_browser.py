@@ -96,10 +96,8 @@ def site(tmp_path_factory):
 @pytest.fixture(scope="module")
 def chromium():
     browser_helper.need_browser("the docs browser test")
-    driver, profile = browser_helper.start_browser(1200, 1000)
-    yield driver
-    driver.quit()
-    shutil.rmtree(profile, ignore_errors=True)
+    with browser_helper.opened_browser(1200, 1000) as driver:
+        yield driver
 
 
 def test_external_url_detection_has_teeth():

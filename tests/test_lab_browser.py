@@ -13,7 +13,6 @@ from __future__ import annotations
 import http.client
 import os
 import re
-import shutil
 import signal
 import statistics
 import subprocess
@@ -126,23 +125,13 @@ def server():
 
 @pytest.fixture(scope="module")
 def page(server):
-    driver, profile = browser_helper.start_browser(1500, 1500)
-    try:
+    with browser_helper.opened_browser(1500, 1500) as driver:
         open_page(driver, server["url"])
         yield driver
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
 
 
 def wait_for(condition, what: str, timeout: float = PATIENCE):
-    end = time.perf_counter() + timeout
-    while time.perf_counter() < end:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.005)
-    raise AssertionError(f"timed out waiting for {what}")
+    return browser_helper.wait_for(condition, what, timeout)
 
 
 def open_page(driver, url):

@@ -27,7 +27,6 @@ from mitsuba_shade import io
 from mitsuba_shade.compare import report
 
 import browser as browser_helper  # tests/browser.py: Debian's Chromium under Selenium, shared by the browser tests
-from browser import start_browser
 
 
 def _need_browser():
@@ -37,12 +36,8 @@ def _need_browser():
 @pytest.fixture(scope="module")
 def browser():
     _need_browser()
-    driver, profile = start_browser()
-    try:
+    with browser_helper.opened_browser() as driver:
         yield driver
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
 
 
 #: An image whose channels each span at most this many 8-bit levels counts as blank (one flat colour).
@@ -383,16 +378,12 @@ def test_missing_chromium_names_the_package(monkeypatch, tmp_path):
 def screenshot(index: Path, png: Path, width: int = 1200, max_height: int = 2600) -> list[str]:
     """Open ``index`` in headless Chromium and write a screenshot of its top ``max_height`` pixels to ``png``;
     returns :func:`page_problems` of the page (empty when it is clean)."""
-    driver, profile = start_browser(width, 900)
-    try:
+    with browser_helper.opened_browser(width, 900) as driver:
         problems = page_problems(driver, Path(index))
         height = min(driver.execute_script("return document.documentElement.scrollHeight"), max_height)
         driver.set_window_size(width, height + 140)  # + the headless window's frame
         driver.save_screenshot(str(png))
         return problems
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import signal
 import socket
 import statistics
@@ -132,22 +131,12 @@ def server(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def driver(server):
-    driver, profile = browser_helper.start_browser(1500, 1000)
-    try:
+    with browser_helper.opened_browser(1500, 1000) as driver:
         yield driver
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
 
 
 def wait_for(condition, what: str, timeout: float = PATIENCE):
-    end = time.perf_counter() + timeout
-    while time.perf_counter() < end:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.002)
-    raise AssertionError(f"timed out waiting for {what}")  # noqa
+    return browser_helper.wait_for(condition, what, timeout, poll=0.002)
 
 
 def open_page(driver, url):
